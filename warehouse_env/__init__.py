@@ -11,6 +11,7 @@ from warehouse_env.allocation import (
     AssignKind,
     Assignment,
     AssignmentError,
+    FutureTasks,
 )
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.layouts import PRESETS, LayoutConfig, Preset, generate_layout
@@ -65,6 +66,7 @@ __all__ = [
     "EpisodeMetrics",
     "EpisodeResult",
     "Forecast",
+    "FutureTasks",
     "LayoutConfig",
     "MapFormatError",
     "NodeRole",

@@ -1,9 +1,10 @@
 """The allocation interface between the simulator and the allocators.
 
 Each decision step the simulator hands an :class:`AllocationView` (what an allocator may see: the
-robots, the *open* real tasks, the warehouse and the past task flow; never the future) to an
-:class:`Allocator`, which answers with an :class:`Assignment`: for some robots, a real task to
-fetch, a sector to pre-position in, or a release. Robots left out keep their current plan.
+robots, the *open* real tasks, the warehouse and the past task flow; the future only through the
+methods marked **privileged**, for bounds) to an :class:`Allocator`, which answers with an
+:class:`Assignment`: for some robots, a real task to fetch, a sector or a node to pre-position at,
+or a release. Robots left out keep their current plan.
 
 Rules the simulator enforces (an :class:`AssignmentError` names the offending entry):
 
@@ -12,14 +13,20 @@ Rules the simulator enforces (an :class:`AssignmentError` names the offending en
 * a task must be open: published and not yet picked up. Giving a task already held by another
   robot takes it away from that robot, which stops where it is (on the next node of its path)
   unless the same assignment gives it something else;
-* a sector assignment sends the robot to the sector's centre and holds it there until
+* a pre-positioning assignment sends the robot, empty, to a *target node* and holds it there until
   ``hold_until_s`` (absolute simulation time; ``inf`` = until told otherwise), then it is released
-  to idle. Assigning a robot the sector it is already pre-positioned for only updates the hold.
+  to idle. ``SECTOR`` targets the sector's centre and serves that sector; ``NODE`` targets any
+  reachable node and serves the sector given in ``sector`` (or, when that is -1, the node's own
+  sector if it is a storage node, else none). Assigning a robot the target it already holds
+  (same node, same sector) only updates the hold. The target node must exist and be reachable
+  from the storage and stations;
+* a robot waiting at its target node takes, at the moment it is published, a task that appears
+  there and that no allocator could have seen yet (see :mod:`warehouse_env.simulator`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -36,6 +43,7 @@ class AssignKind(IntEnum):
     TASK = 0  # fetch the real task ``target``
     SECTOR = 1  # pre-position at the centre of sector ``target``
     RELEASE = 2  # stop and become idle (``target`` ignored)
+    NODE = 3  # pre-position at node ``target``, serving sector ``sector`` (-1: the node's own)
 
 
 class AssignmentError(ValueError):
@@ -49,19 +57,25 @@ class Assignment:
     Attributes:
         robot: Robot of each entry. # (k,) int64
         kind: :class:`AssignKind` of each entry. # (k,) int8
-        target: Task id (TASK) or sector (SECTOR); ignored for RELEASE. # (k,) int64
-        hold_until_s: For SECTOR entries, when an unclaimed robot is released. # (k,) float64
+        target: Task id (TASK), sector (SECTOR) or node (NODE); ignored for RELEASE. # (k,) int64
+        hold_until_s: For SECTOR and NODE entries, when an unclaimed robot is released.
+            # (k,) float64
+        sector: For NODE entries, the sector the robot serves there (-1: the node's own sector
+            if it is a storage node, else none); ignored otherwise. None = all -1. # (k,) int64
     """
 
     robot: np.ndarray
     kind: np.ndarray
     target: np.ndarray
     hold_until_s: np.ndarray
+    sector: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def __post_init__(self) -> None:
         robot = np.asarray(self.robot)
         k = robot.shape[0] if robot.ndim == 1 else -1
-        for name in ("robot", "kind", "target", "hold_until_s"):
+        if np.asarray(self.sector).size == 0 and k > 0:  # left out: no sector given
+            object.__setattr__(self, "sector", np.full(k, -1, dtype=np.int64))
+        for name in ("robot", "kind", "target", "hold_until_s", "sector"):
             value = np.asarray(getattr(self, name))
             if value.ndim != 1 or value.shape[0] != k:
                 raise AssignmentError(
@@ -76,6 +90,7 @@ class Assignment:
         object.__setattr__(self, "kind", np.asarray(self.kind).astype(np.int8))
         object.__setattr__(self, "target", np.asarray(self.target).astype(np.int64))
         object.__setattr__(self, "hold_until_s", np.asarray(self.hold_until_s, dtype=np.float64))
+        object.__setattr__(self, "sector", np.asarray(self.sector).astype(np.int64))
 
     def __len__(self) -> int:
         return int(self.robot.shape[0])
@@ -111,6 +126,25 @@ class Assignment:
         )
 
     @classmethod
+    def nodes(
+        cls,
+        robots: np.ndarray,
+        nodes: np.ndarray,
+        hold_until_s: np.ndarray | float = np.inf,
+        sectors: np.ndarray | int = -1,
+    ) -> Assignment:
+        """Robot ``robots[i]`` pre-positions at node ``nodes[i]``, serving sector
+        ``sectors[i]`` (-1: the node's own), until ``hold_until_s``."""
+        robots = np.asarray(robots, dtype=np.int64)
+        return cls(
+            robots,
+            np.full(robots.size, AssignKind.NODE, dtype=np.int8),
+            np.asarray(nodes, dtype=np.int64),
+            np.broadcast_to(np.asarray(hold_until_s, dtype=np.float64), robots.shape).copy(),
+            np.broadcast_to(np.asarray(sectors, dtype=np.int64), robots.shape).copy(),
+        )
+
+    @classmethod
     def releases(cls, robots: np.ndarray) -> Assignment:
         """Robots ``robots`` stop and become idle."""
         robots = np.asarray(robots, dtype=np.int64)
@@ -131,7 +165,28 @@ class Assignment:
             np.concatenate([p.kind for p in parts]),
             np.concatenate([p.target for p in parts]),
             np.concatenate([p.hold_until_s for p in parts]),
+            np.concatenate([np.asarray(p.sector) for p in parts]),
         )
+
+
+@dataclass(frozen=True, eq=False)
+class FutureTasks:
+    """Tasks still to be published (privileged data, for bounds only).
+
+    Attributes:
+        ids: Task ids. # (k,) int64
+        publish_s: Publish times. # (k,) float64
+        pickup: Pickup nodes. # (k,) int64
+        sector: Pickup sectors. # (k,) int64
+    """
+
+    ids: np.ndarray
+    publish_s: np.ndarray
+    pickup: np.ndarray
+    sector: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
 
 
 class AllocationView:
@@ -144,6 +199,8 @@ class AllocationView:
         robot_state: :class:`~warehouse_env.types.RobotState` of each robot. # (R,) int8
         robot_task: Task each robot is fetching or carrying, -1 if none. # (R,) int64
         robot_sector: Sector each robot is pre-positioned for, -1 if none. # (R,) int64
+        robot_target_node: Node each pre-positioning robot heads to or waits at, -1 for robots
+            not pre-positioning. # (R,) int64
         robot_hold_until_s: End of each pre-positioning hold. # (R,) float64
         open_tasks: Ids of the published tasks not yet picked up, ascending. # (k,) int64
         open_pickup: # (k,) int64
@@ -161,6 +218,7 @@ class AllocationView:
         self.robot_state = sim.robot_state
         self.robot_task = sim.robot_task
         self.robot_sector = sim.robot_sector
+        self.robot_target_node = sim.robot_target_node
         self.robot_hold_until_s = sim.robot_hold_until_s
         ids = sim.open_task_ids()
         self.open_tasks = ids
@@ -203,6 +261,15 @@ class AllocationView:
         """**Privileged**: the true task counts per sector of the current and next frames.
         Only oracle policies (upper bounds) may call it. # (frames, λ)"""
         return self._sim.future_counts(frames)
+
+    def future_tasks(self, horizon_s: float) -> FutureTasks:
+        """**Privileged**: the tasks that will be published after now and at most ``horizon_s``
+        seconds from now, in publish order. Only bounds (``clairvoyant-km``) may call it."""
+        return self._sim.future_tasks(horizon_s)
+
+    def published_since(self, t_s: float) -> np.ndarray:
+        """Tasks published per sector in ``[t_s, now]`` (the past only). # (λ,) int64"""
+        return self._sim.published_since(t_s)
 
     @property
     def frame_s(self) -> float:

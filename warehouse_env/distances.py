@@ -68,6 +68,10 @@ class DistanceTable:
         if data is not None:
             data.setflags(write=False)
         self._lazy: OrderedDict[int, np.ndarray] = OrderedDict()
+        # Nodes made readable by add_targets although they are not table targets; their rows
+        # are kept in a bounded cache and recomputed when evicted.
+        self._extra_nodes: set[int] = set()
+        self._extra: OrderedDict[int, np.ndarray] = OrderedDict()
         self._lazy_rows_max = max(1, lazy_budget_bytes // max(1, 4 * roadmap.num_nodes))
         self.built_from_cache = False
         self.build_seconds = 0.0
@@ -140,6 +144,47 @@ class DistanceTable:
     def num_targets(self) -> int:
         return int(self.targets.size)
 
+    def add_targets(self, nodes: np.ndarray | Iterable[int]) -> None:
+        """Makes distances *to* ``nodes`` readable although they are not table targets.
+
+        Used for pre-positioning targets anywhere on the map (an aisle node, say): one Dijkstra
+        run per new node, now; afterwards ``between``, ``matrix`` and ``rows`` answer for them.
+
+        Raises:
+            ValueError: A node outside ``0..num_nodes - 1``.
+        """
+        nodes = np.unique(np.asarray(list(nodes) if not isinstance(nodes, np.ndarray) else nodes))
+        if nodes.size and (nodes[0] < 0 or nodes[-1] >= self.roadmap.num_nodes):
+            raise ValueError(
+                f"nodes must lie in 0..{self.roadmap.num_nodes - 1}; got {nodes[0]}..{nodes[-1]}"
+            )
+        new = nodes[self.row_of[nodes] < 0]
+        self._extra_nodes.update(int(n) for n in new.tolist())
+        self._ensure_extra(new)
+
+    def _ensure_extra(self, nodes: np.ndarray) -> None:
+        unknown = [int(n) for n in nodes.tolist() if int(n) not in self._extra_nodes]
+        if unknown:
+            raise KeyError(f"node(s) {unknown[:10]} are not targets of this distance table")
+        missing = np.asarray([int(n) for n in nodes.tolist() if int(n) not in self._extra])
+        for lo in range(0, missing.size, BATCH):
+            batch = missing[lo : lo + BATCH]
+            for t, row in zip(batch.tolist(), compute_rows(self.roadmap, batch), strict=True):
+                row = row.copy()
+                row.setflags(write=False)
+                self._extra[t] = row
+        for t in nodes.tolist():
+            self._extra.move_to_end(int(t))
+        while len(self._extra) > max(self._lazy_rows_max, nodes.size):
+            self._extra.popitem(last=False)
+
+    def _split_extra(self, target_nodes: np.ndarray) -> np.ndarray | None:
+        """The mask of ``target_nodes`` that are extra targets, or None when there are none."""
+        if not self._extra_nodes:
+            return None
+        outside = self.row_of[target_nodes] < 0
+        return outside if outside.any() else None
+
     # ------------------------------------------------------------------ reading
     def _row_indices(self, target_nodes: np.ndarray) -> np.ndarray:
         rows = self.row_of[target_nodes]
@@ -153,6 +198,14 @@ class DistanceTable:
     def rows(self, target_nodes: np.ndarray | Iterable[int]) -> np.ndarray:
         """Distance from every node to each of ``target_nodes``. # (k, num_nodes) float32"""
         target_nodes = np.asarray(target_nodes, dtype=np.int64).reshape(-1)
+        extra = self._split_extra(target_nodes)
+        if extra is not None:
+            out = np.empty((target_nodes.size, self.roadmap.num_nodes), dtype=np.float32)
+            self._ensure_extra(np.unique(target_nodes[extra]))
+            out[extra] = np.stack([self._extra[int(t)] for t in target_nodes[extra].tolist()])
+            if (~extra).any():
+                out[~extra] = self.rows(target_nodes[~extra])
+            return out
         rows = self._row_indices(target_nodes)
         if self._data is not None:
             return self._data[rows]
@@ -162,6 +215,17 @@ class DistanceTable:
     def between(self, from_nodes: np.ndarray | int, to_nodes: np.ndarray | int) -> np.ndarray:
         """Element-wise distances ``d(from_nodes[i], to_nodes[i])`` (broadcast), float64."""
         src, dst = np.broadcast_arrays(np.asarray(from_nodes), np.asarray(to_nodes))
+        extra = self._split_extra(dst)
+        if extra is not None:
+            out = np.empty(src.shape, dtype=np.float64)
+            targets = np.unique(dst[extra])
+            self._ensure_extra(targets)
+            for target in targets.tolist():
+                mask = dst == target
+                out[mask] = self._extra[target][src[mask]]
+            if (~extra).any():
+                out[~extra] = self.between(src[~extra], dst[~extra])
+            return out
         if self._data is not None:
             return self._data[self._row_indices(dst), src].astype(np.float64)
         self._row_indices(dst)  # a KeyError for non-targets, as in the dense branch
@@ -183,6 +247,8 @@ class DistanceTable:
         to_nodes = np.asarray(to_nodes, dtype=np.int64).reshape(-1)
         if to_nodes.size == 0 or from_nodes.size == 0:
             return np.zeros((from_nodes.size, to_nodes.size))
+        if self._split_extra(to_nodes) is not None:
+            return self.rows(to_nodes)[:, from_nodes].T.astype(np.float64)
         if self._data is not None:
             block = self._data[np.ix_(self._row_indices(to_nodes), from_nodes)]
         else:

@@ -15,6 +15,19 @@ where it overlaps the window.
 * **MTR**, misguided trip ratio: the distance driven on pre-scheduling (pre-positioning) legs that
   did not end in a pickup in their target sector, over all distance driven. The paper's formula
   sums per-robot ratios; DESIGN 3.5 defines the fleet ratio, used here.
+* **Robot-time decomposition** (DESIGN 3.5): the window's robot-time ``R * (t1 - t0)`` split
+  into four shares that sum to 1: ``loaded_share`` (loading, carrying, unloading: ``1 - ERR``),
+  ``empty_to_task_share`` (driving empty toward a published task it was assigned),
+  ``prepositioning_share`` (driving toward a pre-positioning target; ``misguided_share`` is the
+  part of it on legs that did not end in a pickup in their target sector) and ``idle_share``
+  (standing: idle at a station, or waiting at a pre-positioning target). So
+  ``ERR = idle_share + empty_to_task_share + prepositioning_share``.
+* **ERR (pickup)**, ``err_pickup = empty_to_task_share``: the reading of ERR under which the
+  paper's Tables III/IV are consistent. There ERR falls in exactly the proportion of MPT on every
+  map (small 32.04 -> 14.13 % and 5.082 -> 2.243 min, both x0.441; middle and large likewise),
+  which holds only if it counts robot-time driving empty to tasks over a fixed denominator and
+  leaves pre-positioning out (whose cost the paper reports as MTR). Literal ``err`` moves only
+  with the makespan when the task set is fixed; ``err_pickup`` moves with the pickup distance.
 * ``throughput_per_h``: delivered tasks per hour of window; ``makespan_s``: ``t1 - t0``.
 * ``wait_mean_s`` / ``wait_p95_s``: publish -> first assignment to a robot, over assigned tasks.
 * ``pickup_p95_s``: the 95th percentile of (pickup - publish), seconds.
@@ -106,6 +119,12 @@ class EpisodeMetrics:
     err: float
     mpt_min: float
     mtr: float
+    err_pickup: float
+    idle_share: float
+    empty_to_task_share: float
+    prepositioning_share: float
+    misguided_share: float
+    loaded_share: float
     throughput_per_h: float
     makespan_s: float
     tasks_delivered: int
@@ -157,6 +176,10 @@ def compute_metrics(trace: Trace) -> EpisodeMetrics:
     in_window = _overlap(start, end, t0, t1)
     loaded_time = float(in_window[kind == SegmentKind.LOADED].sum())
     moving_empty_time = float(in_window[kind != SegmentKind.LOADED].sum())
+    to_task_time = float(in_window[kind == SegmentKind.TO_PICKUP].sum())
+    pre = kind == SegmentKind.PREPOSITION
+    preposition_time = float(in_window[pre].sum())
+    misguided_time = float(in_window[pre & np.asarray(trace.seg_misled, dtype=bool)].sum())
     total_distance = float(distance.sum())
     empty_distance = float(distance[kind != SegmentKind.LOADED].sum())
     misled_distance = float(distance[np.asarray(trace.seg_misled, dtype=bool)].sum())
@@ -169,10 +192,21 @@ def compute_metrics(trace: Trace) -> EpisodeMetrics:
         float(d / p) if p > 0 else float("nan")
         for d, p in zip(delivered_per_sector.tolist(), published_per_sector.tolist(), strict=False)
     )
+    shares = {
+        "loaded_share": _ratio(loaded_time, robot_time),
+        "empty_to_task_share": _ratio(to_task_time, robot_time),
+        "prepositioning_share": _ratio(preposition_time, robot_time),
+        "misguided_share": _ratio(misguided_time, robot_time),
+    }
+    moving = loaded_time + to_task_time + preposition_time
+    idle_share = 1.0 - _ratio(moving, robot_time) if robot_time > 0 else float("nan")
     return EpisodeMetrics(
         err=1.0 - _ratio(loaded_time, robot_time) if robot_time > 0 else float("nan"),
         mpt_min=float(pickup_delay.mean() / 60.0) if pickup_delay.size else float("nan"),
         mtr=_ratio(misled_distance, total_distance) if total_distance > 0 else 0.0,
+        err_pickup=shares["empty_to_task_share"],
+        idle_share=idle_share,
+        **shares,
         throughput_per_h=_ratio(float(done.sum()), window / 3600.0),
         makespan_s=window,
         tasks_delivered=int(done.sum()),

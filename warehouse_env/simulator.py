@@ -9,14 +9,22 @@ Model (DESIGN 3.4):
 * states :class:`~warehouse_env.types.RobotState`: idle, to_pickup, prepositioning, loaded;
 * a robot heading empty can be re-assigned at a decision step: it first finishes the roadmap edge
   it is on (edges are directed), then starts the new leg from that node;
+* a pre-positioning robot heads to a *target node* (a sector centre, or any reachable node) and
+  waits there until its hold ends. **Taking a task at publish**: a task published at the target
+  node of a waiting robot after the last decision (so no allocator could have seen it) is taken
+  by that robot at its publish time; one published there during the step while the robot was
+  still on its way is taken when the robot arrives. Such a task is picked up with no empty leg
+  (pickup = publish for a robot already waiting). Tasks visible at a decision are the
+  allocator's to give;
 * collisions and congestion are **not** modelled in v0. Motion is isolated in
   :meth:`Simulator._leg_time` and :meth:`Simulator._moving_positions` so that a congestion model can
   replace it later.
 
 Pre-scheduling bookkeeping for MTR: the pre-positioning segments of a robot stay *pending* until
-the robot picks up a task in the target sector (then they were well guided) or does anything
-else: takes a task elsewhere, is sent to another sector, released, its hold expires, its task is
-taken away, or the episode ends (then they were misguided).
+the robot picks up a task in the sector it serves, or at its target node (then they were well
+guided), or does anything else: takes a task elsewhere, is sent to serve another sector,
+released, its hold expires, its task is taken away, or the episode ends (then they were
+misguided). Being sent to another node of the same sector keeps them pending.
 
 Deterministic: given the same warehouse, tasks, robot starts and allocator, the same episode
 results bit for bit (no randomness is drawn here).
@@ -36,6 +44,7 @@ from warehouse_env.allocation import (
     AssignKind,
     Assignment,
     AssignmentError,
+    FutureTasks,
 )
 from warehouse_env.metrics import EpisodeMetrics, SegmentKind, Trace, compute_metrics
 from warehouse_env.types import RobotState, TaskSet
@@ -45,7 +54,7 @@ DAY_S = 86400.0
 # Plain ints: comparing numpy values with enum members in hot loops is slow.
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
 SEG_TO_PICKUP, SEG_PREPOSITION, SEG_LOADED = (int(k) for k in SegmentKind)
-KIND_TASK, KIND_SECTOR, KIND_RELEASE = (int(k) for k in AssignKind)
+KIND_TASK, KIND_SECTOR, KIND_RELEASE, KIND_NODE = (int(k) for k in AssignKind)
 
 
 @dataclass(frozen=True)
@@ -152,12 +161,15 @@ class Simulator:
         self.robot_goal = np.full(r, -1, dtype=np.int64)  # (R,) leg target node
         self.robot_leg_m = np.zeros(r)  # (R,) leg length
         self.robot_task = np.full(r, -1, dtype=np.int64)  # (R,)
-        self.robot_sector = np.full(r, -1, dtype=np.int64)  # (R,)
+        self.robot_sector = np.full(r, -1, dtype=np.int64)  # (R,) sector a pre-positioning serves
+        self.robot_target_node = np.full(r, -1, dtype=np.int64)  # (R,) its target node
         self.robot_hold_until_s = np.full(r, np.inf)  # (R,)
         self.robot_arrived = np.zeros(r, dtype=bool)  # (R,) pre-positioned robot at its centre
         self.robot_next_event_s = np.full(r, np.inf)  # (R,)
         self._pending: list[list[int]] = [[] for _ in range(r)]  # pre-positioning segment ids
-        self._pending_sector = np.full(r, -1, dtype=np.int64)
+        self._pending_sector = np.full(r, -1, dtype=np.int64)  # (R,) sector of the pending legs
+        self._pending_node = np.full(r, -1, dtype=np.int64)  # (R,) target node of the pending legs
+        self._step_tasks = (0, 0)  # tasks published during the current advance (claimable)
         self._cursor_node = self._robot_start.copy()  # (R,) see _moving_positions
         self._cursor_m = np.zeros(r)  # (R,) leg distance at the cursor node
         self._loaded_closed_s = 0.0  # loaded robot-time of finished loaded legs
@@ -240,6 +252,29 @@ class Simulator:
         if hi > current:
             out[: hi - current] = self._frame_counts[current:hi]
         return out
+
+    def future_tasks(self, horizon_s: float) -> FutureTasks:
+        """Tasks published after now and at most ``horizon_s`` seconds from now.
+
+        Privileged: the true future, for bounds (``clairvoyant-km``) only.
+        """
+        if not horizon_s >= 0:
+            raise ValueError(f"future_tasks needs horizon_s >= 0; got {horizon_s}")
+        lo = self._published
+        hi = int(np.searchsorted(self.tasks.publish_s, self.now_s + horizon_s, side="right"))
+        hi = max(lo, hi)
+        return FutureTasks(
+            ids=np.arange(lo, hi, dtype=np.int64),
+            publish_s=np.asarray(self.tasks.publish_s[lo:hi]),
+            pickup=np.asarray(self.tasks.pickup[lo:hi]),
+            sector=np.asarray(self.tasks.sector[lo:hi]),
+        )
+
+    def published_since(self, t_s: float) -> np.ndarray:
+        """Tasks published per sector in ``[t_s, now]``. # (λ,) int64"""
+        lo = int(np.searchsorted(self.tasks.publish_s, t_s, side="left"))
+        lam = self._frame_counts.shape[1]
+        return np.bincount(self.tasks.sector[lo : self._published], minlength=lam)
 
     def recent_completion(self, window_s: float) -> np.ndarray:
         """Per sector, the share of the tasks published in the last ``window_s`` seconds that
@@ -358,9 +393,20 @@ class Simulator:
                 self._seg["misled"][i] = True
         self._pending[r] = []
         self._pending_sector[r] = -1
+        self._pending_node[r] = -1
+
+    def _misled_by(self, r: int, sector: int, node: int) -> bool:
+        """Whether robot r's pending legs were misguided if it now serves ``sector`` at ``node``
+        (a pickup, or a new pre-positioning target): neither the sector it served nor its
+        target node."""
+        pending_sector = int(self._pending_sector[r])
+        same_sector = pending_sector >= 0 and sector == pending_sector
+        return not same_sector and node != int(self._pending_node[r])
 
     def _publish(self, t: float) -> None:
         self._published = int(np.searchsorted(self.tasks.publish_s, t, side="right"))
+        while self._first_open < self._published and self._picked[self._first_open]:
+            self._first_open += 1
 
     def _stop(self, r: int, t: float) -> None:
         """Ends robot r's empty leg at time t: it stands idle on the next node of its path."""
@@ -407,6 +453,7 @@ class Simulator:
         self.robot_state[robots] = IDLE
         self.robot_task[robots] = -1
         self.robot_sector[robots] = -1
+        self.robot_target_node[robots] = -1
         self.robot_goal[robots] = -1
         self.robot_leg_m[robots] = 0.0
         self.robot_arrived[robots] = False
@@ -440,11 +487,27 @@ class Simulator:
         t = self.now_s
         robot, kind = assignment.robot, assignment.kind
         target, hold = assignment.target, assignment.hold_until_s
-        # Pre-positioned robots sent to the sector they already hold only renew the hold.
+        # Pre-positioning entries: the target node and the sector served there.
+        is_pre = (kind == KIND_SECTOR) | (kind == KIND_NODE)
+        node_of = np.where(
+            kind == KIND_SECTOR,
+            self.warehouse.sectors.centre[np.where(kind == KIND_SECTOR, target, 0)],
+            np.where(kind == KIND_NODE, target, -1),
+        )
+        own = self.warehouse.roadmap.sector[np.maximum(node_of, 0)]
+        tag = np.where(
+            kind == KIND_SECTOR, target, np.where(assignment.sector >= 0, assignment.sector, own)
+        )
+        tag = np.where(is_pre, tag, -1)
+        extra = node_of[(kind == KIND_NODE)]
+        if extra.size:
+            self.warehouse.distances.add_targets(extra)
+        # Pre-positioned robots sent to the target they already hold only renew the hold.
         renew = (
-            (kind == KIND_SECTOR)
+            is_pre
             & (self.robot_state[robot] == PREPOSITIONING)
-            & (self.robot_sector[robot] == target)
+            & (self.robot_target_node[robot] == node_of)
+            & (self.robot_sector[robot] == tag)
         )
         if renew.any():
             r = robot[renew]
@@ -455,24 +518,27 @@ class Simulator:
             )
             keep = ~renew
             robot, kind, target, hold = robot[keep], kind[keep], target[keep], hold[keep]
+            is_pre, node_of, tag = is_pre[keep], node_of[keep], tag[keep]
             if robot.size == 0:
                 return
         # Robots losing their task to another robot, and not re-assigned here, stop.
         is_task = kind == KIND_TASK
         holders = self.task_robot[target[is_task]]
         losers = holders[(holders >= 0) & (holders != robot[is_task]) & ~np.isin(holders, robot)]
-        previous_sector = self._pending_sector[robot].copy()
         self._stop_many(np.concatenate([losers, robot]), t)
         for h in losers.tolist():
             if self._pending[h]:
                 self._resolve_pending(h, misled=True)
-        # Pending pre-positioning legs end misguided unless the robot stays with that sector.
+        # Pending pre-positioning legs end misguided unless the robot stays with that sector (or
+        # fetches a task at its target node).
         for i in np.flatnonzero([bool(self._pending[r]) for r in robot.tolist()]).tolist():
             r, k, target_i = int(robot[i]), int(kind[i]), int(target[i])
             if k == KIND_TASK:
-                misled = self.tasks.sector[target_i] != previous_sector[i]
-            elif k == KIND_SECTOR:
-                misled = target_i != previous_sector[i]
+                misled = self._misled_by(
+                    r, int(self.tasks.sector[target_i]), int(self.tasks.pickup[target_i])
+                )
+            elif k in (KIND_SECTOR, KIND_NODE):
+                misled = self._misled_by(r, int(tag[i]), int(node_of[i]))
             else:
                 misled = True
             if misled:
@@ -483,18 +549,17 @@ class Simulator:
         self.task_robot[tasks] = fetch
         first = np.isnan(self.task_assign_s[tasks])
         self.task_assign_s[tasks[first]] = t
-        is_sector = kind == KIND_SECTOR
-        go, sectors = robot[is_sector], target[is_sector]
+        go, sectors, goals = robot[is_pre], tag[is_pre], node_of[is_pre]
         self.robot_state[go] = PREPOSITIONING
         self.robot_sector[go] = sectors
+        self.robot_target_node[go] = goals
         self._pending_sector[go] = sectors
-        self.robot_hold_until_s[go] = hold[is_sector]
+        self._pending_node[go] = goals
+        self.robot_hold_until_s[go] = hold[is_pre]
         self._start_legs(
-            np.concatenate([fetch, go]),
-            np.concatenate([self.tasks.pickup[tasks], self.warehouse.sectors.centre[sectors]]),
-            t,
+            np.concatenate([fetch, go]), np.concatenate([self.tasks.pickup[tasks], goals]), t
         )
-        self.robot_next_event_s[go] = np.minimum(self.robot_next_event_s[go], hold[is_sector])
+        self.robot_next_event_s[go] = np.minimum(self.robot_next_event_s[go], hold[is_pre])
 
     def _validate(self, a: Assignment) -> None:
         r_count = self.num_robots
@@ -508,7 +573,7 @@ class Simulator:
         if (seen > 1).any():
             robot = int(np.flatnonzero(seen > 1)[0])
             raise AssignmentError(f"robot {robot} appears more than once in one assignment")
-        bad = np.flatnonzero((a.kind < KIND_TASK) | (a.kind > KIND_RELEASE))
+        bad = np.flatnonzero((a.kind < KIND_TASK) | (a.kind > KIND_NODE))
         if bad.size:
             raise AssignmentError(f"entry {bad[0]}: unknown kind {a.kind[bad[0]]}")
         loaded = np.flatnonzero(self.robot_state[a.robot] == LOADED)
@@ -519,41 +584,74 @@ class Simulator:
             )
         task_entries = np.flatnonzero(a.kind == KIND_TASK)
         tasks = a.target[task_entries]
+
+        def entry(j: int) -> str:  # "entry 3: robot 5 -> task 17"
+            i = int(task_entries[j])
+            return f"entry {i}: robot {a.robot[i]} -> task {a.target[i]}"
+
         bad = np.flatnonzero((tasks < 0) | (tasks >= len(self.tasks)))
         if bad.size:
             raise AssignmentError(
-                f"entry {task_entries[bad[0]]}: task {tasks[bad[0]]} does not exist "
-                f"(0..{len(self.tasks) - 1})"
+                f"{entry(bad[0])}: task {tasks[bad[0]]} does not exist (0..{len(self.tasks) - 1})"
             )
         if np.unique(tasks).size != tasks.size:
             values, counts = np.unique(tasks, return_counts=True)
-            raise AssignmentError(
-                f"task {values[np.argmax(counts > 1)]} is given to more than one robot"
-            )
+            task = values[np.argmax(counts > 1)]
+            robots = a.robot[task_entries[tasks == task]].tolist()
+            raise AssignmentError(f"task {task} is given to more than one robot ({robots})")
         unpublished = np.flatnonzero(tasks >= self._published)
         if unpublished.size:
+            j = unpublished[0]
             raise AssignmentError(
-                f"entry {task_entries[unpublished[0]]}: task {tasks[unpublished[0]]} is not "
-                f"published yet (publish time {self.tasks.publish_s[tasks[unpublished[0]]]:.1f} s, "
-                f"now {self.now_s:.1f} s)"
+                f"{entry(j)}: task {tasks[j]} is not published yet (publish time "
+                f"{self.tasks.publish_s[tasks[j]]:.1f} s, now {self.now_s:.1f} s)"
             )
         picked = np.flatnonzero(self._picked[tasks])
         if picked.size:
+            j = picked[0]
             raise AssignmentError(
-                f"entry {task_entries[picked[0]]}: task {tasks[picked[0]]} is already picked up"
+                f"{entry(j)}: task {tasks[j]} is already picked up (by robot "
+                f"{self.task_picked_by[tasks[j]]})"
             )
         sector_entries = np.flatnonzero(a.kind == KIND_SECTOR)
         sectors = a.target[sector_entries]
         lam = self.warehouse.sectors.num_sectors
         bad = np.flatnonzero((sectors < 0) | (sectors >= lam))
         if bad.size:
+            i = sector_entries[bad[0]]
             raise AssignmentError(
-                f"entry {sector_entries[bad[0]]}: sector {sectors[bad[0]]} does not exist "
-                f"(0..{lam - 1})"
+                f"entry {i}: robot {a.robot[i]} -> sector {a.target[i]}: sector {a.target[i]} "
+                f"does not exist (0..{lam - 1})"
             )
-        holds = a.hold_until_s[sector_entries]
-        if np.isnan(holds).any():
-            raise AssignmentError("a sector entry has hold_until_s = NaN")
+        node_entries = np.flatnonzero(a.kind == KIND_NODE)
+        nodes = a.target[node_entries]
+        roadmap = self.warehouse.roadmap
+        bad = np.flatnonzero((nodes < 0) | (nodes >= roadmap.num_nodes))
+        if bad.size:
+            i = node_entries[bad[0]]
+            raise AssignmentError(
+                f"entry {i}: robot {a.robot[i]} -> node {a.target[i]}: the node does not exist "
+                f"(0..{roadmap.num_nodes - 1})"
+            )
+        bad = np.flatnonzero(~roadmap.core_mask[nodes])
+        if bad.size:
+            i = node_entries[bad[0]]
+            raise AssignmentError(
+                f"entry {i}: robot {a.robot[i]} -> node {roadmap.describe_node(int(a.target[i]))}: "
+                "the node is unreachable (not connected both ways to the storage and stations)"
+            )
+        tags = a.sector[node_entries]
+        bad = np.flatnonzero((tags < -1) | (tags >= lam))
+        if bad.size:
+            i = node_entries[bad[0]]
+            raise AssignmentError(
+                f"entry {i}: robot {a.robot[i]} -> node {a.target[i]}: sector {a.sector[i]} "
+                f"does not exist (-1 or 0..{lam - 1})"
+            )
+        pre = np.flatnonzero((a.kind == KIND_SECTOR) | (a.kind == KIND_NODE))
+        if np.isnan(a.hold_until_s[pre]).any():
+            i = pre[np.flatnonzero(np.isnan(a.hold_until_s[pre]))[0]]
+            raise AssignmentError(f"entry {i}: robot {a.robot[i]} has hold_until_s = NaN")
 
     # ------------------------------------------------------------------ time
     def _handle_event(self, r: int) -> None:
@@ -565,7 +663,8 @@ class Simulator:
             self._record(r, SEG_TO_PICKUP, depart, t, float(self.robot_leg_m[r]))
             task = int(self.robot_task[r])
             if self._pending[r]:
-                self._resolve_pending(r, misled=self.tasks.sector[task] != self._pending_sector[r])
+                sector, pickup = int(self.tasks.sector[task]), int(self.tasks.pickup[task])
+                self._resolve_pending(r, misled=self._misled_by(r, sector, pickup))
             self.task_pickup_s[task] = t
             self.task_picked_by[task] = r
             self._picked[task] = True
@@ -606,14 +705,49 @@ class Simulator:
                 self.robot_ready_s[r] = arrive
                 self.robot_node[r] = self.robot_goal[r]
                 self.robot_next_event_s[r] = self.robot_hold_until_s[r]
+                task = self._claimable_at(int(self.robot_goal[r]), arrive)
+                if task >= 0:  # published here during this step while the robot was on its way
+                    self._claim(r, task, arrive)
             else:  # the hold ended (at the centre or on the way): release to idle
                 self._stop(r, t)
                 self._resolve_pending(r, misled=True)
         else:  # pragma: no cover - idle robots have no events
             self.robot_next_event_s[r] = np.inf
 
-    def advance(self, t_end: float) -> None:
-        """Runs robot events up to ``t_end`` and publishes the tasks due by then."""
+    def _claimable_at(self, node: int, t: float) -> int:
+        """The first task published at ``node`` during the current step by time ``t`` that no
+        robot holds, or -1."""
+        lo, hi = self._step_tasks
+        if hi <= lo:
+            return -1
+        hi = min(hi, int(np.searchsorted(self.tasks.publish_s, t, side="right")))
+        here = lo + np.flatnonzero(self.tasks.pickup[lo:hi] == node)
+        free = here[(self.task_robot[here] < 0) & ~self._picked[here]]
+        return int(free[0]) if free.size else -1
+
+    def _claim(self, r: int, task: int, t: float) -> None:
+        """Robot r, waiting at ``task``'s pickup node, takes it at time t (an empty leg of 0 m)."""
+        node = int(self.tasks.pickup[task])
+        self.robot_state[r] = TO_PICKUP
+        self.robot_task[r] = task
+        self.task_robot[task] = r
+        if np.isnan(self.task_assign_s[task]):
+            self.task_assign_s[task] = t
+        self.robot_sector[r] = -1
+        self.robot_target_node[r] = -1
+        self.robot_hold_until_s[r] = np.inf
+        self.robot_arrived[r] = False
+        self.robot_node[r] = node
+        self.robot_goal[r] = node
+        self.robot_leg_m[r] = 0.0
+        self.robot_ready_s[r] = t
+        self.robot_next_event_s[r] = t
+        self._cursor_node[r] = node
+        self._cursor_m[r] = 0.0
+        self._handle_event(r)  # the pickup, now
+
+    def _run_events(self, t_end: float) -> None:
+        """Handles every robot event due by ``t_end``."""
         while True:
             due = np.flatnonzero(self.robot_next_event_s <= t_end)
             if due.size == 0:
@@ -621,6 +755,35 @@ class Simulator:
             for r in due.tolist():
                 while self.robot_next_event_s[r] <= t_end:
                     self._handle_event(r)
+
+    def advance(self, t_end: float) -> None:
+        """Runs robot events up to ``t_end`` and publishes the tasks due by then.
+
+        A task published during the step at the target node of a robot waiting there is taken
+        by that robot at its publish time (see the module docstring).
+        """
+        lo = self._published
+        hi = int(np.searchsorted(self.tasks.publish_s, t_end, side="right"))
+        self._step_tasks = (lo, hi)
+        pre = self.robot_state == PREPOSITIONING
+        if hi > lo and pre.any():
+            targets = self.robot_target_node[pre]
+            watched = lo + np.flatnonzero(np.isin(self.tasks.pickup[lo:hi], targets))
+            for task in watched.tolist():
+                publish = float(self.tasks.publish_s[task])
+                self._run_events(publish)
+                if self.task_robot[task] >= 0 or self._picked[task]:
+                    continue  # taken by a robot arriving earlier in the step
+                node = int(self.tasks.pickup[task])
+                waiting = np.flatnonzero(
+                    (self.robot_state == PREPOSITIONING)
+                    & self.robot_arrived
+                    & (self.robot_target_node == node)
+                )
+                if waiting.size:
+                    self._claim(int(waiting[0]), task, publish)
+        self._run_events(t_end)
+        self._step_tasks = (hi, hi)
         self.now_s = t_end
         self._publish(t_end)
 

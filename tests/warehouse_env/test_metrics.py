@@ -98,3 +98,19 @@ def test_trace__rejects_mismatched_arrays() -> None:
         Trace(**{**vars(trace), "task_pickup_s": np.zeros(2)})
     with pytest.raises(ValueError, match="ends before it starts"):
         Trace(**{**vars(trace), "seg_end_s": trace.seg_start_s - 1})
+
+
+def test_metrics__robot_time_decomposition_matches_hand_computation_and_sums_to_one() -> None:
+    m = compute_metrics(two_robot_trace())
+    # 200 robot-seconds in the window 0..100 s.
+    assert m.loaded_share == pytest.approx(120 / 200)  # 40 + 30 + 50 s loaded
+    assert m.empty_to_task_share == pytest.approx((20 + 10 + 10) / 200)  # to tasks 0, 2 and 1
+    assert m.err_pickup == m.empty_to_task_share
+    # Pre-positioning 5-25 s (misguided) and 90-100 s of the 90-110 s leg.
+    assert m.prepositioning_share == pytest.approx((20 + 10) / 200)
+    assert m.misguided_share == pytest.approx(20 / 200)
+    # Robot 1 stands 0-5 s and 25-30 s.
+    assert m.idle_share == pytest.approx(10 / 200)
+    total = m.idle_share + m.empty_to_task_share + m.prepositioning_share + m.loaded_share
+    assert total == pytest.approx(1.0)
+    assert m.err == pytest.approx(m.idle_share + m.empty_to_task_share + m.prepositioning_share)

@@ -43,30 +43,125 @@ class Script:
 
 def test_simulator__guided_preposition_matches_hand_timeline(corridor: Warehouse) -> None:
     # Robot 0 at node 1 fetches task 0 (node 2, published at 0 s); robot 1 at node 3
-    # pre-positions in sector 1 (centre node 4) and takes task 1 there when it is published
-    # at 12 s (visible at the 15 s decision).
+    # pre-positions in sector 1 (centre node 4), waits there from 10 s and takes task 1 at its
+    # publish time, 12 s, before any decision could see it.
     tasks = corridor_tasks([0.0, 12.0], [2, 4])
     sim = Simulator(corridor, tasks, np.array([1, 3]))
-    plan = {
-        0.0: Assignment.concat([Assignment.tasks([0], [0]), Assignment.sectors([1], [1])]),
-        15.0: Assignment.tasks([1], [1]),
-    }
+    plan = {0.0: Assignment.concat([Assignment.tasks([0], [0]), Assignment.sectors([1], [1])])}
     result = sim.run(Script(plan))
     trace = result.trace
     # Robot 0: 10 m to the pickup (t = 10), load 10 s + 20 m + unload 10 s -> delivered at 50 s.
     assert trace.task_pickup_s[0] == pytest.approx(10.0)
     assert trace.task_delivered_s[0] == pytest.approx(50.0)
-    # Robot 1: at the centre at 10 s, assigned at 15 s, already there -> pickup 15 s,
-    # 10 + 40 + 10 s loaded -> delivered at 75 s.
-    assert trace.task_assign_s[1] == pytest.approx(15.0)
-    assert trace.task_pickup_s[1] == pytest.approx(15.0)
-    assert trace.task_delivered_s[1] == pytest.approx(75.0)
+    # Robot 1: at the centre at 10 s, takes task 1 at 12 s, 10 + 40 + 10 s loaded -> 72 s.
+    assert trace.task_assign_s[1] == pytest.approx(12.0)
+    assert trace.task_pickup_s[1] == pytest.approx(12.0)
+    assert trace.task_delivered_s[1] == pytest.approx(72.0)
+    assert trace.task_robot[1] == 1
     m = result.metrics
-    assert m.err == pytest.approx(1 - (40 + 60) / (2 * 75))
-    assert m.mpt_min == pytest.approx((10 + 3) / 2 / 60)
+    assert m.err == pytest.approx(1 - (40 + 60) / (2 * 72))
+    assert m.mpt_min == pytest.approx((10 + 0) / 2 / 60)
     assert m.mtr == 0.0  # the pre-positioning leg ended in a pickup in its sector
     assert m.distance_m == pytest.approx(10 + 20 + 10 + 40)
+    # Robot-time: robot 0 to-pickup 0-10 s, robot 1 pre-positioning 0-10 s, both 144 s in all.
+    assert m.empty_to_task_share == pytest.approx(10 / 144)
+    assert m.prepositioning_share == pytest.approx(10 / 144)
     assert not result.truncated
+
+
+def test_simulator__robot_sent_to_a_node_takes_the_task_published_there(
+    corridor: Warehouse,
+) -> None:
+    # Robot 0 at the station (node 0) is sent to node 4 (40 m) at 0 s; task 0 is published there
+    # at 3 s, task 1 at 42 s. It arrives at 40 s: task 0 was visible since the 5 s decision and
+    # no one was given it, so it stays the allocator's; task 1 is taken at publish.
+    tasks = corridor_tasks([3.0, 42.0], [4, 4])
+    sim = Simulator(corridor, tasks, np.array([0]))
+    sim.step(Assignment.nodes([0], [4]))
+    assert sim.robot_state[0] == RobotState.PREPOSITIONING and sim.robot_sector[0] == 1
+    while sim.now_s < 40.0:
+        sim.step(Assignment.empty())
+    assert sim.robot_state[0] == RobotState.PREPOSITIONING  # task 0 was not claimed
+    sim.step(Assignment.empty())  # 40 -> 45 s: task 1 is published at 42 s
+    assert sim.task_pickup_s[1] == pytest.approx(42.0)
+    assert sim.task_robot[1] == 0 and sim.robot_state[0] == RobotState.LOADED
+    assert np.isnan(sim.task_pickup_s[0])
+
+
+def test_simulator__robot_arriving_during_the_step_takes_a_task_published_before_it(
+    corridor: Warehouse,
+) -> None:
+    # Robot 0 at node 3 is sent to node 4 (10 m, arrival at 10 s); the task at node 4 comes at
+    # 7 s, after the 5 s decision: the robot takes it on arrival, at 10 s.
+    tasks = corridor_tasks([7.0], [4])
+    sim = Simulator(corridor, tasks, np.array([3]))
+    sim.step(Assignment.nodes([0], [4], hold_until_s=np.inf))
+    sim.step(Assignment.empty())
+    assert sim.task_pickup_s[0] == pytest.approx(10.0)
+    assert sim.metrics().mtr == 0.0
+
+
+def test_simulator__node_target_on_an_aisle_keeps_pending_legs_for_its_sector(
+    corridor: Warehouse,
+) -> None:
+    # Robot 0 waits at aisle node 3 serving sector 1, then fetches the task at node 4 (sector 1):
+    # the pre-positioning leg was well guided; the aisle node is not a table target.
+    tasks = corridor_tasks([20.0], [4])
+    sim = Simulator(corridor, tasks, np.array([0]))
+    sim.step(Assignment.nodes([0], [3], sectors=1))
+    while sim.now_s < 25.0:
+        sim.step(Assignment.empty())
+    sim.step(Assignment.tasks([0], [0]))  # at 25 s, 25 m along: on to node 3 (30 s), then 10 m
+    while sim.now_s < 40.0:
+        sim.step(Assignment.empty())
+    assert sim.task_pickup_s[0] == pytest.approx(40.0)
+    m = sim.metrics()
+    assert m.mtr == 0.0
+
+
+def test_simulator__rejects_bad_node_targets_naming_robot_and_target(corridor: Warehouse) -> None:
+    tasks = corridor_tasks([0.0], [2])
+    sim = Simulator(corridor, tasks, np.array([1, 3]))
+    with pytest.raises(AssignmentError, match=r"robot 1 -> node 99: the node does not exist"):
+        sim.apply(Assignment.nodes([1], [99]))
+    with pytest.raises(AssignmentError, match=r"robot 0 -> node 2: sector 7 does not exist"):
+        sim.apply(Assignment.nodes([0], [2], sectors=7))
+    with pytest.raises(AssignmentError, match=r"robot 0 has hold_until_s = NaN"):
+        sim.apply(Assignment.nodes([0], [2], hold_until_s=np.nan))
+    with pytest.raises(AssignmentError, match=r"robot 1 -> task 0: task 0 is already picked up"):
+        sim.step(Assignment.tasks([0], [0]))
+        sim.step(Assignment.empty())
+        sim.step(Assignment.empty())
+        sim.apply(Assignment.tasks([1], [0]))
+
+
+def test_simulator__unreachable_node_target_is_a_clear_error() -> None:
+    # A one-way spur: node 5 can be entered from node 4 but never left.
+    from tests.conftest import corridor_warehouse
+
+    base = corridor_warehouse().roadmap
+    from warehouse_env.distances import DistanceTable
+    from warehouse_env.roadmap import Roadmap
+    from warehouse_env.sectors import SectorGraph, sector_centres
+    from warehouse_env.types import NodeRole
+
+    xy = np.vstack([base.xy, [[50.0, 0.0]]])
+    role = np.concatenate([base.role, [NodeRole.AISLE]])
+    src = np.concatenate([base.edge_sources, [4]])
+    dst = np.concatenate([base.indices, [5]])
+    sector = np.concatenate([base.sector, [-1]])
+    roadmap = Roadmap.from_edges(xy, role, src, dst, name="spur", sector=sector)
+    centre = sector_centres(roadmap)
+    targets = np.concatenate([roadmap.storage_nodes, roadmap.station_nodes, centre])
+    table = DistanceTable.build(roadmap, targets, cache_dir=False)
+    warehouse = Warehouse(
+        roadmap=roadmap,
+        sectors=SectorGraph.build(roadmap, table, sigma=10.0, centre=centre),
+        distances=table,
+    )
+    sim = Simulator(warehouse, corridor_tasks([0.0], [2]), np.array([1]))
+    with pytest.raises(AssignmentError, match=r"robot 0 -> node 5 .*unreachable"):
+        sim.apply(Assignment.nodes([0], [5]))
 
 
 def test_simulator__misguided_preposition_counts_in_mtr(corridor: Warehouse) -> None:
@@ -159,6 +254,25 @@ def test_simulator__rejects_invalid_assignments(corridor: Warehouse) -> None:
     assert sim.robot_state[0] == RobotState.LOADED
     with pytest.raises(AssignmentError, match="is loaded"):
         sim.apply(Assignment.sectors([0], [1]))
+
+
+def test_view__future_tasks_and_published_since_see_exactly_their_windows(
+    corridor: Warehouse,
+) -> None:
+    tasks = corridor_tasks([0.0, 4.0, 9.0, 30.0, 31.0], [2, 4, 4, 2, 4])
+    sim = Simulator(corridor, tasks, np.array([1]))
+    sim.step(Assignment.empty())  # now 5 s: tasks 0 and 1 are published
+    view = sim.view()
+    future = view.future_tasks(26.0)  # (5, 31]
+    assert future.ids.tolist() == [2, 3, 4]
+    assert future.publish_s.tolist() == [9.0, 30.0, 31.0]
+    assert future.pickup.tolist() == [4, 2, 4] and future.sector.tolist() == [1, 0, 1]
+    assert view.future_tasks(25.0).ids.tolist() == [2, 3]
+    assert len(view.future_tasks(0.0)) == 0
+    assert view.published_since(0.0).tolist() == [1, 1]
+    assert view.published_since(1.0).tolist() == [0, 1]
+    with pytest.raises(ValueError, match="horizon_s >= 0"):
+        view.future_tasks(-1.0)
 
 
 def test_simulator__rejects_bad_construction(corridor: Warehouse) -> None:

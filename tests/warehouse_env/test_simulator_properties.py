@@ -25,10 +25,10 @@ def random_assignment(sim: Simulator, draw: st.DrawFn) -> Assignment:
     free = np.flatnonzero(sim.robot_state != RobotState.LOADED).tolist()
     robots = draw(st.lists(st.sampled_from(free), unique=True, max_size=len(free))) if free else []
     open_tasks = sim.open_task_ids().tolist()
-    kinds, targets, holds = [], [], []
+    kinds, targets, holds, tags = [], [], [], []
     used: set[int] = set()
     for _ in robots:
-        choices = [AssignKind.SECTOR, AssignKind.RELEASE]
+        choices = [AssignKind.SECTOR, AssignKind.NODE, AssignKind.RELEASE]
         if any(t not in used for t in open_tasks):
             choices.append(AssignKind.TASK)
         kind = draw(st.sampled_from(choices))
@@ -38,16 +38,20 @@ def random_assignment(sim: Simulator, draw: st.DrawFn) -> Assignment:
             target = task
         elif kind == AssignKind.SECTOR:
             target = draw(st.integers(0, 1))
+        elif kind == AssignKind.NODE:
+            target = draw(st.integers(0, WAREHOUSE.roadmap.num_nodes - 1))  # any node, aisles too
         else:
             target = -1
         kinds.append(int(kind))
         targets.append(target)
+        tags.append(draw(st.integers(-1, 1)) if kind == AssignKind.NODE else -1)
         holds.append(draw(st.sampled_from([np.inf, sim.now_s + 4.0, sim.now_s + 30.0])))
     return Assignment(
         np.array(robots, dtype=np.int64),
         np.array(kinds, dtype=np.int8),
         np.array(targets, dtype=np.int64),
         np.array(holds, dtype=np.float64),
+        np.array(tags, dtype=np.int64),
     )
 
 
@@ -62,6 +66,10 @@ def test_simulator__random_assignments_keep_invariants(data: st.DataObject) -> N
         last_time = sim.now_s
         held = sim.robot_task[sim.robot_task >= 0]
         assert held.size == np.unique(held).size  # no task held by two robots
+        picked = sim.task_picked_by[sim.task_picked_by >= 0]
+        assert np.isfinite(sim.task_pickup_s).sum() == picked.size  # each picked up once
+        pre = sim.robot_state == RobotState.PREPOSITIONING
+        assert (sim.robot_target_node[pre] >= 0).all() and (sim.robot_target_node[~pre] == -1).all()
         for r in range(sim.num_robots):
             task = sim.robot_task[r]
             if sim.robot_state[r] in (RobotState.TO_PICKUP, RobotState.LOADED):
