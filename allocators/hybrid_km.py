@@ -1,71 +1,78 @@
 """Hybrid-KM: allocate real and predicted tasks together (paper section IV-B, DESIGN 6).
 
-**Predicted tasks.** Each prediction round (when a new 30 s frame starts) the forecaster's
-``predict(history)`` gives the expected tasks per sector over the next ``horizon_frames`` frames,
-``E_s = sum_h mean[s, h]``. Sector ``s`` then offers ``round(E_s)`` predicted tasks, each tied to
-the sector centre; robots already heading to or waiting in ``s`` compete for these same slots (so
-they are counted against the expected tasks), and the matching below decides who takes them.
+**Rounds.** Whenever a new 30 s frame starts, the forecaster's ``predict(history)`` gives the
+expected tasks per sector over the next ``horizon_frames`` frames (``oracle-km``: the true
+counts; ``null-km``: zeros). Every decision step the forecast becomes **predicted tasks**
+(*slots*, :mod:`allocators.slots`): placed in time (the ``k``-th task of a sector is due when its
+cumulative expected count reaches ``k - 1/2``; tasks of the frame already published are taken
+off) and in space (the ``k``-th slot of a sector is served from its ``k``-th anchor node, a greedy
+p-median of the sector's past pickups, :mod:`warehouse_env.placement`; or its centre).
 
-**Cost.** For robot ``j`` and task ``i`` (paper Eq. for ``C_ij``)::
+**Cost.** The matching (``scipy.optimize.linear_sum_assignment``) is over the candidate robots
+(every robot not carrying a task) against the open real tasks, the slots and one "stay" option
+per robot (cost 0: keep the current plan). The paper's cost, for robot ``j`` and task ``i``::
 
     C_ij = alpha * u(T_i) + beta * d_h(r_j, T_i) + sigma * eta_S(T_i)    (alpha = 0 for real tasks)
     u(T) = mu * Con(T) - (1 - mu) * EnScore(X_raw)
 
-* ``d_h``: roadmap distance from the robot (once free, from the node it reaches next) to the
-  pickup or sector centre, divided by the largest centre-to-centre distance (so about 0..1);
-* ``eta_S``: the sector's current completion rate, the share of its tasks published in the last
-  ``completion_window_s`` seconds already picked up (1 when none): busy, well-served sectors are
-  dearer, lagging ones cheaper, which balances the fleet across sectors;
-* ``Con(T)``: the prediction's relative uncertainty, ``sqrt(sum_h std^2) / (E_s + sqrt(sum_h
-  std^2))`` in [0, 1): the paper derives it from the predictor's uncertainty; larger = less
-  confident = dearer;
-* ``EnScore``: the normalised Shannon entropy of the sector's counts over the last
-  ``entropy_frames`` frames (1 = tasks spread evenly over the frames, a steady flow; 0 = none or
-  all in one frame, a burst): a steady history makes a prediction more trustworthy, so it is
-  subtracted.
+keeps every element, and here is what each does:
 
-So low confidence and high recent completion make a candidate dearer. Real tasks also get
-``- real_task_bonus``: the matching first serves as many real tasks as classic-km would, then
-spends the remaining robots on predicted tasks, each only if cheaper than staying put
-(``stay_cost``).
+* ``d_h``, distance in units of the largest centre-to-centre distance. For a real task it is the
+  distance from the robot (once free, from the node it reaches next) to the pickup: the cost.
+  For a slot it enters through the **expected saving** (metres of pickup distance)::
 
-**Matching.** ``scipy.optimize.linear_sum_assignment`` over the candidate robots against the open
-real tasks (waiting or held by a candidate), the predicted tasks and one "stay" option per robot.
-At each prediction round the candidates are all robots not carrying a task (idle, heading empty
-to a real task, pre-positioned or heading to a predicted sector); at the decision steps in
-between, the idle and pre-positioned ones (so a freed robot is used at once and a held robot
-takes its sector's task the moment it is published), as the paper matches the updated tasks
-with the fleet once per prediction round and tracks the published tasks at every step. A
-robot's current choice is discounted by ``hysteresis`` (in units of ``d_h``), so it is
-re-assigned only when the new match is clearly cheaper (no oscillation).
+      saving = q * max(0, D_S - rho - late) - (1 - q) * kappa * d - tau * slack
 
-**Pre-scheduling rules** (paper IV-B). An idle robot may be sent ahead to a predicted sector,
-held there until ``horizon_frames`` frames later (the simulator releases it then). While held it
-may only take a real task of *its* sector (then the leg was well guided); at each new prediction
-round a held robot that keeps its slot has its hold renewed, and one that loses it (the new
-forecast no longer supports it: the prediction was false) is released and re-assigned in the next
-round. A robot heading empty to a real task may switch to a clearly cheaper one. MTR is counted
-by the simulator from the tagged pre-positioning legs.
+  ``d`` the distance to the slot's node; ``late`` how far behind the slot's due time the robot
+  arrives (``(arrival - due)+ * speed``); ``slack`` how early (``(due - arrival)+ * speed``:
+  a robot sent now to a task needed in five minutes is tied up for nothing, and another can go
+  later); ``D_S`` the distance a task of the sector waits for when a robot comes from the
+  stations (where robots stand after delivering), ``rho`` the distance still to drive from the
+  slot's node; ``q = 1 - Con`` the confidence of the forecast; ``kappa`` the weight of a
+  misguided trip. The slot's cost is ``- beta * saving / scale``, and **a robot is sent only when
+  its expected saving is positive** (otherwise the pair is forbidden and it stays).
+* ``u``: ``Con`` is the forecast's relative uncertainty ``sqrt(sum_h std^2) / (E + sqrt(sum_h
+  std^2))`` in [0, 1); ``EnScore`` the normalised entropy of the sector's recent counts (a
+  steady history makes a forecast more trustworthy). ``alpha * u`` shifts a slot's cost.
+* ``eta_S``: the sector's completion rate over the last ``completion_window_s``: well-served
+  sectors are dearer, lagging ones cheaper, on real tasks and slots alike.
+* Real tasks also get ``- real_task_bonus`` (served first, as many as classic-km would serve)
+  and ``- age_weight * age * speed / scale`` (older tasks first when robots are short).
 
-``oracle-km`` is Hybrid-KM fed the true future counts of the episode (privileged): the upper
-bound of what prediction can give.
+**Holding.** A robot matched to a slot pre-positions at the slot's node, serving its sector, held
+for ``hold_s`` (its own setting; renewed at each round while it keeps a slot of that sector).
+It is **not locked** in the sector: it may take any real task, at ``+ leave_weight * beta *
+D_S / scale`` for a task outside its sector (what leaving loses: the trip it made becomes
+misguided). It is released when its hold ends (the prediction was false). A robot heading empty
+to a real task may switch to a cheaper one (``rematch``); a robot's current choice is discounted
+by ``hysteresis`` so that nothing oscillates. A robot waiting at a node takes a task published
+there at publish (the simulator's rule).
+
+**The paper's first version** (kept for the ablation, each change its own flag): held robots
+locked into their sector (``sector_lock``), held for the forecast horizon and released when the
+next round does not support them (``hold_s=None``), slots all due now (``slot_timing=False``) at
+the sector centre (``placement="centre"``), sent when ``C < stay_cost`` (``saving_gate=False``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.special import ndtr
 
 from allocators.registry import register
+from allocators.slots import Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, Assignment
 from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.placement import SectorAnchors, sector_anchors
 from warehouse_env.types import Forecast, RobotState
 from warehouse_env.warehouse import Warehouse
 
 BIG = 1.0e9  # a forbidden pair
+IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
 
 
 class Forecaster(Protocol):
@@ -77,45 +84,100 @@ class HybridKMConfig:
     """Weights and rules of Hybrid-KM (module docstring).
 
     Attributes:
-        alpha: Weight of the uncertainty term ``u`` (predicted tasks only).
-        beta: Weight of the normalised distance.
-        sigma: Weight of the sector completion rate.
+        alpha: Weight of the uncertainty term ``u`` (slots only).
+        beta: Weight of the normalised distance (and of the saving, for slots).
+        sigma: Weight of the sector completion rate ``eta_S``.
         mu: Mix of confidence and entropy score in ``u``.
-        horizon_frames: Prediction horizon, frames; also how long a pre-positioning holds.
-        stay_cost: A predicted task is taken only when its cost is below this.
+        horizon_frames: Forecast horizon, frames: how far ahead slots are placed.
+        hold_s: How long a pre-positioned robot is held (renewed at each round while it keeps a
+            slot); None = the forecast horizon, released when a round does not support it (v0).
+        sector_lock: Held robots may only take real tasks of their sector (v0).
+        slot_timing: Place slots at their expected time (False: all due now, v0).
+        placement: ``"anchors"`` (greedy p-median of past pickups) or ``"centre"`` (v0).
+        anchors_per_sector: Anchor nodes per sector.
+        saving_gate: Send a robot only when its expected saving is positive (False: when the
+            paper's cost is below ``stay_cost``, v0).
+        stay_cost: The v0 gate.
+        misguide_weight: ``kappa``: metres of misguided trip counted per metre saved.
+        slack_weight: ``tau``: cost per metre-equivalent a robot would arrive early.
+        leave_weight: A held robot taking a real task outside its sector pays this times the
+            sector's station distance (normalised).
         hysteresis: Discount of a robot's current choice (normalised distance units).
         real_task_bonus: Subtracted from real-task costs so real tasks are served first.
+        age_weight: Metres of detour worth one second of a real task's age.
+        rematch: Robots heading to a real task take part in every matching.
+        plan_loaded: Loaded robots take part in the slots, from their drop-off once free: a slot
+            matched to one is reserved for it (nothing is sent; the next matching plans again),
+            so an idle robot far away is not sent ahead where a robot about to be free is
+            nearer. (Real tasks go to robots free now, as in null-km.)
         completion_window_s: Window of the completion rate ``eta_S``.
         entropy_frames: Frames of history in the entropy score.
-        max_predicted_per_sector: Cap on predicted tasks per sector per round.
+        max_predicted_per_sector: Cap on slots per sector.
         past_frames: Frames of pre-episode history handed to the forecaster in front of the
             episode's frames (one day and some by default: enough for a seasonal model).
     """
 
-    alpha: float = 0.5
+    alpha: float = 0.1
     beta: float = 1.0
-    sigma: float = 0.2
+    sigma: float = 0.05
     mu: float = 0.5
     horizon_frames: int = 10
+    hold_s: float | None = 600.0
+    sector_lock: bool = False
+    slot_timing: bool = True
+    placement: Literal["anchors", "centre"] = "anchors"
+    anchors_per_sector: int = 4
+    saving_gate: bool = True
     stay_cost: float = 0.6
+    misguide_weight: float = 6.0
+    slack_weight: float = 0.2
+    travel_weight: float = 0.1
+    leave_weight: float = 10.0
+    leave_bonus_share: float = 0.0
     hysteresis: float = 0.05
     real_task_bonus: float = 10.0
+    age_weight: float = 0.0
+    rematch: bool = True
+    retarget: bool = True
+    plan_loaded: bool = True
     completion_window_s: float = 600.0
     entropy_frames: int = 20
     max_predicted_per_sector: int = 50
     past_frames: int = 3000
 
     def __post_init__(self) -> None:
-        for name in ("alpha", "beta", "sigma", "hysteresis", "real_task_bonus"):
+        for name in (
+            "alpha",
+            "beta",
+            "sigma",
+            "hysteresis",
+            "real_task_bonus",
+            "misguide_weight",
+            "slack_weight",
+            "leave_weight",
+            "age_weight",
+        ):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"HybridKMConfig.{name} must be >= 0; got {getattr(self, name)}")
         if not 0 <= self.mu <= 1:
             raise ValueError(f"HybridKMConfig.mu must lie in [0, 1]; got {self.mu}")
-        for name in ("horizon_frames", "entropy_frames", "max_predicted_per_sector", "past_frames"):
+        for name in (
+            "horizon_frames",
+            "entropy_frames",
+            "max_predicted_per_sector",
+            "past_frames",
+            "anchors_per_sector",
+        ):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"HybridKMConfig.{name} must be a positive integer")
         if not self.completion_window_s > 0:
             raise ValueError("HybridKMConfig.completion_window_s must be > 0")
+        if self.hold_s is not None and not self.hold_s > 0:
+            raise ValueError(f"HybridKMConfig.hold_s must be > 0 or None; got {self.hold_s}")
+        if self.placement not in ("anchors", "centre"):
+            raise ValueError(
+                f"HybridKMConfig.placement must be 'anchors' or 'centre'; got {self.placement!r}"
+            )
 
 
 def confidence_term(mean: np.ndarray, std: np.ndarray) -> np.ndarray:
@@ -157,15 +219,45 @@ def uncertainty_cost(con: np.ndarray, enscore: np.ndarray, mu: float) -> np.ndar
     return mu * np.asarray(con) - (1.0 - mu) * np.asarray(enscore)
 
 
+def expected_saving(
+    distance_m: np.ndarray,
+    arrival_s: np.ndarray,
+    due_s: np.ndarray,
+    station_m: np.ndarray,
+    residual_m: np.ndarray,
+    confidence: np.ndarray,
+    speed_mps: float,
+    misguide_weight: float,
+    slack_weight: float,
+) -> np.ndarray:
+    """Metres of pickup distance a robot saves by serving a slot (module docstring).
+
+    Args:
+        distance_m: Distance from each robot to each slot's node. # (robots, slots)
+        arrival_s: When each robot would be there. # (robots, slots)
+        due_s: Each slot's due time. # (slots,)
+        station_m: ``D_S`` of each slot's sector. # (slots,)
+        residual_m: ``rho`` of each slot. # (slots,)
+        confidence: ``q`` of each slot. # (slots,)
+    Returns:
+        # (robots, slots)
+    """
+    late = np.maximum(0.0, arrival_s - due_s[None, :]) * speed_mps
+    slack = np.maximum(0.0, due_s[None, :] - arrival_s) * speed_mps
+    value = confidence[None, :] * np.maximum(0.0, (station_m - residual_m)[None, :] - late)
+    risk = (1.0 - confidence)[None, :] * misguide_weight * distance_m
+    return value - risk - slack_weight * slack
+
+
 @dataclass
 class _Round:
-    """The predicted tasks of the current prediction round."""
+    """What the current prediction round knows."""
 
     frame: int = -1
-    slots: np.ndarray = field(
-        default_factory=lambda: np.zeros(0, dtype=np.int64)
-    )  # sector per slot
+    mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (λ, H)
     u: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (λ,)
+    spread: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (λ,) sqrt(sum_h std^2)
+    slots: Slots = field(default_factory=Slots.empty)  # v0: fixed for the round
     new: bool = False
 
 
@@ -179,6 +271,8 @@ class HybridKMAllocator:
             episode's own frames, e.g. a day back); none = the episode's frames only.
         config: Weights and rules; keyword arguments override single fields.
         oracle: Use the true future flow (``oracle-km``).
+        pickup_counts: Past pickups per node, for the anchor nodes (history, never the
+            episode); None = uniform over each sector's storage nodes. # (num_nodes,)
     """
 
     name = "hybrid-km"
@@ -189,16 +283,18 @@ class HybridKMAllocator:
         past: TaskFlowDataset | None = None,
         config: HybridKMConfig | None = None,
         oracle: bool = False,
+        pickup_counts: np.ndarray | None = None,
         **overrides: Any,
     ) -> None:
         if forecaster is None and not oracle:
             raise ValueError(
                 "hybrid-km needs a forecaster (any object with predict(history) -> Forecast); "
-                "use oracle-km for the true future flow"
+                "use oracle-km for the true future flow, null-km for none"
             )
         self.forecaster = forecaster
         self.past = past
         self.oracle = oracle
+        self.pickup_counts = pickup_counts
         base = config or HybridKMConfig()
         self.config = HybridKMConfig(**{**base.__dict__, **overrides}) if overrides else base
         if oracle:
@@ -211,8 +307,10 @@ class HybridKMAllocator:
         self.last_forecast: Forecast | None = None
         self.rounds = 0
         self._signature: tuple[int, ...] = ()
+        self._anchors_for: Warehouse | None = None
 
     def reset(self, warehouse: Warehouse, num_robots: int) -> None:
+        cfg = self.config
         self._round = _Round()
         self.last_forecast = None
         self.rounds = 0
@@ -220,8 +318,17 @@ class HybridKMAllocator:
         distance = warehouse.sectors.distance
         finite = distance[np.isfinite(distance)]
         self._scale = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
-        self._centre = warehouse.sectors.centre
         self._lam = warehouse.sectors.num_sectors
+        if warehouse is not self._anchors_for:  # anchors depend on the map and the past only
+            anchors = sector_anchors(warehouse, cfg.anchors_per_sector, self.pickup_counts)
+            self._station_m = anchors.station_m
+            if cfg.placement == "centre":
+                centre = warehouse.sectors.centre.astype(np.int64)
+                self._nodes = centre[:, None]
+                self._residual = _centre_residual(warehouse, anchors)[:, None]
+            else:
+                self._nodes, self._residual = anchors.nodes, anchors.residual_m
+            self._anchors_for = warehouse
 
     # ------------------------------------------------------------------ forecasts
     def _history(self, view: AllocationView) -> TaskFlowDataset:
@@ -252,66 +359,92 @@ class HybridKMAllocator:
         self.last_forecast = forecast
         mean = forecast.mean[:, : cfg.horizon_frames]
         std = forecast.std[:, : cfg.horizon_frames]
-        expected = mean.sum(axis=1)
-        count = np.minimum(np.floor(expected + 0.5).astype(np.int64), cfg.max_predicted_per_sector)
         con = confidence_term(mean, std)
         ens = entropy_score(view.history(cfg.entropy_frames))
-        self._round.slots = np.repeat(np.arange(self._lam), count)
+        self._round.mean = mean
         self._round.u = uncertainty_cost(con, ens, cfg.mu)
+        self._round.spread = np.sqrt((std**2).sum(axis=1))
+        if not cfg.slot_timing:  # v0: round(E_S) slots per sector for the whole round, due now
+            self._round.slots = self._place(
+                np.zeros(0), view.now_s, view.now_s, view.frame_s, mean, timed=False
+            )
         self._round.new = True
         self.rounds += 1
 
-    # ------------------------------------------------------------------ matching
-    def cost_matrix(
+    def _place(
         self,
-        distance_m: np.ndarray,
-        real_sector: np.ndarray,
-        pred_sector: np.ndarray,
-        u: np.ndarray,
-        eta: np.ndarray,
-    ) -> np.ndarray:
-        """The paper's ``C_ij`` for candidate robots against real then predicted tasks.
-
-        Args:
-            distance_m: Roadmap distance from each robot to each real pickup, then to each
-                predicted task's sector centre. # (robots, real + predicted)
-            real_sector: Sector of each real task. # (real,)
-            pred_sector: Sector of each predicted task. # (predicted,)
-            u: Uncertainty cost per sector. # (λ,)
-            eta: Completion rate per sector. # (λ,)
-        Returns:
-            # (robots, real + predicted); real tasks carry ``- real_task_bonus``.
-        """
+        published: np.ndarray,
+        now_s: float,
+        frame_start_s: float,
+        frame_s: float,
+        mean: np.ndarray,
+        timed: bool,
+    ) -> Slots:
         cfg = self.config
-        n_real = real_sector.size
-        cost = cfg.beta * distance_m / self._scale
-        cost[:, :n_real] += cfg.sigma * eta[real_sector] - cfg.real_task_bonus
-        cost[:, n_real:] += cfg.alpha * u[pred_sector] + cfg.sigma * eta[pred_sector]
-        return cost
+        if not timed:
+            total = mean.sum(axis=1, keepdims=True)
+            mean, published, frame_start_s, frame_s = total, np.zeros(self._lam), now_s, 1e-9
+        return slots_from_forecast(
+            mean,
+            now_s,
+            frame_start_s,
+            frame_s,
+            published if published.size else np.zeros(self._lam),
+            self._nodes,
+            self._residual,
+            cfg.max_predicted_per_sector,
+        )
+
+    def slots(self, view: AllocationView) -> Slots:
+        """This step's predicted tasks (module docstring); clairvoyant-km overrides it."""
+        if not self.config.slot_timing:
+            return self._round.slots
+        start = self._round.frame * view.frame_s
+        return self._place(
+            view.published_since(start), view.now_s, start, view.frame_s, self._round.mean, True
+        )
+
+    def slot_terms(self, slots: Slots) -> tuple[np.ndarray, np.ndarray]:
+        """``u`` and confidence ``q`` of each slot. # (slots,) each
+
+        ``q`` of the ``k``-th slot of a sector is the chance that the sector gets at least ``k``
+        more tasks over the horizon, under a normal law of mean the expected count and standard
+        deviation ``sqrt(sum_h std^2)`` (1 for a certain forecast): the first slots of a busy
+        sector are near certain, the last ones a toss-up.
+        """
+        spread = self._round.spread[slots.sector]
+        margin = slots.expected - (slots.rank + 0.5)
+        q = np.where(spread > 0, ndtr(margin / np.maximum(spread, 1e-12)), (margin >= 0) * 1.0)
+        return self._round.u[slots.sector], q
+
+    # ------------------------------------------------------------------ matching
+    def _candidates(self, view: AllocationView, new_round: bool) -> np.ndarray:
+        state = view.robot_state
+        if self.config.plan_loaded and self._has_slots:
+            return np.arange(state.size)
+        if self.config.rematch or new_round:  # every robot not carrying a task
+            return np.flatnonzero(state != LOADED)
+        return np.flatnonzero((state == IDLE) | (state == PREPOSITIONING))
 
     def __call__(self, view: AllocationView) -> Assignment:
-        cfg = self.config
         frame = int(np.floor(view.now_s / view.frame_s))
         if frame != self._round.frame:
             self._round.frame = frame
             self._new_round(view)
-        state = view.robot_state
         new_round = self._round.new
         self._round.new = False
-        if new_round:  # every robot not carrying a task is re-matched once per round
-            robots = np.flatnonzero(state != RobotState.LOADED)
-        else:  # between rounds: idle robots, and held robots claiming their sector's tasks
-            robots = np.flatnonzero(
-                (state == RobotState.IDLE) | (state == RobotState.PREPOSITIONING)
-            )
-        # Nothing new since the last matching (same round, same open tasks, same idle and
-        # arrived robots): it still stands, and robots only got closer to their targets.
+        slots = self.slots(view)
+        self._has_slots = len(slots) > 0
+        robots = self._candidates(view, new_round)
+        state = view.robot_state
+        # Nothing new since the last matching (same round, same open tasks, same free robots):
+        # it still stands, and robots only got closer to their targets.
         signature = (
             frame,
             int(view.open_tasks.size),
             int(view.open_tasks[-1]) if view.open_tasks.size else -1,
             int(np.count_nonzero(view.open_robot < 0)),
-            int(np.count_nonzero(state == RobotState.IDLE)),
+            int(np.count_nonzero(state == IDLE)),
             int(robots.size),
             int(np.count_nonzero(view.robot_sector >= 0)),
         )
@@ -319,44 +452,107 @@ class HybridKMAllocator:
         self._signature = signature
         if robots.size == 0 or (unchanged and not new_round):
             return Assignment.empty()
+        cost, real_tasks = self.cost_matrix(view, robots, slots)
+        rows, cols = linear_sum_assignment(cost)
+        valid = cost[rows, cols] < BIG / 2  # a forbidden pair is no match
+        return self._to_assignment(
+            view, robots, rows[valid], cols[valid], real_tasks, slots, new_round
+        )
+
+    def cost_matrix(
+        self, view: AllocationView, robots: np.ndarray, slots: Slots
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The cost of every candidate robot against the real tasks, the slots and staying.
+
+        Returns:
+            The cost # (robots, real + slots + robots) and the real tasks' ids # (real,).
+        """
+        cfg = self.config
+        scale, speed = self._scale, view.speed_mps
         held_by = view.open_robot
         real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
         real_tasks = view.open_tasks[real]
         real_sector = view.open_sector[real]
-        pred_sector = self._round.slots
+        n_real, n_slot, n_rob = real.size, len(slots), robots.size
         node, ready = view.robot_positions(robots)
-        targets = np.concatenate([view.open_pickup[real], self._centre[pred_sector]])
-        distance = view.warehouse.distances.matrix(node, targets)
-        distance += np.maximum(0.0, ready - view.now_s)[:, None] * view.speed_mps
+        delay_m = np.maximum(0.0, ready - view.now_s) * speed  # (robots,)
         eta = view.recent_completion(cfg.completion_window_s)
-        cost = self.cost_matrix(distance, real_sector, pred_sector, self._round.u, eta)
-        n_real = real.size
-        # Rules for robots held in (or heading to) a predicted sector.
-        sector = view.robot_sector[robots]
-        holding = (state[robots] == RobotState.PREPOSITIONING) & (sector >= 0)
-        if holding.any():
-            rows = np.flatnonzero(holding)
-            other_real = real_sector[None, :] != sector[rows][:, None]
-            cost[np.ix_(rows, np.arange(n_real))] += np.where(other_real, BIG, 0.0)
-            other_pred = pred_sector[None, :] != sector[rows][:, None]
-            cost[np.ix_(rows, n_real + np.arange(pred_sector.size))] += np.where(
-                other_pred, BIG, -cfg.hysteresis
-            )
-        # A robot fetching a real task: its task is discounted.
+        cost = np.zeros((n_rob, n_real + n_slot + n_rob))
+        # Real tasks.
+        d_real = view.warehouse.distances.matrix(node, view.open_pickup[real]) + delay_m[:, None]
+        age = view.now_s - view.open_publish_s[real]
+        cost[:, :n_real] = (
+            cfg.beta * d_real / scale
+            + cfg.sigma * eta[real_sector][None, :]
+            - cfg.real_task_bonus
+            - cfg.age_weight * age[None, :] * speed / scale
+        )
         task = view.robot_task[robots]
-        fetching = np.flatnonzero(task >= 0)
+        fetching = np.flatnonzero((task >= 0) & (view.robot_state[robots] == TO_PICKUP))
         if fetching.size:
             col = np.searchsorted(real_tasks, task[fetching])
             cost[fetching, col] -= cfg.hysteresis
-        stay = np.full((robots.size, robots.size), BIG)
-        np.fill_diagonal(stay, cfg.stay_cost)
-        full = np.concatenate([cost, stay], axis=1)
-        rows, cols = linear_sum_assignment(full)
-        valid = full[rows, cols] < BIG / 2  # a forbidden pair is no match
-        rows, cols = rows[valid], cols[valid]
-        return self._to_assignment(
-            view, robots, rows, cols, real_tasks, pred_sector, holding, new_round
-        )
+        sector = view.robot_sector[robots]
+        holding = (view.robot_state[robots] == PREPOSITIONING) & (sector >= 0)
+        serving = view.robot_pending_sector[robots]  # the sector a trip so far was for
+        if (serving >= 0).any() and n_real:
+            rows = np.flatnonzero(serving >= 0)
+            away = (real_sector[None, :] != serving[rows][:, None]) & (
+                view.open_pickup[real][None, :] != view.robot_target_node[robots][rows][:, None]
+            )
+            if cfg.sector_lock:  # v0: a held robot takes only its sector's tasks
+                leave = np.where(holding[rows], BIG, 0.0)[:, None]
+            else:  # what leaving loses: the trip so far becomes misguided
+                leave = cfg.leave_weight * cfg.beta * view.robot_pending_m[robots][rows] / scale
+                leave = leave[:, None] + cfg.leave_bonus_share * cfg.real_task_bonus
+            cost[np.ix_(rows, np.arange(n_real))] += np.where(away, leave, 0.0)
+        loaded = view.robot_state[robots] == LOADED
+        if loaded.any():  # loaded robots only reserve slots
+            cost[loaded, :n_real] = BIG
+        # Slots.
+        if n_slot:
+            uniq, where = np.unique(slots.node, return_inverse=True)
+            d_slot = (view.warehouse.distances.matrix(node, uniq) + delay_m[:, None])[:, where]
+            u, confidence = self.slot_terms(slots)
+            block = cfg.alpha * u[None, :] + cfg.sigma * eta[slots.sector][None, :]
+            if cfg.saving_gate:
+                saving = expected_saving(
+                    d_slot,
+                    view.now_s + d_slot / speed,
+                    slots.due_s,
+                    self._station_m[slots.sector],
+                    slots.residual_m,
+                    confidence,
+                    speed,
+                    cfg.misguide_weight,
+                    cfg.slack_weight,
+                )
+                extra = d_slot - self._station_m[slots.sector][None, :]
+                saving = saving - cfg.travel_weight * extra
+                block = np.where(saving > 0, block - cfg.beta * saving / scale, BIG)
+            else:
+                block = block + cfg.beta * d_slot / scale
+                block = np.where(block < cfg.stay_cost, block - cfg.stay_cost, BIG)
+            if holding.any():
+                rows = np.flatnonzero(holding)
+                same = slots.sector[None, :] == sector[rows][:, None]
+                if not cfg.retarget:  # committed: only its own target's slots
+                    mine = slots.node[None, :] == view.robot_target_node[robots][rows][:, None]
+                    block[rows] = np.where(mine, block[rows], BIG)
+                if cfg.sector_lock:  # v0: a held robot keeps to its sector's slots
+                    block[rows] = np.where(same, block[rows], BIG)
+                else:  # moving to serve another sector makes the trip so far misguided
+                    switch = (
+                        cfg.leave_weight * cfg.beta * view.robot_pending_m[robots][rows] / scale
+                    )
+                    block[rows] += np.where(same, 0.0, switch[:, None])
+                here = same & (slots.node[None, :] == view.robot_target_node[robots][rows][:, None])
+                block[rows] -= np.where(here, cfg.hysteresis, 0.0)
+            cost[:, n_real : n_real + n_slot] = block
+        stay = np.full((n_rob, n_rob), BIG)
+        np.fill_diagonal(stay, 0.0)
+        cost[:, n_real + n_slot :] = stay
+        return cost, real_tasks
 
     def _to_assignment(
         self,
@@ -365,44 +561,81 @@ class HybridKMAllocator:
         rows: np.ndarray,
         cols: np.ndarray,
         real_tasks: np.ndarray,
-        pred_sector: np.ndarray,
-        holding: np.ndarray,
+        slots: Slots,
         new_round: bool,
     ) -> Assignment:
         cfg = self.config
-        n_real, n_pred = real_tasks.size, pred_sector.size
-        hold_until = view.now_s + cfg.horizon_frames * view.frame_s
-        task_robots, task_ids, sector_robots, sector_ids, releases = [], [], [], [], []
+        n_real, n_slot = real_tasks.size, len(slots)
+        hold_s = cfg.hold_s if cfg.hold_s is not None else cfg.horizon_frames * view.frame_s
+        hold_until = view.now_s + hold_s
+        state = view.robot_state
+        task_r, task_t, node_r, node_n, node_s, releases = [], [], [], [], [], []
         matched = np.zeros(robots.size, dtype=bool)
-        matched[rows] = True
         for i, c in zip(rows.tolist(), cols.tolist(), strict=True):
             r = int(robots[i])
+            if state[r] == LOADED:
+                continue  # a reservation: it is planned for, nothing is sent
             if c < n_real:
+                matched[i] = True
                 if view.robot_task[r] != real_tasks[c]:
-                    task_robots.append(r)
-                    task_ids.append(int(real_tasks[c]))
-            elif c < n_real + n_pred:
-                s = int(pred_sector[c - n_real])
-                if not (holding[i] and view.robot_sector[r] == s) or new_round:
-                    sector_robots.append(r)  # renewed at a new round when it keeps its slot
-                    sector_ids.append(s)
-            elif holding[i]:
-                releases.append(r)  # its predicted slot is gone: the prediction was false
-        for i in np.flatnonzero(~matched & holding).tolist():
-            releases.append(int(robots[i]))
-        if not (task_robots or sector_robots or releases):
+                    task_r.append(r)
+                    task_t.append(int(real_tasks[c]))
+            elif c < n_real + n_slot:
+                matched[i] = True
+                k = c - n_real
+                s, n = int(slots.sector[k]), int(slots.node[k])
+                kept = (
+                    state[r] == PREPOSITIONING
+                    and view.robot_sector[r] == s
+                    and view.robot_target_node[r] == n
+                )
+                if not kept or new_round:  # a kept target is renewed once per round
+                    node_r.append(r)
+                    node_n.append(n)
+                    node_s.append(s)
+        if cfg.hold_s is None and new_round:  # v0: a round that does not support a hold ends it
+            unsupported = ~matched & (state[robots] == PREPOSITIONING)
+            releases = robots[unsupported].tolist()
+
+        if not (task_r or node_r or releases):
             return Assignment.empty()
         return Assignment.concat(
             [
-                Assignment.tasks(np.asarray(task_robots, np.int64), np.asarray(task_ids, np.int64)),
-                Assignment.sectors(
-                    np.asarray(sector_robots, np.int64),
-                    np.asarray(sector_ids, np.int64),
+                Assignment.tasks(np.asarray(task_r, np.int64), np.asarray(task_t, np.int64)),
+                Assignment.nodes(
+                    np.asarray(node_r, np.int64),
+                    np.asarray(node_n, np.int64),
                     hold_until,
+                    np.asarray(node_s, np.int64),
                 ),
                 Assignment.releases(np.asarray(releases, np.int64)),
             ]
         )
+
+
+def _centre_residual(warehouse: Warehouse, anchors: SectorAnchors) -> np.ndarray:
+    """Mean distance from each sector centre to the sector's storage nodes. # (λ,)"""
+    roadmap = warehouse.roadmap
+    storage = roadmap.storage_nodes
+    out = np.zeros(warehouse.sectors.num_sectors)
+    for s in range(out.size):
+        members = storage[roadmap.sector[storage] == s]
+        centre = warehouse.sectors.centre[s : s + 1]
+        out[s] = float(warehouse.distances.matrix(centre, members).mean())
+    return out
+
+
+class ZeroForecaster:
+    """Forecasts no task anywhere: Hybrid-KM with it is ``null-km`` (re-matching, no foresight)."""
+
+    name = "zero"
+
+    def __init__(self, horizon: int = 64) -> None:
+        self.horizon = horizon
+
+    def predict(self, history: TaskFlowDataset) -> Forecast:
+        zeros = np.zeros((history.num_sectors, self.horizon))
+        return Forecast(zeros, zeros, frame=history.num_frames, frame_s=history.interval_s)
 
 
 def _make_hybrid(**kwargs: Any) -> HybridKMAllocator:
@@ -413,5 +646,14 @@ def _make_oracle(**kwargs: Any) -> HybridKMAllocator:
     return HybridKMAllocator(forecaster=None, oracle=True, **kwargs)
 
 
+def _make_null(**kwargs: Any) -> HybridKMAllocator:
+    kwargs.pop("forecaster", None)
+    kwargs.pop("past", None)
+    policy = HybridKMAllocator(forecaster=ZeroForecaster(), **kwargs)
+    policy.name = "null-km"
+    return policy
+
+
 register("hybrid-km", _make_hybrid)
 register("oracle-km", _make_oracle)
+register("null-km", _make_null)

@@ -9,7 +9,8 @@ with a ``kind``:
 * ``train`` (Tables III and IV): fit a learned predictor on ``history_days`` of a scenario's own
   past and save the checkpoint under ``checkpoints/``, so every horizon and run of that scenario
   reuses it.
-* ``simulate`` (Table III): one policy on one preset scenario and run.
+* ``simulate`` (Tables III, V, VI): one policy (with its ``options``) on one preset scenario,
+  load and run.
 * ``lifelong`` (Table IV): one policy on a multi-day scenario of one preset.
 
 :func:`execute` runs any of them and returns ``(metrics, wall seconds)``; it only reads and
@@ -49,8 +50,9 @@ def _slug(text: str) -> str:
 
 def checkpoint_path(out: Path, cell: dict[str, Any]) -> Path:
     """Where a ``train`` cell keeps its checkpoint."""
+    load = f"-{cell['load']}" if cell.get("load") else ""
     name = (
-        f"{cell['map']}-{cell['scenario']}-seed{cell['seed']}-{_slug(cell['predictor'])}"
+        f"{cell['map']}-{cell['scenario']}{load}-seed{cell['seed']}-{_slug(cell['predictor'])}"
         f"-e{cell['epochs']}-w{cell['max_windows']}-d{cell['history_days']:g}.pt"
     )
     return out / "checkpoints" / name
@@ -76,14 +78,21 @@ def _threads() -> None:
 
 
 def _scenario(cell: dict[str, Any]) -> Any:
+    from warehouse_env.layouts import DEFAULT_LOAD
     from warehouse_env.scenario import lifelong_scenario, preset_scenario
 
     warehouse = _warehouse(cell["map"])
     run = cell.get("run", 0)
     if cell.get("scenario", "preset") == "preset":
-        return preset_scenario(cell["map"], seed=cell["seed"], run=run, warehouse=warehouse)
+        load = cell.get("load", DEFAULT_LOAD)
+        return preset_scenario(
+            cell["map"], seed=cell["seed"], run=run, load=load, warehouse=warehouse
+        )
     days = float(cell["scenario"].removeprefix("lifelong-").removesuffix("d"))
-    return lifelong_scenario(cell["map"], days, seed=cell["seed"], run=run, warehouse=warehouse)
+    load = cell.get("load", "saturated")
+    return lifelong_scenario(
+        cell["map"], days, seed=cell["seed"], run=run, load=load, warehouse=warehouse
+    )
 
 
 def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
@@ -173,12 +182,12 @@ def _train(cell: dict[str, Any], out: Path) -> dict[str, Any]:
 
 
 # Scenario identity and predictor provenance are in the cell's configuration already.
-_NOT_METRICS = ("policy", "map", "seed", "run", "predictor", "predictor_source")
+_NOT_METRICS = ("policy", "policy_label", "map", "seed", "run", "predictor", "predictor_source")
 
 
 def _simulate(cell: dict[str, Any], out: Path) -> dict[str, Any]:
-    from benchmarks.cli import run_on_scenario
     from benchmarks.plugins import ensure_policy, ensure_predictor
+    from benchmarks.runs import run_on_scenario
 
     policy = cell["policy"]
     ensure_policy(policy)
@@ -201,6 +210,7 @@ def _simulate(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         horizon=cell.get("horizon", 10),
         history_days=cell.get("history_days", 7.0),
         train_epochs=1,
+        options=cell.get("options"),
     )
     return {k: v for k, v in row.items() if k not in _NOT_METRICS}
 

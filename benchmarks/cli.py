@@ -30,18 +30,29 @@ from typing import Any, cast
 import numpy as np
 
 import allocators
+from benchmarks.runs import (
+    MAP_FILE_ROBOTS,
+    MAP_FILE_TASKS,
+    MAP_FILE_WINDOW_H,
+    run_policy,
+    training_options,
+)
 from warehouse_env.datasets import save_csv, save_npz
-from warehouse_env.layouts import PRESETS
+from warehouse_env.layouts import DEFAULT_LOAD, LOADS, PRESETS, check_load
 from warehouse_env.roadmap import RoadmapError
-from warehouse_env.scenario import ScenarioConfig, build_scenario, preset_scenario
+from warehouse_env.scenario import preset_scenario
 from warehouse_env.simulator import SimConfig
 from warehouse_env.taskflow import PROFILES, generate_dataset
 from warehouse_env.warehouse import Warehouse
 
-MAP_FILE_ROBOTS = 20
-MAP_FILE_TASKS = 2000
-MAP_FILE_WINDOW_H = 4.0
-QUICKSTART_POLICIES = ("greedy", "classic-km", "hybrid-km", "oracle-km")
+QUICKSTART_POLICIES = (
+    "greedy",
+    "classic-km",
+    "null-km",
+    "hybrid-km",
+    "oracle-km",
+    "clairvoyant-km",
+)
 QUICKSTART_PREDICTOR = "tdtgcn"
 
 
@@ -99,206 +110,35 @@ def cmd_map_info(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------- simulate
-def run_policy(
-    preset_name: str | None,
-    policy: str,
-    seed: int,
-    *,
-    run: int = 0,
-    robots: int | None = None,
-    tasks: int | None = None,
-    window_h: float | None = None,
-    map_file: str | None = None,
-    sectors: int | None = None,
-    connectivity: int = 4,
-    sim_config: SimConfig | None = None,
-    warehouse: Warehouse | None = None,
-    progress: bool = False,
-    max_steps: int | None = None,
-    predictor: str | None = None,
-    horizon: int = 10,
-    history_days: float = 7.0,
-    train_epochs: int = 2,
-) -> dict[str, Any]:
-    """Runs one policy on one scenario and returns the metrics and settings as a dict.
-
-    ``hybrid-km`` takes a ``predictor``: a registered name (fitted first on ``history_days`` of
-    the scenario's own past, never the evaluated episode; learned models train for
-    ``train_epochs``) or a checkpoint path. ``oracle-km`` needs none.
-    """
-    start = time.perf_counter()
-    window_s = None if window_h is None else window_h * 3600.0
-    if map_file:
-        warehouse = warehouse or Warehouse.from_file(
-            map_file, sectors=sectors, connectivity=connectivity, progress=progress
-        )
-        config = ScenarioConfig(
-            robots=robots or MAP_FILE_ROBOTS,
-            tasks=tasks or MAP_FILE_TASKS,
-            arrival_window_s=window_s or MAP_FILE_WINDOW_H * 3600.0,
-        )
-        scenario = build_scenario(warehouse, config, seed=seed, run=run)
-    else:
-        assert preset_name is not None
-        scenario = preset_scenario(
-            preset_name,
-            seed=seed,
-            run=run,
-            robots=robots,
-            tasks=tasks,
-            arrival_window_s=window_s,
-            warehouse=warehouse,
-            progress=progress,
-        )
-    out = run_on_scenario(
-        scenario,
-        policy,
-        sim_config=sim_config,
-        progress=progress,
-        max_steps=max_steps,
-        predictor=predictor,
-        horizon=horizon,
-        history_days=history_days,
-        train_epochs=train_epochs,
-    )
-    out["wall_s"] = time.perf_counter() - start
-    return out
-
-
-def run_on_scenario(
-    scenario: Any,
-    policy: str,
-    *,
-    sim_config: SimConfig | None = None,
-    progress: bool = False,
-    max_steps: int | None = None,
-    predictor: str | None = None,
-    horizon: int = 10,
-    history_days: float = 7.0,
-    train_epochs: int = 2,
-) -> dict[str, Any]:
-    """Runs one policy on a built scenario (a preset's, a map file's or a lifelong one).
-
-    Returns the policy, scenario identity, fleet and load, the episode's metrics and, for
-    hybrid-km / oracle-km, the predictor's settings (see :func:`run_policy`).
-    """
-    identity: dict[str, Any] = {
-        "policy": policy,
-        "map": scenario.warehouse.name,
-        "seed": scenario.seed,
-        "run": scenario.run,
-        "robots": scenario.config.robots,
-        "tasks": scenario.config.tasks,
-        "arrival_window_s": scenario.config.arrival_window_s,
-    }
-    if policy.startswith("ppo:"):
-        return {
-            **identity,
-            **_run_ppo(policy[4:], scenario, sim_config or SimConfig(), max_steps),
-        }
-    extra: dict[str, Any] = {}
-    if policy in ("hybrid-km", "oracle-km"):
-        allocator, extra = _prescheduling_policy(
-            policy, scenario, predictor, horizon, history_days, train_epochs, progress
-        )
-    else:
-        allocator = allocators.make(policy)
-    result = scenario.simulator(sim_config).run(allocator, progress=progress)
-    return {
-        **identity,
-        **result.metrics.to_dict(),
-        **extra,
-        "steps": result.steps,
-        "truncated": bool(result.truncated),
-        "sim_wall_s": result.wall_s,
-    }
-
-
-def _prescheduling_policy(
-    policy: str,
-    scenario: Any,
-    predictor: str | None,
-    horizon: int,
-    history_days: float,
-    train_epochs: int,
-    progress: bool,
-) -> tuple[Any, dict[str, Any]]:
-    """Builds hybrid-km (with its predictor fitted on the scenario's past) or oracle-km."""
-    if policy == "oracle-km":
-        return allocators.make("oracle-km", horizon_frames=horizon), {"horizon_frames": horizon}
-    if not predictor:
-        raise ValueError("hybrid-km needs --predictor NAME_OR_CHECKPOINT (e.g. historical-average)")
-    import predictors
-
-    start = time.perf_counter()
-    past = scenario.history(history_days)
-    if Path(predictor).exists():
-        model = predictors.load(predictor)
-        source = "checkpoint"
-    else:
-        options = {"epochs": train_epochs, "max_windows": 2000, "progress": progress}
-        model = predictors.make(predictor, **_training_options(predictor, options))
-        model.fit(past)
-        source = f"fitted on {history_days:g} days of the scenario's past"
-    if getattr(model, "horizon", horizon) < horizon:
-        raise ValueError(
-            f"predictor {predictor} forecasts {model.horizon} frames; --horizon is {horizon}"
-        )
-    allocator = allocators.make("hybrid-km", forecaster=model, past=past, horizon_frames=horizon)
-    info = {
-        "predictor": predictor,
-        "predictor_source": source,
-        "predictor_setup_s": time.perf_counter() - start,
-        "horizon_frames": horizon,
-    }
-    return allocator, info
-
-
-def _training_options(name: str, options: dict[str, Any]) -> dict[str, Any]:
-    """``options`` for a learned predictor, none for a statistical one (which takes no
-    training settings)."""
-    import predictors
-    from predictors.neural import NeuralPredictor
-
-    return options if isinstance(predictors.make(name), NeuralPredictor) else {}
-
-
-def _run_ppo(
-    model_path: str, scenario: Any, sim_config: SimConfig, max_steps: int | None
-) -> dict[str, Any]:
-    """Plays a saved PPO model on ``scenario`` through the environment."""
-    from benchmarks.rl import load_ppo, run_env_episode
-    from warehouse_env.envs import PreScheduleEnv
-
-    model, settings = load_ppo(model_path)
-    env = PreScheduleEnv(
-        robots=scenario.config.robots,
-        tasks=scenario.config.tasks,
-        arrival_window_s=scenario.config.arrival_window_s,
-        decision_interval_s=sim_config.decision_interval_s,
-        max_open_tasks=int(settings.get("max_open_tasks", 64)),
-        horizon_frames=int(settings.get("horizon_frames", 10)),
-        warehouse=scenario.warehouse,
-    )
-    expected = model.observation_space["robot_state"].shape
-    if env.core.observation_space["robot_state"].shape != expected:
-        raise ValueError(
-            f"the PPO model {model_path} was trained for {expected[0]} robots; this scenario has "
-            f"{scenario.config.robots} (pass --robots {expected[0]})"
-        )
-    start = time.perf_counter()
-    out = run_env_episode(
-        env,
-        lambda obs: model.predict(obs, deterministic=True)[0],
-        scenario.seed,
-        scenario.run,
-        max_steps=max_steps,
-    )
-    out["sim_wall_s"] = time.perf_counter() - start
+def parse_options(pairs: list[str] | None) -> dict[str, Any]:
+    """``["rematch=true", "age_weight=0.5"]`` -> ``{"rematch": True, "age_weight": 0.5}``."""
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--option expects KEY=VALUE; got {pair!r}")
+        lowered = text.strip().lower()
+        value: Any
+        if lowered in ("true", "yes", "on"):
+            value = True
+        elif lowered in ("false", "no", "off"):
+            value = False
+        elif lowered in ("none", "null"):
+            value = None
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        out[key.strip().replace("-", "_")] = value
     return out
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    check_load(args.load)
     result = run_policy(
         None if args.map else args.preset,
         args.policy,
@@ -307,6 +147,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         robots=args.robots,
         tasks=args.tasks,
         window_h=args.window_h,
+        load=args.load,
+        options=parse_options(args.option),
         map_file=args.map,
         sectors=args.sectors,
         connectivity=args.connectivity,
@@ -374,6 +216,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         robots=args.robots,
         tasks=args.tasks,
         arrival_window_s=None if args.window_h is None else args.window_h * 3600.0,
+        load=check_load(args.load),
         max_open_tasks=args.max_open_tasks,
         render_mode="rgb_array",
     )
@@ -397,8 +240,9 @@ def cmd_render(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------- quickstart
 TABLE_COLUMNS = (
-    ("policy", "policy", "{}"),
+    ("policy_label", "policy", "{}"),
     ("err", "ERR %", "{:.1f}"),
+    ("err_pickup", "ERR(pickup) %", "{:.1f}"),
     ("mpt_min", "MPT min", "{:.2f}"),
     ("mtr", "MTR %", "{:.2f}"),
     ("throughput_per_h", "tasks/h", "{:.0f}"),
@@ -413,7 +257,7 @@ def _cell(key: str, fmt: str, row: dict[str, Any]) -> str:
     value = row.get(key)
     if value is None:
         return "-"
-    if key in ("err", "mtr", "utilisation"):
+    if key in ("err", "err_pickup", "mtr", "utilisation"):
         value = 100.0 * value
     if key == "makespan_s":
         value = value / 3600.0
@@ -430,20 +274,39 @@ def _print_table(rows: list[dict[str, Any]]) -> None:
 
 
 def _reading(rows: list[dict[str, Any]]) -> str:
-    """A one-line reading of the quickstart table."""
-    by_policy = {row["policy"].split(" ")[0]: row for row in rows}
-    k = by_policy.get("classic-km")
-    h = by_policy.get("hybrid-km")
-    if k is None or h is None:
+    """A short reading of the quickstart table: foresight's gain against its control."""
+    by_policy = {row["policy"]: row for row in rows}
+    null = by_policy.get("null-km")
+    if null is None:
         return ""
-    change = 100.0 * (h["mpt_min"] - k["mpt_min"]) / k["mpt_min"]
-    return (
-        f"\nreading: pre-scheduling (hybrid-km) changes the mean pickup time by {change:+.0f}% "
-        f"against classic-km ({k['mpt_min']:.2f} -> {h['mpt_min']:.2f} min) at an MTR of "
-        f"{100 * h['mtr']:.2f}%; ERR moves little ({100 * k['err']:.1f}% -> {100 * h['err']:.1f}%) "
-        "because the loaded robot-time is fixed by the tasks and this load keeps the fleet "
-        "about 95% busy."
-    )
+
+    def change(name: str) -> str:
+        row = by_policy[name]
+        pct = 100.0 * (row["mpt_min"] - null["mpt_min"]) / null["mpt_min"]
+        return f"{row.get('policy_label', name)} {pct:+.0f}%"
+
+    found = [p for p in ("hybrid-km", "oracle-km", "clairvoyant-km") if p in by_policy]
+    if not found:
+        return ""
+    lines = [
+        "\nreading: mean pickup time against null-km (the same matcher with no forecast, so the "
+        "difference is foresight alone): " + ", ".join(change(p) for p in found) + "."
+    ]
+    if "classic-km" in by_policy:
+        lines.append(
+            "classic-km matches idle robots only, without re-matching: "
+            + change("classic-km")
+            + " against null-km is the matcher, not foresight."
+        )
+    if "hybrid-km" in by_policy:
+        h = by_policy["hybrid-km"]
+        lines.append(
+            f"hybrid-km pays {100 * h['mtr']:.2f}% misguided trips (MTR); literal ERR moves only "
+            f"with the makespan ({100 * null['err']:.1f}% -> {100 * h['err']:.1f}%), ERR (pickup) "
+            f"with the pickup distance ({100 * null['err_pickup']:.1f}% -> "
+            f"{100 * h['err_pickup']:.1f}%)."
+        )
+    return "\n".join(lines)
 
 
 def _quickstart_predictor(
@@ -479,7 +342,7 @@ def _quickstart_predictor(
         "max_val_windows": 500,
         "progress": progress,
     }
-    model = predictors.make(args.predictor, **_training_options(args.predictor, options))
+    model = predictors.make(args.predictor, **training_options(args.predictor, options))
     start = time.perf_counter()
     print(f"  training {args.predictor} ({args.train_epochs} epochs) ...", file=sys.stderr)
     report = model.fit(past)
@@ -508,14 +371,19 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     from benchmarks.plots import plot_maps, plot_policy_bars
 
     progress = _progress_wanted(args)
-    print(f"warehouse-bench quickstart: preset '{args.preset}', seed {args.seed}", file=sys.stderr)
+    check_load(args.load)
+    print(
+        f"warehouse-bench quickstart: preset '{args.preset}', seed {args.seed}, load {args.load}",
+        file=sys.stderr,
+    )
     warehouse = Warehouse.from_preset(args.preset, progress=progress)
     counts = warehouse.roadmap.counts()
     spec = PRESETS[args.preset]
     print(
         f"  map: {counts['nodes']} nodes, {counts['edges']} edges, {counts['sectors']} sectors, "
         f"{counts['stations']} stations; {spec.robots} robots, {spec.tasks} tasks over "
-        f"{spec.arrival_window_s / 3600:.2f} h",
+        f"{spec.window_s(args.load) / 3600:.2f} h (load {args.load}: classic-km about "
+        f"{100 * LOADS[args.load]:.0f}% busy)",
         file=sys.stderr,
     )
     out_dir = Path(args.out)
@@ -523,7 +391,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     predictor_info: dict[str, Any] = {}
     source = args.predictor
     if "hybrid-km" in args.policies:
-        scenario = preset_scenario(args.preset, seed=args.seed, warehouse=warehouse)
+        scenario = preset_scenario(args.preset, seed=args.seed, load=args.load, warehouse=warehouse)
         source, predictor_info = _quickstart_predictor(args, scenario, out_dir, progress)
     rows = []
     for policy in args.policies:
@@ -533,6 +401,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             args.preset,
             policy,
             args.seed,
+            load=args.load,
             warehouse=warehouse,
             progress=progress,
             predictor=source if policy == "hybrid-km" else None,
@@ -540,7 +409,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             history_days=args.history_days,
         )
         if policy == "hybrid-km":
-            row["policy"] = label
+            row["policy_label"] = label
             row["predictor"] = args.predictor
             row.update(predictor_info)
         rows.append(row)
@@ -548,7 +417,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     plot_policy_bars(rows, out_dir / "metrics.png")
     plot_maps([args.preset], out_dir / "map.png")
     if args.json:
-        _print_json({"preset": args.preset, "seed": args.seed, "results": rows})
+        _print_json({"preset": args.preset, "seed": args.seed, "load": args.load, "results": rows})
         return 0
     print()
     _print_table(rows)
@@ -578,6 +447,17 @@ def _add_map_args(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_load_arg(parser: argparse.ArgumentParser) -> None:
+    names = ", ".join(f"{k} (~{100 * v:.0f}%%)" for k, v in LOADS.items())  # %% for argparse
+    parser.add_argument(
+        "--load",
+        default=DEFAULT_LOAD,
+        metavar="NAME",
+        help=f"the preset's load, named by classic-km's utilisation: {names}; "
+        f"default {DEFAULT_LOAD}",
+    )
+
+
 def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     """The ``warehouse-bench`` parser.
 
@@ -595,14 +475,16 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
         "quickstart",
         help="the main job: compare the allocation policies on the small preset",
         description=(
-            "Generates the task history of a scenario of the small preset, trains a predictor "
-            "on it briefly, runs greedy, classic-km, hybrid-km (with that predictor) and "
-            "oracle-km on the scenario and prints their metrics side by side; writes "
-            "metrics.json, metrics.png, map.png and forecast.png to --out."
+            "Generates the task history of a scenario of the small preset (moderate load), "
+            "trains a predictor on it briefly, runs greedy, classic-km, null-km (the control: "
+            "the same matcher with no forecast), hybrid-km (with that predictor), oracle-km and "
+            "clairvoyant-km (the bounds) on the scenario and prints their metrics side by side; "
+            "writes metrics.json, metrics.png, map.png and forecast.png to --out."
         ),
     )
     quick.add_argument("--preset", choices=sorted(PRESETS), default="small")
     quick.add_argument("--seed", type=int, default=0)
+    _add_load_arg(quick)
     quick.add_argument(
         "--policies",
         nargs="+",
@@ -657,14 +539,29 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     simulate.add_argument("--run", type=int, default=0, help="run index (robot starts)")
     simulate.add_argument("--robots", type=int)
     simulate.add_argument("--tasks", type=int)
-    simulate.add_argument("--window-h", type=float, help="hours over which the tasks are published")
+    simulate.add_argument(
+        "--window-h",
+        type=float,
+        help="hours over which the tasks are published (overrides --load)",
+    )
+    _add_load_arg(simulate)
+    simulate.add_argument(
+        "--option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a policy option, repeatable: e.g. --option rematch=true --option age_weight=0.5 "
+        "for classic-km, --option hold_s=300 for hybrid-km",
+    )
     simulate.add_argument(
         "--predictor",
         metavar="NAME_OR_CHECKPOINT",
         help="hybrid-km: a predictor name (fitted on the scenario's past first) or a checkpoint",
     )
     simulate.add_argument(
-        "--horizon", type=int, default=10, help="hybrid-km/oracle-km: prediction horizon, frames"
+        "--horizon",
+        type=int,
+        default=10,
+        help="hybrid-km/oracle-km: forecast horizon; clairvoyant-km: lookahead (frames)",
     )
     simulate.add_argument(
         "--history-days", type=float, default=7.0, help="days of past task flow to fit on"
@@ -711,6 +608,7 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     render.add_argument("--robots", type=int)
     render.add_argument("--tasks", type=int)
     render.add_argument("--window-h", type=float)
+    _add_load_arg(render)
     render.add_argument("--max-open-tasks", type=int, default=256)
     render.add_argument("--out", required=True, metavar="FILE.gif")
     render.add_argument("--json", action="store_true", help="print one JSON object")

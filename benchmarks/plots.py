@@ -18,7 +18,7 @@ import numpy as np
 __all__ = ["plot_flow_samples", "plot_forecast", "plot_horizon", "plot_maps", "plot_policy_bars"]
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,10 +29,10 @@ def _pyplot() -> Any:
 
 def plot_horizon(rows: Sequence[dict[str, Any]], maps: Sequence[str], path: Path) -> None:
     """ERR and MPT against horizon, one column per map (mean ± 95 % interval)."""
-    from benchmarks.tables import _aggregate
+    from benchmarks.render import aggregate
 
-    agg = _aggregate(rows)
-    plt = _pyplot()
+    agg = aggregate(rows)
+    plt = pyplot()
     fig, axes = plt.subplots(2, len(maps), figsize=(4.2 * len(maps), 6.4), squeeze=False)
     for j, m in enumerate(maps):
         for i, (metric, title) in enumerate((("err", "ERR (%)"), ("mpt_min", "MPT (min)"))):
@@ -82,7 +82,7 @@ def _draw_flow(
         curves: Predicted counts by name. # each (points, sectors)
         sectors: The sector ids labelling the panels. # (sectors,)
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(len(sectors), 1, figsize=(10, 2.4 * len(sectors)), squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         ax.plot(x, true[:, i], color="black", lw=1.3, label="true")
@@ -123,7 +123,7 @@ def plot_maps(maps: Sequence[str], path: Path) -> None:
     from warehouse_env.types import NodeRole
     from warehouse_env.warehouse import Warehouse
 
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(maps), figsize=(5.0 * len(maps), 4.6), squeeze=False)
     for ax, name in zip(axes[0], maps, strict=True):
         roadmap = Warehouse.from_preset(name).roadmap
@@ -146,7 +146,7 @@ def plot_maps(maps: Sequence[str], path: Path) -> None:
 
 def plot_policy_bars(rows: Sequence[dict[str, Any]], path: Path) -> None:
     """ERR (%), MPT (min) and MTR (%) side by side, a bar per policy."""
-    plt = _pyplot()
+    plt = pyplot()
     labels = [r["policy"] for r in rows]
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.8))
     for ax, (key, title, factor) in zip(

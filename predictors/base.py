@@ -271,6 +271,25 @@ class Predictor(ABC):
             return np.zeros((0, self.horizon, n))
         return np.stack(out)
 
+    def forecasts_at(
+        self, dataset: TaskFlowDataset, frames: Iterable[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Batched full forecasts (mean and std) made at each of ``frames``.
+
+        The forecast at frame ``f`` sees only the frames before it: it equals
+        ``predict(dataset.slice_frames(0, f))`` (tested). This default calls ``predict`` on each
+        slice; subclasses vectorise it (one pass for a whole episode:
+        :mod:`predictors.precomputed`).
+
+        Returns:
+            ``mean`` and ``std``, each ``(len(frames), num_sectors, horizon)`` float64.
+        """
+        out = [self.predict(dataset.slice_frames(0, int(f))) for f in frames]
+        if not out:
+            empty = np.zeros((0, dataset.num_sectors, self.horizon))
+            return empty, empty.copy()
+        return np.stack([f.mean for f in out]), np.stack([f.std for f in out])
+
     def _require_fitted(self) -> DatasetSignature:
         if self.signature is None:
             raise ValueError(f"{self.name} is not fitted; call fit(dataset) or load(path) first")

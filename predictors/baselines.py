@@ -25,7 +25,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from predictors.base import DatasetSignature, FitReport, PathLike, Predictor, residual_std
+from predictors.base import (
+    MIN_STD,
+    DatasetSignature,
+    FitReport,
+    PathLike,
+    Predictor,
+    residual_std,
+)
 from predictors.data import (
     HORIZON,
     INPUT_FRAMES,
@@ -132,6 +139,15 @@ class StatisticalPredictor(Predictor):
         mean = self._means(history, np.array([history.num_frames]))[0].T  # (N, H)
         std = self._resid if self._resid is not None else np.zeros_like(mean)
         return self._forecast(history, mean.astype(np.float64), std)
+
+    def forecasts_at(
+        self, dataset: TaskFlowDataset, frames: Iterable[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised ``predict`` at each of ``frames``: mean and std # (W, N, H) each."""
+        mean = np.transpose(self.predict_at(dataset, frames), (0, 2, 1))  # (W, N, H)
+        std = self._resid if self._resid is not None else np.zeros(mean.shape[1:])
+        std = np.broadcast_to(np.maximum(std, MIN_STD), mean.shape).copy()
+        return np.maximum(mean, 0.0), std
 
     # ------------------------------------------------------------------ persistence
     def config_dict(self) -> dict[str, Any]:

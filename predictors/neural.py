@@ -54,6 +54,7 @@ from torch import nn
 
 from predictors.base import (
     FORMAT_VERSION,
+    MIN_STD,
     DatasetSignature,
     FitReport,
     PathLike,
@@ -396,6 +397,25 @@ class NeuralPredictor(Predictor):
     def predict_at(self, dataset: TaskFlowDataset, frames: Iterable[int]) -> np.ndarray:
         """Batched eval-mode means at ``frames`` # -> (W, horizon, num_sectors) float64."""
         return self._outputs_at(dataset, frames)[0]
+
+    def forecasts_at(
+        self, dataset: TaskFlowDataset, frames: Iterable[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``predict`` at each of ``frames`` in batched forward passes: mean and std
+        # (W, N, H) each. With ``mc_samples > 0`` (seeded dropout passes per forecast) it falls
+        back to one ``predict`` per frame, so that every forecast stays reproducible."""
+        if self.train_config.mc_samples > 0:
+            return super().forecasts_at(dataset, frames)
+        assert self.scaler is not None
+        mean, model_std = self._outputs_at(dataset, frames)  # (W, H, N) counts
+        resid = self._resid.T if self._resid is not None else np.zeros(mean.shape[1:])
+        std = np.broadcast_to(resid, mean.shape)
+        if model_std is not None and self._std_scale is not None:
+            scale = self._std_scale.T  # (H, N)
+            std = np.where(np.isfinite(scale), np.nan_to_num(scale) * model_std, resid)
+        mean = np.transpose(mean, (0, 2, 1))
+        std = np.maximum(np.transpose(np.abs(std), (0, 2, 1)), MIN_STD)
+        return np.maximum(mean, 0.0), std
 
     def _outputs_at(
         self, dataset: TaskFlowDataset, frames: Iterable[int]

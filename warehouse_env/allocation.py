@@ -202,6 +202,12 @@ class AllocationView:
         robot_target_node: Node each pre-positioning robot heads to or waits at, -1 for robots
             not pre-positioning. # (R,) int64
         robot_hold_until_s: End of each pre-positioning hold. # (R,) float64
+        robot_pending_sector: Sector that each robot's pre-positioning trip so far serves, -1 if
+            none: it stays set while the robot fetches a task of that sector, until the pickup
+            decides whether the trip was well guided (see the simulator's MTR bookkeeping).
+            # (R,) int64
+        robot_pending_m: Distance driven on that trip: what becomes misguided if the robot
+            serves another sector. # (R,) float64
         open_tasks: Ids of the published tasks not yet picked up, ascending. # (k,) int64
         open_pickup: # (k,) int64
         open_dropoff: # (k,) int64
@@ -220,6 +226,12 @@ class AllocationView:
         self.robot_sector = sim.robot_sector
         self.robot_target_node = sim.robot_target_node
         self.robot_hold_until_s = sim.robot_hold_until_s
+        self.robot_pending_sector = sim._pending_sector
+        en_route = (sim.robot_state == 2) & ~sim.robot_arrived  # pre-positioning, on the way
+        driven = np.clip(
+            (sim.now_s - sim.robot_ready_s) * sim.config.speed_mps, 0.0, sim.robot_leg_m
+        )
+        self.robot_pending_m = sim._pending_m + np.where(en_route, driven, 0.0)
         ids = sim.open_task_ids()
         self.open_tasks = ids
         self.open_pickup = sim.tasks.pickup[ids]

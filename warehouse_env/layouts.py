@@ -17,6 +17,16 @@ it) or to all four neighbours (``"through"``: robots drive under the shelves, as
 
 The presets reproduce the node, edge and sector counts of the paper's Table I within 5 %; the
 robots and tasks follow the header of its Table III (DESIGN 3.1). ``tests`` check the counts.
+
+**Loads** (DESIGN 3.4). A scenario's load is named by the utilisation classic-km reaches on it
+(the share of robot-time spent moving or servicing): ``light`` about 60 %, ``moderate`` about
+75 % (the default: real warehouses keep headroom for peaks, and it is where foresight has room
+to act), ``heavy`` about 90 % and ``saturated`` about 95 % (the first calibration, where
+classic-km's ERR lands in the paper's 30-40 % band). Each preset keeps its robots and tasks and
+publishes them over the arrival window of the load. The windows were measured with
+``python -m benchmarks.calibration --loads`` (classic-km, scenario seeds 0-4): away from
+saturation utilisation is inversely proportional to the window (``u * window`` is constant
+within 1 %), so each window is that constant over the target utilisation; see README.
 """
 
 from __future__ import annotations
@@ -77,6 +87,19 @@ class LayoutConfig:
         return self.block_cols * self.block_rows
 
 
+LOADS: dict[str, float] = {"light": 0.60, "moderate": 0.75, "heavy": 0.90, "saturated": 0.95}
+"""Load name -> the classic-km utilisation it stands for."""
+DEFAULT_LOAD = "moderate"
+
+
+def check_load(load: str) -> str:
+    """``load`` itself when it is a known load name; a ValueError listing the valid ones."""
+    if load not in LOADS:
+        known = ", ".join(f"{k} (~{100 * v:.0f} % utilisation)" for k, v in LOADS.items())
+        raise ValueError(f"unknown load {load!r}; valid loads: {known}")
+    return load
+
+
 @dataclass(frozen=True)
 class Preset:
     """A calibrated scenario size: layout, sectors, fleet, tasks and load.
@@ -87,8 +110,9 @@ class Preset:
         sectors: Number of sectors (Table I).
         robots: Fleet size (Table III header).
         tasks: Tasks in an episode (Table III header).
-        arrival_window_s: Time over which the episode's tasks are published: the preset's load,
-            chosen so that classic-km's ERR lands between 30 % and 40 % (see README).
+        arrival_window_s: Time over which the episode's tasks are published at the
+            ``saturated`` load, chosen so that classic-km's ERR lands between 30 % and 40 %.
+        load_windows_s: The arrival window of each load of :data:`LOADS` (module docstring).
         paper_nodes: Node count in the paper's Table I.
         paper_edges: Edge count in the paper's Table I.
     """
@@ -101,6 +125,16 @@ class Preset:
     arrival_window_s: float
     paper_nodes: int
     paper_edges: int
+    load_windows_s: tuple[tuple[str, float], ...] = ()
+
+    def window_s(self, load: str = DEFAULT_LOAD) -> float:
+        """The arrival window of ``load`` (a name of :data:`LOADS`)."""
+        check_load(load)
+        return dict(self.load_windows_s).get(load, self.arrival_window_s)
+
+
+def _windows(**hours: float) -> tuple[tuple[str, float], ...]:
+    return tuple((load, h * 3600.0) for load, h in hours.items())
 
 
 PRESETS: dict[str, Preset] = {
@@ -123,6 +157,7 @@ PRESETS: dict[str, Preset] = {
         arrival_window_s=4.5 * 3600.0,
         paper_nodes=2745,
         paper_edges=9129,
+        load_windows_s=_windows(light=7.75, moderate=6.2, heavy=5.1, saturated=4.5),
     ),
     "middle": Preset(
         name="middle",
@@ -146,6 +181,7 @@ PRESETS: dict[str, Preset] = {
         arrival_window_s=5.75 * 3600.0,
         paper_nodes=5862,
         paper_edges=23553,
+        load_windows_s=_windows(light=9.75, moderate=7.8, heavy=6.45, saturated=5.75),
     ),
     "large": Preset(
         name="large",
@@ -166,6 +202,7 @@ PRESETS: dict[str, Preset] = {
         arrival_window_s=9.5 * 3600.0,
         paper_nodes=10155,
         paper_edges=34616,
+        load_windows_s=_windows(light=16.2, moderate=12.9, heavy=10.5, saturated=9.5),
     ),
 }
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.layouts import preset
+from warehouse_env.layouts import DEFAULT_LOAD, Preset, check_load, preset
 from warehouse_env.simulator import SimConfig, Simulator
 from warehouse_env.taskflow import TaskFlowConfig, TaskFlowModel
 from warehouse_env.types import NodeRole, TaskSet
@@ -148,6 +148,25 @@ class Scenario:
             adjacency=self.warehouse.sectors.adjacency.astype(np.float32),
         )
 
+    def history_pickups(self, days: float) -> np.ndarray:
+        """Pickups per node of the tasks of the ``days`` days before the episode. # (num_nodes,)
+
+        The past tasks are those counted by :meth:`history` (the same draw); each one's pickup
+        node is drawn as the episode's are, uniformly among its sector's storage nodes (seed
+        child ``(4,)``). What an allocator may learn where in a sector tasks come from
+        (:mod:`warehouse_env.placement`); never the episode itself.
+        """
+        per_sector = np.rint(self.history(days).counts.sum(axis=0)).astype(np.int64)  # (λ,)
+        roadmap = self.warehouse.roadmap
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(4,)))
+        out = np.zeros(roadmap.num_nodes, dtype=np.int64)
+        storage = roadmap.storage_nodes
+        for s, n in enumerate(per_sector.tolist()):
+            members = np.sort(storage[roadmap.sector[storage] == s])
+            if n and members.size:
+                out[members] += rng.multinomial(n, np.full(members.size, 1.0 / members.size))
+        return out
+
 
 def build_scenario(
     warehouse: Warehouse,
@@ -197,21 +216,43 @@ def preset_scenario(
     robots: int | None = None,
     tasks: int | None = None,
     arrival_window_s: float | None = None,
+    load: str = DEFAULT_LOAD,
     warehouse: Warehouse | None = None,
     cache_dir: str | Path | bool | None = None,
     progress: bool = False,
 ) -> Scenario:
-    """The scenario of a preset (its fleet, tasks and calibrated load unless overridden)."""
+    """The scenario of a preset: its fleet and tasks at a calibrated load, unless overridden.
+
+    Args:
+        load: A name of :data:`~warehouse_env.layouts.LOADS` (``moderate`` by default); sets the
+            arrival window (see :func:`load_window_s`) unless ``arrival_window_s`` is given.
+
+    Raises:
+        ValueError: An unknown preset or load (the message lists the valid ones).
+    """
     spec = preset(name)
+    check_load(load)
     warehouse = warehouse or Warehouse.from_preset(name, cache_dir=cache_dir, progress=progress)
+    robots = robots if robots is not None else spec.robots
+    tasks = tasks if tasks is not None else spec.tasks
     config = ScenarioConfig(
-        robots=robots if robots is not None else spec.robots,
-        tasks=tasks if tasks is not None else spec.tasks,
+        robots=robots,
+        tasks=tasks,
         arrival_window_s=(
-            arrival_window_s if arrival_window_s is not None else spec.arrival_window_s
+            arrival_window_s
+            if arrival_window_s is not None
+            else load_window_s(spec, load, robots, tasks)
         ),
     )
     return build_scenario(warehouse, config, seed=seed, run=run)
+
+
+def load_window_s(spec: Preset, load: str, robots: int, tasks: int) -> float:
+    """The arrival window that puts ``tasks`` tasks for ``robots`` robots on a preset's map at
+    ``load``: the preset's calibrated window of that load, scaled by ``(tasks / preset tasks) *
+    (preset robots / robots)``. Away from saturation classic-km's utilisation is proportional to
+    the tasks per robot per second, so a scaled fleet or task count keeps its load."""
+    return spec.window_s(load) * (tasks / spec.tasks) * (spec.robots / robots)
 
 
 def lifelong_scenario(
@@ -221,6 +262,7 @@ def lifelong_scenario(
     run: int = 0,
     *,
     start_day: int = 14,
+    load: str = "saturated",
     warehouse: Warehouse | None = None,
     progress: bool = False,
 ) -> Scenario:
@@ -228,17 +270,20 @@ def lifelong_scenario(
 
     The tasks follow the flow model's daily and weekly periods (shifts, waves, quiet nights,
     weekends), scaled so that the busiest hour of the week from ``start_day`` carries the
-    preset's calibrated load (the same hour has the same rate whatever ``days`` is): the mean
-    tasks per second of the preset's own window (``start_hour`` 9, ``arrival_window_s``), which
-    keeps the fleet about 95 % busy there. Quieter hours carry proportionally fewer tasks.
-    The flow model, and so :meth:`Scenario.history`, is that of the preset scenario of ``seed``.
+    preset's calibrated ``load`` (the same hour has the same rate whatever ``days`` is): the mean
+    tasks per second of the preset's own window at that load (``start_hour`` 9), which keeps the
+    fleet about 95 % busy there by default (``saturated``: a peak hour of a lifelong run is a
+    peak). Quieter hours carry proportionally fewer tasks. The flow model, and so
+    :meth:`Scenario.history`, is that of the preset scenario of ``seed``.
 
     Raises:
-        ValueError: ``days`` is not positive.
+        ValueError: ``days`` is not positive, or an unknown load.
     """
     if not days > 0:
         raise ValueError(f"lifelong scenario needs days > 0; got {days}")
-    base = preset_scenario(name, seed=seed, run=run, warehouse=warehouse, progress=progress)
+    base = preset_scenario(
+        name, seed=seed, run=run, load=load, warehouse=warehouse, progress=progress
+    )
     reference = base.config
     window = base.flow.intensity(reference.start_frame, reference.window_frames).sum(axis=1)
     config = replace(reference, arrival_window_s=days * DAY_S, start_day=start_day, start_hour=0.0)

@@ -169,6 +169,7 @@ class Simulator:
         self._pending: list[list[int]] = [[] for _ in range(r)]  # pre-positioning segment ids
         self._pending_sector = np.full(r, -1, dtype=np.int64)  # (R,) sector of the pending legs
         self._pending_node = np.full(r, -1, dtype=np.int64)  # (R,) target node of the pending legs
+        self._pending_m = np.zeros(r)  # (R,) distance driven on the pending legs
         self._step_tasks = (0, 0)  # tasks published during the current advance (claimable)
         self._cursor_node = self._robot_start.copy()  # (R,) see _moving_positions
         self._cursor_m = np.zeros(r)  # (R,) leg distance at the cursor node
@@ -394,6 +395,7 @@ class Simulator:
         self._pending[r] = []
         self._pending_sector[r] = -1
         self._pending_node[r] = -1
+        self._pending_m[r] = 0.0
 
     def _misled_by(self, r: int, sector: int, node: int) -> bool:
         """Whether robot r's pending legs were misguided if it now serves ``sector`` at ``node``
@@ -438,6 +440,7 @@ class Simulator:
                     strict=True,
                 ):
                     self._pending[r].append(i)
+                    self._pending_m[r] += self._seg["distance"][i]
             self.robot_node[en_route] = node
             self.robot_ready_s[en_route] = ready
         at_goal = robots[arrived]
@@ -701,6 +704,7 @@ class Simulator:
                     float(self.robot_leg_m[r]),
                 )
                 self._pending[r].append(seg)
+                self._pending_m[r] += float(self.robot_leg_m[r])
                 self.robot_arrived[r] = True
                 self.robot_ready_s[r] = arrive
                 self.robot_node[r] = self.robot_goal[r]

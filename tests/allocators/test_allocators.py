@@ -110,3 +110,58 @@ def test_allocators__leave_busy_robots_alone(corridor: Warehouse) -> None:
     for name in ("greedy", "classic-km"):
         a = allocators.make(name)(sim.view())
         assert a.robot.tolist() == [1] and a.target.tolist() == [1]
+
+
+def starving_sim(corridor: Warehouse) -> Simulator:
+    """One robot at the station; a far task (node 4) at 0 s and a near one (node 2) every 30 s
+    for 20 minutes: the robot's 60 s round trips always find a near task waiting."""
+    near = np.arange(0, 40) * 30.0
+    publish = np.concatenate([[0.0], near])
+    pickup = np.concatenate([[4], np.full(near.size, 2)])
+    tasks = TaskSet(
+        publish_s=publish,
+        pickup=pickup,
+        dropoff=np.zeros(publish.size, dtype=np.int64),
+        sector=np.where(pickup == 2, 0, 1),
+    )
+    return Simulator(corridor, tasks, np.array([0]))
+
+
+def test_classic_km__age_term_serves_every_task_on_an_overloaded_stream(
+    corridor: Warehouse,
+) -> None:
+    plain = starving_sim(corridor).run(allocators.make("classic-km")).trace
+    aged = starving_sim(corridor).run(allocators.make("classic-km", age_weight=0.5)).trace
+    # Without the age term the far task waits for the stream to end. With it, at 60 s the
+    # 30 s-old near task still wins (20 - 15 < 40 - 30 m), at 120 s the far one does
+    # (40 - 60 < 20 - 30 m): picked up at 160 s.
+    assert plain.task_pickup_s[0] > 1200.0
+    assert aged.task_pickup_s[0] == pytest.approx(160.0)
+    assert np.isfinite(aged.task_delivered_s).all() and np.isfinite(plain.task_delivered_s).all()
+
+
+def test_classic_km__rematch_lets_a_moving_robot_switch_to_a_clearly_cheaper_task(
+    corridor: Warehouse,
+) -> None:
+    # Robot 0 at node 0 heads to task 0 (node 4, 40 m); at 5 s a task at node 2 is open, 10 m
+    # from where it stands next: with rematch it switches, without it keeps its task.
+    def second_decision(**options) -> Assignment:
+        tasks = TaskSet(
+            publish_s=np.array([0.0, 4.0]),
+            pickup=np.array([4, 2]),
+            dropoff=np.zeros(2, dtype=np.int64),
+            sector=np.array([1, 0]),
+        )
+        sim = Simulator(corridor, tasks, np.array([0]))
+        policy = allocators.make("classic-km", **options)
+        sim.step(policy(sim.view()))
+        return policy(sim.view())
+
+    switched = second_decision(rematch=True)
+    assert switched.robot.tolist() == [0] and switched.target.tolist() == [1]
+    assert len(second_decision()) == 0
+    assert allocators.make("classic-km", rematch=True, age_weight=0.5).label == (
+        "classic-km (rematch, age 0.5)"
+    )
+    with pytest.raises(ValueError, match="age_weight"):
+        allocators.make("classic-km", age_weight=-1.0)

@@ -1,4 +1,4 @@
-"""Hybrid-KM: the cost formula by hand, the pre-scheduling rules in scripted scenarios, oracle."""
+"""Hybrid-KM: its terms by hand, the pre-scheduling rules in scripted scenarios, the controls."""
 
 from __future__ import annotations
 
@@ -13,30 +13,35 @@ from allocators.hybrid_km import (
     HybridKMConfig,
     confidence_term,
     entropy_score,
+    expected_saving,
     uncertainty_cost,
 )
 from tests.conftest import corridor_warehouse
 from warehouse_env.allocation import AssignKind
-from warehouse_env.metrics import SegmentKind
+from warehouse_env.metrics import SegmentKind, compute_metrics
 from warehouse_env.scenario import ScenarioConfig, build_scenario
 from warehouse_env.simulator import Simulator
 from warehouse_env.types import Forecast, RobotState, TaskSet
 from warehouse_env.warehouse import Warehouse
 
 
-class FixedForecaster:
-    """Predicts the same expected counts per sector (spread over the horizon) every round."""
+class FrameForecaster:
+    """Predicts the same expected counts per sector and frame every round."""
 
-    name = "fixed"
+    name = "frames"
 
-    def __init__(self, per_sector: list[float], horizon: int = 10, std: float = 0.0) -> None:
-        self.per_sector = np.asarray(per_sector, dtype=float)
-        self.horizon, self.std, self.calls = horizon, std, 0
+    def __init__(self, mean: list[list[float]], std: float = 0.0) -> None:
+        self.mean = np.asarray(mean, dtype=float)
+        self.std, self.calls = std, 0
 
     def predict(self, history):
         self.calls += 1
-        mean = np.repeat(self.per_sector[:, None] / self.horizon, self.horizon, axis=1)
-        return Forecast(mean, np.full_like(mean, self.std), frame=history.num_frames)
+        return Forecast(self.mean, np.full_like(self.mean, self.std), frame=history.num_frames)
+
+
+def spread(per_sector: list[float], horizon: int = 10) -> list[list[float]]:
+    """``per_sector`` tasks spread evenly over ``horizon`` frames."""
+    return [[e / horizon] * horizon for e in per_sector]
 
 
 def test_terms__confidence_entropy_and_u_by_hand() -> None:
@@ -51,22 +56,25 @@ def test_terms__confidence_entropy_and_u_by_hand() -> None:
     np.testing.assert_allclose(uncertainty_cost([0.2, 0.0], [1.0, 0.0], mu=0.5), [-0.4, 0.0])
 
 
-def test_cost_matrix__two_robots_three_tasks_by_hand() -> None:
-    # Real task 0 in sector 0, real task 1 in sector 1, predicted task (column 2) in sector 1.
-    policy = HybridKMAllocator(FixedForecaster([0, 0]), alpha=0.5, beta=1.0, sigma=0.2)
-    policy._scale = 20.0
-    distance = np.array([[10.0, 20.0, 30.0], [5.0, 0.0, 10.0]])
-    u = np.array([0.1, -0.3])
-    eta = np.array([1.0, 0.5])
-    cost = policy.cost_matrix(distance, np.array([0, 1]), np.array([1]), u, eta)
-    bonus = policy.config.real_task_bonus
-    expected = np.array(
-        [
-            [10 / 20 + 0.2 * 1.0 - bonus, 20 / 20 + 0.2 * 0.5 - bonus, 0.5 * -0.3 + 30 / 20 + 0.1],
-            [5 / 20 + 0.2 - bonus, 0 / 20 + 0.1 - bonus, 0.5 * -0.3 + 10 / 20 + 0.1],
-        ]
+def test_expected_saving__by_hand() -> None:
+    # Robot 0: 30 m away, arrives at 30 s for a slot due at 50 s (20 m early). Robot 1: 60 m
+    # away, arrives at 60 s (10 m late). D_S = 40 m, rho = 5 m, q = 0.8, kappa 2, tau 0.5.
+    distance = np.array([[30.0], [60.0]])
+    arrival = np.array([[30.0], [60.0]])
+    saving = expected_saving(
+        distance,
+        arrival,
+        np.array([50.0]),
+        np.array([40.0]),
+        np.array([5.0]),
+        np.array([0.8]),
+        1.0,
+        2.0,
+        0.5,
     )
-    np.testing.assert_allclose(cost, expected)
+    # 0.8 * (40 - 5 - 0) - 0.2 * 2 * 30 - 0.5 * 20 = 28 - 12 - 10 = 6
+    # 0.8 * (40 - 5 - 10) - 0.2 * 2 * 60 - 0 = 20 - 24 = -4
+    np.testing.assert_allclose(saving, [[6.0], [-4.0]])
 
 
 def test_config__rejects_bad_weights() -> None:
@@ -74,6 +82,10 @@ def test_config__rejects_bad_weights() -> None:
         HybridKMConfig(mu=1.5)
     with pytest.raises(ValueError, match="alpha"):
         HybridKMConfig(alpha=-1)
+    with pytest.raises(ValueError, match="hold_s"):
+        HybridKMConfig(hold_s=0.0)
+    with pytest.raises(ValueError, match="placement"):
+        HybridKMConfig(placement="corner")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="needs a forecaster"):
         allocators.make("hybrid-km")
 
@@ -81,6 +93,7 @@ def test_config__rejects_bad_weights() -> None:
 def corridor_sim(
     publish: list[float], pickup: list[int], starts: list[int], frame_s: float = 30.0
 ) -> Simulator:
+    """The corridor of tests/conftest.py: station 0, storage 2 (sector 0), storage 4 (sector 1)."""
     warehouse = corridor_warehouse()
     tasks = TaskSet(
         publish_s=np.array(publish),
@@ -101,97 +114,138 @@ def step_with(sim: Simulator, policy: HybridKMAllocator, steps: int) -> list:
     return decisions
 
 
-def test_rules__idle_robot_is_sent_ahead_and_held_then_takes_the_task() -> None:
-    # One robot at node 0; a task in sector 1 (node 4) is published at 60 s and predicted.
+def test_rules__idle_robot_is_sent_to_an_anchor_and_takes_the_task_at_publish() -> None:
+    # One robot at the station (node 0); sector 1 (node 4, 40 m away) expects one task over the
+    # horizon, due at 150 s: saving 40 - 0.2 * (150 - 40) - 0 = 18 m > 0, so it goes now.
     sim = corridor_sim([60.0], [4], [0])
-    policy = HybridKMAllocator(FixedForecaster([0.0, 1.0]), stay_cost=5.0)
+    policy = HybridKMAllocator(FrameForecaster(spread([0.0, 1.0])))
     policy.reset(sim.warehouse, 1)
     first = policy(sim.view())
-    assert first.kind.tolist() == [AssignKind.SECTOR] and first.target.tolist() == [1]
+    assert first.kind.tolist() == [AssignKind.NODE]
+    assert first.target.tolist() == [4] and first.sector.tolist() == [1]
     sim.step(first)
-    for _ in range(10):  # held: nothing new while waiting (40 m, arrives at 40 s)
-        a = policy(sim.view())
-        assert all(k != AssignKind.RELEASE for k in a.kind.tolist())
-        sim.step(a)
-    assert sim.robot_state[0] == RobotState.PREPOSITIONING and sim.robot_arrived[0]
     while not sim.done:
         sim.step(policy(sim.view()))
     trace = sim.trace()
-    assert trace.task_pickup_s[0] == pytest.approx(60.0)  # picked up the moment it is seen
-    assert compute_mtr(trace) == 0.0  # the pre-positioning leg ended in a pickup in sector 1
+    assert trace.task_pickup_s[0] == pytest.approx(60.0)  # waiting there: taken at publish
+    assert compute_metrics(trace).mtr == 0.0
 
 
-def compute_mtr(trace) -> float:
-    from warehouse_env.metrics import compute_metrics
-
-    return compute_metrics(trace).mtr
-
-
-def test_rules__held_robot_ignores_real_tasks_of_other_sectors() -> None:
-    # The robot is held in sector 1 when a task appears in sector 0: it keeps its target.
-    sim = corridor_sim([12.0], [2], [3])
-    policy = HybridKMAllocator(FixedForecaster([0.0, 1.0]), stay_cost=5.0)
+def test_rules__a_robot_is_sent_only_when_its_expected_saving_is_positive() -> None:
+    # The same slot from a very uncertain forecast (std 2 per frame: q = 0.53): the risk of a
+    # misguided 40 m trip outweighs the 40 m saved, so the robot stays.
+    sim = corridor_sim([60.0], [4], [0])
+    policy = HybridKMAllocator(FrameForecaster(spread([0.0, 1.0]), std=2.0))
     policy.reset(sim.warehouse, 1)
-    step_with(sim, policy, 4)  # 20 s: the sector-0 task is open
-    assert sim.open_task_ids().tolist() == [0]
-    assert sim.robot_state[0] == RobotState.PREPOSITIONING and sim.robot_sector[0] == 1
-    assert sim.task_robot[0] == -1
+    assert len(policy(sim.view())) == 0
 
 
-def test_rules__false_prediction_releases_the_robot_and_counts_in_mtr() -> None:
-    # Sector 1 is predicted at first, then the forecast drops it: the robot is released at the
-    # next prediction round and the 10 m it drove (node 3 -> 4) are misguided.
+def test_rules__slots_are_placed_in_time_and_robots_leave_when_needed() -> None:
+    # oracle-km, one task at 290 s (frame 9, slot due 285 s), robot 40 m away: at 0 s the slack
+    # (245 m) costs more than the saving; from the 60 s round on it pays (185 m * 0.2 < 40 m).
+    sim = corridor_sim([290.0], [4], [0])
+    policy = allocators.make("oracle-km")
+    policy.reset(sim.warehouse, 1)
+    sent_at = None
+    while not sim.done:
+        a = policy(sim.view())
+        if sent_at is None and (a.kind == AssignKind.NODE).any():
+            sent_at = sim.now_s
+        sim.step(a)
+    assert sent_at == 60.0
+    assert sim.task_pickup_s[0] == pytest.approx(290.0)
+
+
+def test_rules__held_robot_may_take_another_sectors_task_unless_locked() -> None:
+    # The robot waits in sector 1 for a task far ahead; at 12 s a task appears in sector 0 and no
+    # other robot is free: it takes it (its trip to sector 1 becomes misguided).
+    def run(**overrides) -> Simulator:
+        sim = corridor_sim([12.0, 900.0], [2, 4], [3])
+        policy = HybridKMAllocator(FrameForecaster(spread([0.0, 1.0])), **overrides)
+        policy.reset(sim.warehouse, 1)
+        step_with(sim, policy, 5)  # 25 s
+        return sim
+
+    free = run()
+    assert free.task_robot[0] == 0 or free.task_pickup_s[0] > 0
+    pre = free.trace().seg_kind == SegmentKind.PREPOSITION
+    assert free.trace().seg_misled[pre].all()
+    locked = run(sector_lock=True)
+    assert locked.robot_state[0] == RobotState.PREPOSITIONING and locked.task_robot[0] == -1
+
+
+def test_rules__v0_hold_ends_when_a_round_no_longer_supports_it() -> None:
+    # Sector 1 is predicted at first, then the forecast drops it: with hold_s=None (the paper's
+    # first version) the robot is released at the next round and its 10 m are misguided.
     sim = corridor_sim([500.0], [2], [3])
 
-    class Fading(FixedForecaster):
+    class Fading(FrameForecaster):
         def predict(self, history):
-            self.per_sector = np.array([0.0, 1.0 if self.calls == 0 else 0.0])
+            self.mean = np.asarray(spread([0.0, 1.0 if self.calls == 0 else 0.0]))
             return super().predict(history)
 
-    policy = HybridKMAllocator(Fading([0.0, 1.0]), stay_cost=5.0)
+    policy = HybridKMAllocator(Fading(spread([0.0, 1.0])), hold_s=None)
     policy.reset(sim.warehouse, 1)
     decisions = step_with(sim, policy, 7)  # 35 s: round 2 started at 30 s
     kinds = [k for a in decisions for k in a.kind.tolist()]
-    assert kinds == [AssignKind.SECTOR, AssignKind.RELEASE]
-    assert sim.robot_state[0] == RobotState.IDLE
+    assert kinds == [AssignKind.NODE, AssignKind.RELEASE]
     trace = sim.trace()
     pre = trace.seg_kind == SegmentKind.PREPOSITION
     assert trace.seg_distance_m[pre].sum() == pytest.approx(10.0)
     assert trace.seg_misled[pre].all()
+    # With its own hold length, the robot keeps waiting in sector 1 after the forecast drops.
+    sim = corridor_sim([500.0], [2], [3])
+    policy = HybridKMAllocator(Fading(spread([0.0, 1.0])), hold_s=300.0)
+    policy.reset(sim.warehouse, 1)
+    step_with(sim, policy, 7)
+    assert sim.robot_state[0] == RobotState.PREPOSITIONING
 
 
 def test_rules__robot_heading_to_a_task_switches_only_for_a_clearly_cheaper_one() -> None:
-    # Robot at node 0 heads to task 0 (node 4, 40 m). At 5 s, a new prediction round (5 s
-    # frames here), a task at node 2 is open, 10 m from where the robot stands next (node 1)
-    # against 30 m to its own: clearly cheaper -> re-assigned.
-    sim = corridor_sim([0.0, 4.0], [4, 2], [0], frame_s=5.0)
-    policy = HybridKMAllocator(FixedForecaster([0.0, 0.0]), hysteresis=0.05)
+    # Robot at node 0 heads to task 0 (node 4, 40 m). At 5 s a task at node 2 is open, 10 m from
+    # where the robot stands next (node 1) against 30 m to its own: clearly cheaper.
+    sim = corridor_sim([0.0, 4.0], [4, 2], [0])
+    policy = allocators.make("null-km", hysteresis=0.05)
     policy.reset(sim.warehouse, 1)
     first = policy(sim.view())
     assert first.target.tolist() == [0]
     sim.step(first)
     second = policy(sim.view())
     assert second.kind.tolist() == [AssignKind.TASK] and second.target.tolist() == [1]
-    # With a hysteresis larger than the saving (30 m of 40 m: 0.75 normalised), it stays.
-    sim2 = corridor_sim([0.0, 4.0], [4, 2], [0], frame_s=5.0)
-    sticky = HybridKMAllocator(FixedForecaster([0.0, 0.0]), hysteresis=2.0)
+    # With a hysteresis larger than the saving (20 m of 20 m scale: 1.0 normalised), it stays.
+    sim2 = corridor_sim([0.0, 4.0], [4, 2], [0])
+    sticky = allocators.make("null-km", hysteresis=2.0)
     sticky.reset(sim2.warehouse, 1)
     sim2.step(sticky(sim2.view()))
     assert len(sticky(sim2.view())) == 0
-    # Between prediction rounds (30 s frames) a robot heading to a task is not re-matched.
+    # Without rematch, a robot heading to a task is re-matched only at a new round.
     sim3 = corridor_sim([0.0, 4.0], [4, 2], [0])
-    between = HybridKMAllocator(FixedForecaster([0.0, 0.0]), hysteresis=0.05)
+    between = allocators.make("null-km", rematch=False)
     between.reset(sim3.warehouse, 1)
     sim3.step(between(sim3.view()))
     assert len(between(sim3.view())) == 0
 
 
-def test_rules__no_prescheduling_without_predictions_gives_zero_mtr() -> None:
-    sim = corridor_sim([0.0, 10.0, 20.0], [2, 4, 2], [0, 3])
-    policy = HybridKMAllocator(FixedForecaster([0.0, 0.0]))
-    result = sim.run(policy)
-    assert result.metrics.mtr == 0.0
+SMALL = Warehouse.from_preset("small")
+
+
+def small_sim(seed: int = 0, tasks: int = 120, robots: int = 8) -> Simulator:
+    config = ScenarioConfig(robots=robots, tasks=tasks, arrival_window_s=1200.0)
+    return build_scenario(SMALL, config, seed=seed).simulator()
+
+
+def test_null_km__never_prepositions() -> None:
+    result = small_sim().run(allocators.make("null-km"))
+    assert result.metrics.tasks_delivered == 120
     assert (result.trace.seg_kind != SegmentKind.PREPOSITION).all()
+    assert result.metrics.mtr == 0.0 and result.metrics.prepositioning_share == 0.0
+
+
+def test_null_km__is_hybrid_km_with_a_zero_forecast_bit_for_bit() -> None:
+    null = small_sim().run(allocators.make("null-km")).trace
+    zero = small_sim().run(HybridKMAllocator(FrameForecaster(np.zeros((6, 10))))).trace
+    np.testing.assert_array_equal(null.task_pickup_s, zero.task_pickup_s)
+    np.testing.assert_array_equal(null.seg_distance_m, zero.seg_distance_m)
 
 
 def periodic_scenario(warehouse: Warehouse):
@@ -209,19 +263,13 @@ def periodic_scenario(warehouse: Warehouse):
     return Simulator(warehouse, tasks, base.robot_start)
 
 
-@pytest.fixture(scope="module")
-def small_warehouse() -> Warehouse:
-    return Warehouse.from_preset("small")
-
-
-def test_oracle_km__never_slower_to_pick_up_than_classic_on_a_periodic_flow(
-    small_warehouse: Warehouse,
-) -> None:
-    classic = periodic_scenario(small_warehouse).run(allocators.make("classic-km")).metrics
-    oracle = periodic_scenario(small_warehouse).run(allocators.make("oracle-km")).metrics
-    assert oracle.tasks_delivered == classic.tasks_delivered == 240
-    assert oracle.mpt_min <= classic.mpt_min
-    assert oracle.mpt_min < 0.9 * classic.mpt_min  # acting ahead pays on a periodic flow
+def test_oracle_km__acts_ahead_of_the_waves_of_a_periodic_flow() -> None:
+    null = periodic_scenario(SMALL).run(allocators.make("null-km")).metrics
+    oracle = periodic_scenario(SMALL).run(allocators.make("oracle-km")).metrics
+    clairvoyant = periodic_scenario(SMALL).run(allocators.make("clairvoyant-km")).metrics
+    assert oracle.tasks_delivered == null.tasks_delivered == clairvoyant.tasks_delivered == 240
+    assert oracle.mpt_min < 0.9 * null.mpt_min  # acting ahead pays on a periodic flow
+    assert clairvoyant.mpt_min < oracle.mpt_min  # node-level foresight bounds sector-level
     assert 0.0 <= oracle.mtr < 0.05  # the oracle is never misled far
 
 
@@ -230,23 +278,21 @@ def test_oracle_km__never_slower_to_pick_up_than_classic_on_a_periodic_flow(
     st.lists(st.floats(0.0, 6.0), min_size=6, max_size=6),
     st.floats(0.0, 2.0),
     st.integers(0, 3),
+    st.sampled_from(["anchors", "centre"]),
 )
 def test_hybrid_km__never_gives_a_task_to_two_robots(
-    expected: list[float], std: float, seed: int
+    expected: list[float], std: float, seed: int, placement: str
 ) -> None:
-    warehouse = SMALL
-    config = ScenarioConfig(robots=8, tasks=60, arrival_window_s=600.0)
-    sim = build_scenario(warehouse, config, seed=seed).simulator()
-    policy = HybridKMAllocator(FixedForecaster(expected, std=std), stay_cost=1.0)
-    policy.reset(warehouse, 8)
+    sim = small_sim(seed=seed, tasks=60)
+    policy = HybridKMAllocator(
+        FrameForecaster(spread(expected), std=std), placement=placement, slack_weight=0.0
+    )
+    policy.reset(SMALL, 8)
     for _ in range(80):
-        a = policy(sim.view())
+        a = policy(sim.view())  # the simulator rejects a task given twice, or a bad node
         tasks = a.target[a.kind == AssignKind.TASK]
         assert tasks.size == np.unique(tasks).size
         sim.step(a)
         held = sim.robot_task[sim.robot_task >= 0]
         assert held.size == np.unique(held).size
     assert np.isfinite(sim.task_delivered_s).sum() == sim.delivered
-
-
-SMALL = Warehouse.from_preset("small")

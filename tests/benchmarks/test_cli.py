@@ -138,23 +138,35 @@ def test_cli__every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None
         assert "usage: warehouse-bench " + command in capsys.readouterr().out
 
 
-def test_cli__quickstart_compares_the_four_policies(
+def test_cli__quickstart_compares_foresight_with_its_control_and_bounds(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     # The main job as the README runs it, with one training epoch to keep the test short.
     out = run_json(capsys, "quickstart", "--out", str(tmp_path), "--train-epochs", "1", "--json")
+    assert out["load"] == "moderate"
     rows = {row["policy"]: row for row in out["results"]}
-    assert set(rows) == {"greedy", "classic-km", "hybrid-km (tdtgcn)", "oracle-km"}
-    hybrid = rows["hybrid-km (tdtgcn)"]
+    assert list(rows) == [
+        "greedy",
+        "classic-km",
+        "null-km",
+        "hybrid-km",
+        "oracle-km",
+        "clairvoyant-km",
+    ]
+    hybrid = rows["hybrid-km"]
+    assert hybrid["policy_label"] == "hybrid-km (tdtgcn)"
     assert hybrid["predictor_parameters"] > 0 and hybrid["predictor_test"]["wmape"] > 0
-    assert hybrid["mpt_min"] < rows["classic-km"]["mpt_min"]
     for png in ("metrics.png", "map.png", "forecast.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "predictor.pt").exists()
     assert all(row["tasks_delivered"] == 6398 for row in rows.values())
-    assert rows["oracle-km"]["mpt_min"] < rows["classic-km"]["mpt_min"]
-    # The calibrated small preset: classic-km's ERR lies in the paper's 30-40 % band.
-    assert 0.30 <= rows["classic-km"]["err"] <= 0.40
+    # Foresight against its control (the same matcher, no forecast), under its bounds.
+    assert hybrid["mpt_min"] < rows["null-km"]["mpt_min"]
+    assert rows["oracle-km"]["mpt_min"] < rows["null-km"]["mpt_min"]
+    assert rows["clairvoyant-km"]["mpt_min"] < rows["oracle-km"]["mpt_min"]
+    assert rows["null-km"]["prepositioning_share"] == 0.0
+    # The moderate load keeps classic-km about 75 % busy.
+    assert abs(rows["classic-km"]["utilisation"] - 0.75) < 0.04
     assert rows["classic-km"]["mpt_min"] < rows["greedy"]["mpt_min"]
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert [row["policy"] for row in saved][:2] == ["greedy", "classic-km"]

@@ -76,7 +76,7 @@ def _row(policy: str, seed: int, err: float, mpt: float, mtr: float, **extra: ob
     return {
         "key": cell_key(config),
         "config": config,
-        "metrics": {"err": err, "mpt_min": mpt, "mtr": mtr},
+        "metrics": {"err": err, "err_pickup": err / 2, "mpt_min": mpt, "mtr": mtr},
     }
 
 
@@ -85,32 +85,49 @@ def test_render_table3__matches_a_hand_written_table() -> None:
     rows = [
         _row("classic-km", 0, 0.30, 5.0, 0.0),
         _row("classic-km", 1, 0.32, 5.2, 0.0),
+        _row("null-km", 0, 0.30, 4.5, 0.0),
+        _row("null-km", 1, 0.30, 4.7, 0.0),
         _row("hybrid-km", 0, 0.28, 4.0, 0.001, **hybrid),
         _row("hybrid-km", 1, 0.30, 4.2, 0.003, **hybrid),
         _row("greedy", 0, 0.40, 20.0, 0.0),
         _row("greedy", 1, 0.40, 20.0, 0.0),
         _row("oracle-km", 0, 0.27, 3.9, 0.0005, horizon=5),
         _row("oracle-km", 1, 0.27, 3.9, 0.0005, horizon=5),
+        _row("clairvoyant-km", 0, 0.27, 2.0, 0.0, horizon=5),
+        _row("clairvoyant-km", 1, 0.27, 2.0, 0.0, horizon=5),
     ]
     header, body = render_table3(rows, ["small"])
     # By hand: two values a, a + d have mean a + d/2 and a 95 % half-width
     # t(0.975, 1) * sd / sqrt(2) = 12.706 * (d / sqrt 2) / sqrt 2 = 6.353 d.
-    # ERR d = 2 -> 12.71; MPT d = 0.2 -> 1.27; MTR (in %) d = 0.2 -> 1.27.
+    # ERR d = 2 -> 12.71; ERR (pickup) d = 1 -> 6.35; MPT d = 0.2 -> 1.27; MTR d = 0.2 -> 1.27.
+    # Ranked: classic-km, null-km, hybrid-km; greedy and the bounds are references (italics).
     expected = """\
 | Metric | Policy | small - | small h=5 |
 |:---|:---|---:|---:|
-| ERR (%) | classic-km | <u>31.00 ± 12.71</u> |  |
+| ERR (%) | classic-km | 31.00 ± 12.71 |  |
+|  | null-km | <u>30.00 ± 0.00</u> |  |
 |  | hybrid-km (historical-average) |  | **29.00 ± 12.71** |
 |  | greedy | *40.00 ± 0.00* |  |
 |  | oracle-km |  | *27.00 ± 0.00* |
-| MPT (min) | classic-km | <u>5.10 ± 1.27</u> |  |
+|  | clairvoyant-km |  | *27.00 ± 0.00* |
+| ERR (pickup) (%) | classic-km | 15.50 ± 6.35 |  |
+|  | null-km | <u>15.00 ± 0.00</u> |  |
+|  | hybrid-km (historical-average) |  | **14.50 ± 6.35** |
+|  | greedy | *20.00 ± 0.00* |  |
+|  | oracle-km |  | *13.50 ± 0.00* |
+|  | clairvoyant-km |  | *13.50 ± 0.00* |
+| MPT (min) | classic-km | 5.10 ± 1.27 |  |
+|  | null-km | <u>4.60 ± 1.27</u> |  |
 |  | hybrid-km (historical-average) |  | **4.10 ± 1.27** |
 |  | greedy | *20.00 ± 0.00* |  |
 |  | oracle-km |  | *3.90 ± 0.00* |
+|  | clairvoyant-km |  | *2.00 ± 0.00* |
 | MTR (%) | classic-km | **0.00 ± 0.00** |  |
+|  | null-km | **0.00 ± 0.00** |  |
 |  | hybrid-km (historical-average) |  | <u>0.20 ± 1.27</u> |
 |  | greedy | *0.00 ± 0.00* |  |
 |  | oracle-km |  | *0.05 ± 0.00* |
+|  | clairvoyant-km |  | *0.00 ± 0.00* |
 """
     assert markdown_table(header, body, left=2) == expected
 
@@ -133,8 +150,8 @@ SMALL_SWEEP = [
 def test_tables__smoke_sweep_of_all_three_tables_through_the_cli(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    args = ["tables", "--table", "all", "--out", str(tmp_path), "--workers", "2", *SMALL_SWEEP]
-    args += ["--runs", "2", "--lifelong-days", "0.1"]
+    args = ["tables", "--table", "2", "3", "4", "--out", str(tmp_path), "--workers", "2"]
+    args += [*SMALL_SWEEP, "--runs", "2", "--lifelong-days", "0.1"]
     args += ["--predictors", "historical-average", "last-value", "zero"]
     assert main(args) == 0
     printed = capsys.readouterr().out
@@ -145,8 +162,9 @@ def test_tables__smoke_sweep_of_all_three_tables_through_the_cli(
     for png in ("table3_horizon.png", "maps.png", "table2_flow_synthetic-tg.png"):
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = ResultsStore(tmp_path / "results.jsonl").rows()
-    # Table II: 3 data sets x 3 predictors; Table III: 4 policies x 2 runs; Table IV: 4 policies.
-    assert sorted(r["table"] for r in rows) == ["2"] * 9 + ["3"] * 8 + ["4"] * 4
+    # Table II: 3 data sets x 3 predictors; Table III: 6 policies x 2 runs; Table IV: 6 policies.
+    assert sorted(r["table"] for r in rows) == ["2"] * 9 + ["3"] * 12 + ["4"] * 6
+    assert all(r["config"]["load"] == "moderate" for r in rows if r["table"] == "3")
     assert all(re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", r["git_commit"]) for r in rows)
     assert all(r["version"] not in ("", "unknown") for r in rows)
     # The table shows the mean of the stored runs.
@@ -175,13 +193,13 @@ def test_tables__smoke_sweep_of_all_three_tables_through_the_cli(
     # Table IV: a long run each, with its daily flow.
     lifelong = [r for r in rows if r["table"] == "4"]
     assert {r["config"]["policy"] for r in lifelong} == {
-        "greedy", "classic-km", "hybrid-km", "oracle-km"
+        "greedy", "classic-km", "null-km", "hybrid-km", "oracle-km", "clairvoyant-km"
     }  # fmt: skip
     assert all(r["config"]["scenario"] == "lifelong-0.1d" for r in lifelong)
     # A second run computes nothing and gives the same tables.
     before = (tmp_path / "table3.md").read_text()
     assert main(args) == 0
-    assert "0 cells run, 8 already stored" in capsys.readouterr().err
+    assert "0 cells run, 12 already stored" in capsys.readouterr().err
     assert (tmp_path / "table3.md").read_text() == before
     assert len(_lines(tmp_path / "results.jsonl")) == len(rows)
 
@@ -206,13 +224,13 @@ def test_tables__resumes_after_a_kill_without_recomputing_or_losing_cells(tmp_pa
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     before = _lines(store)
-    assert 2 <= len(before) < 8, "the sweep must be cut in the middle"
+    assert 2 <= len(before) < 12, "the sweep must be cut in the middle"
     with store.open("a") as handle:  # and a row half-written when the kill came
         handle.write('{"key": "{\\"kind\\":\\"simulate\\"')
     assert main(args) == 0
     after = _lines(store)
-    assert len(after) == 8  # 2 + 2 x 3 cells, each exactly once
-    assert len({r["key"] for r in after}) == 8
+    assert len(after) == 12  # 3 + 3 x 3 cells, each exactly once
+    assert len({r["key"] for r in after}) == 12
     assert after[: len(before)] == before  # the finished cells were kept, not redone
 
 
@@ -227,19 +245,22 @@ def test_tables__learned_predictor_trains_once_per_scenario_and_is_reused(tmp_pa
         history_days=1.0,
     )
     trains, sims = plan_table3(scale, "stgcn", horizons=(5, 10))
-    assert len(trains) == 1 and len(sims) == 6
+    assert len(trains) == 1 and len(sims) == 9
     hybrid = [c for c in sims if c["policy"] == "hybrid-km"]
     assert {c["checkpoint"] for c in hybrid} == {
-        "checkpoints/small-preset-seed0-stgcn-e1-w32-d1.pt"
+        "checkpoints/small-preset-moderate-seed0-stgcn-e1-w32-d1.pt"
     }
     store = ResultsStore(tmp_path / "results.jsonl")
     assert run_cells(trains, store, tmp_path, progress=False).ran == 1
     checkpoint = tmp_path / hybrid[0]["checkpoint"]
     assert checkpoint.exists()
     report = run_cells(
-        [c for c in sims if c["policy"] != "greedy"], store, tmp_path, progress=False
+        [c for c in sims if c["policy"] in ("classic-km", "hybrid-km")],
+        store,
+        tmp_path,
+        progress=False,
     )
-    assert report.ran == 5 and not report.failed
+    assert report.ran == 3 and not report.failed
     rows = [store.get(cell_key(c)) for c in hybrid]
     assert all(r is not None and r["metrics"]["tasks_delivered"] == 6398 for r in rows)
     # Stored: nothing runs again; a deleted checkpoint is trained again.
@@ -319,8 +340,8 @@ def test_leaderboard__orders_a_hand_made_results_file(
 
     rows = [
         *sim("A", (0.30, 0.30), 5.0),
-        *sim("B", (0.30, 0.30), 4.0),  # same ERR as A, lower MPT: ranked above A
-        *sim("C", (0.20, 0.40), 9.0),  # mean ERR 0.30 too, MPT 9: after A
+        *sim("B", (0.30, 0.30), 4.0),  # lowest MPT: first
+        *sim("C", (0.20, 0.40), 9.0),  # highest MPT: last
         *sim("hybrid-km", (0.25, 0.25), 4.5, predictor="p1", horizon=10, history_days=7.0),
         *sim("oracle-km", (0.10, 0.10), 1.0, horizon=10),  # the reference: listed, not ranked
         *sim("D", (0.01,), 0.1),  # run on run 0 only: not ranked against the others
@@ -337,16 +358,16 @@ def test_leaderboard__orders_a_hand_made_results_file(
         line.split(" | ")[:2] for line in both_runs.splitlines() if line.startswith("| ")
     ]
     assert policy_rows[1:] == [
-        ["| 1", "hybrid-km (p1, 7 days) h=10"],
-        ["| 2", "B"],
+        ["| 1", "B"],
+        ["| 2", "hybrid-km (p1, 7 days) h=10"],
         ["| 3", "A"],
         ["| 4", "C"],
         ["| ref", "oracle-km h=10"],
     ]
-    assert "| 1 | hybrid-km (p1, 7 days) h=10 | **25.00** | <u>4.50</u> |" in both_runs
-    assert "| ref | oracle-km h=10 | *10.00* | *1.00* | 0.00 | 2 |" in both_runs
-    assert "| 4 | C | 30.00 | 9.00 | 0.00 | 2 |" in both_runs
-    assert "### small: scenarios 0 x runs 0\n" in text and "| 1 | D | **1.00** |" in text
+    assert "| 2 | hybrid-km (p1, 7 days) h=10 | <u>4.50</u> | - | 25.00 |" in both_runs
+    assert "| ref | oracle-km h=10 | *1.00* | *-* | 10.00 | 0.00 | 2 |" in both_runs
+    assert "| 4 | C | 9.00 | - | 30.00 | 0.00 | 2 |" in both_runs
+    assert "### small: scenarios 0 x runs 0\n" in text and "| 1 | D | **0.10** |" in text
     assert "| 1 | p1 | **0.6000** |" in text and "| 2 | p2 | <u>0.6500</u> |" in text
 
 
@@ -399,7 +420,7 @@ def test_quickstart__runs_with_a_statistical_predictor(
     args = ["quickstart", "--out", str(tmp_path), "--predictor", "historical-average"]
     assert main([*args, "--policies", "classic-km", "hybrid-km", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    labels = [r["policy"] for r in out["results"]]
+    labels = [r["policy_label"] for r in out["results"]]
     assert labels == ["classic-km", "hybrid-km (historical-average)"]
     assert out["results"][1]["predictor_parameters"] == 0
 
@@ -415,7 +436,7 @@ def test_tables__bad_overrides_and_duplicate_policies_fail_clearly(
 
 
 def test_aggregate__averages_each_scenarios_runs_before_the_interval() -> None:
-    from benchmarks.tables import _aggregate
+    from benchmarks.render import aggregate as _aggregate
 
     rows = []
     for seed, errs in ((0, (0.30, 0.32)), (1, (0.34, 0.36))):
@@ -433,7 +454,8 @@ def test_aggregate__averages_each_scenarios_runs_before_the_interval() -> None:
 
 
 def test_render__a_cell_with_an_undelivered_task_is_flagged(tmp_path: Path) -> None:
-    from benchmarks.tables import _write, render_table4
+    from benchmarks.render import write_table as _write
+    from benchmarks.tables import render_table4
 
     rows = [_row("classic-km", 0, 0.30, 5.0, 0.0), _row("greedy", 0, 0.40, 9.0, 0.0)]
     rows[1]["metrics"].update(tasks_delivered=90, tasks_total=100, truncated=True)
@@ -442,3 +464,98 @@ def test_render__a_cell_with_an_undelivered_task_is_flagged(tmp_path: Path) -> N
     assert texts == {"classic-km": "30.00", "greedy": "40.00 †"}
     md = _write(tmp_path, "table4", "t", table, rows, [], left=1)
     assert "† some runs of this cell were cut" in md
+
+
+# ------------------------------------------------------------------------ Tables V and VI
+def _load_row(policy: str, load: str, seed: int, mpt: float, **metrics: object) -> dict:
+    config = {"table": "5", "kind": "simulate", "map": "small", "seed": seed, "run": 0}
+    config.update(policy=policy, load=load)
+    if policy == "hybrid-km":
+        config.update(predictor="historical-average", horizon=10)
+    elif policy in ("oracle-km", "clairvoyant-km"):
+        config["horizon"] = 10
+    values = {"mpt_min": mpt, "err_pickup": mpt / 10, "mtr": 0.01, "utilisation": 0.75}
+    values.update(metrics)  # type: ignore[arg-type]
+    return {"key": cell_key(config), "config": config, "metrics": values}
+
+
+def test_table5__reductions_are_paired_per_scenario_by_hand() -> None:
+    from benchmarks.headroom import reductions, render_table5
+
+    rows = [
+        _load_row("classic-km", "moderate", 0, 0.8, utilisation=0.74),
+        _load_row("classic-km", "moderate", 1, 0.8, utilisation=0.76),
+        _load_row("null-km", "moderate", 0, 1.0),
+        _load_row("null-km", "moderate", 1, 0.5),
+        _load_row("oracle-km", "moderate", 0, 0.6),  # 40 % below its own null-km
+        _load_row("oracle-km", "moderate", 1, 0.4),  # 20 % below
+        _load_row("hybrid-km", "moderate", 0, 0.9, mtr=0.02),
+        _load_row("hybrid-km", "moderate", 1, 0.45, mtr=0.02),
+    ]
+    entry = reductions(rows)[("small", "moderate")]
+    mean, ci, n = entry["policies"]["oracle-km"]["mpt_min"]
+    # Paired 40 and 20 %: mean 30 (not 1 - 0.5 / 0.75 = 33 % of the pooled means), half-width
+    # t(0.975, 1) * sd / sqrt 2 = 12.706 * 14.142 / 1.414 = 127.06.
+    assert (mean, n) == (pytest.approx(30.0), 2) and ci == pytest.approx(127.06, rel=1e-3)
+    assert entry["policies"]["hybrid-km (historical-average)"]["mpt_min"][0] == pytest.approx(10.0)
+    assert entry["utilisation"][0] == pytest.approx(75.0)
+    assert entry["null_mpt"][0] == pytest.approx(0.75)
+    header, body, records = render_table5(rows, ["small"], ["moderate", "saturated"])
+    assert header[5] == "MPT reduction (%)"
+    assert [r[4] for r in body] == ["hybrid-km (historical-average)", "oracle-km"]
+    assert body[1][5].text == "30.0 ± 127.1"
+    assert records[1]["mtr_pct"]["mean"] == pytest.approx(1.0)
+
+
+def test_table5_and_6__plans_cover_every_load_policy_and_variant() -> None:
+    from benchmarks.ablation import CHANGES, plan_table6, variants
+    from benchmarks.tables import plan_table5
+
+    scale = dataclasses.replace(SCALES["smoke"], maps=("small",), scenarios=2)
+    trains, cells = plan_table5(scale, "historical-average")
+    assert not trains  # a statistical predictor needs no training cell
+    assert {c["load"] for c in cells} == {"light", "moderate", "heavy", "saturated"}
+    assert len(cells) == 4 * 2 * 5  # classic, null, oracle, clairvoyant, hybrid (HA)
+    learned_trains, learned_cells = plan_table5(scale, "stgcn")
+    assert len(learned_trains) == 4 * 2 and len(learned_cells) == 4 * 2 * 6
+    assert all("-moderate-" in c["checkpoint"] or c.get("load") != "moderate"
+               for c in learned_cells if c.get("checkpoint"))  # fmt: skip
+    table6 = plan_table6(["small"], 1, "moderate", "historical-average", 7.0)
+    assert len(variants()) == 2 + 2 * len(CHANGES)
+    assert len(table6) == 1 + 2 * len(variants())
+    v0 = next(
+        c for c in table6 if c.get("variant", "").startswith("v0 (") and c["policy"] == "oracle-km"
+    )
+    assert v0["options"]["sector_lock"] is True and v0["options"]["hold_s"] is None
+    full = next(c for c in table6 if c.get("variant") == "full redesign")
+    assert full["options"] == {}
+
+
+def test_table6__renders_paired_reductions_by_hand() -> None:
+    from benchmarks.ablation import render_table6
+
+    def row(policy: str, seed: int, mpt: float, variant: str | None = None) -> dict:
+        config = {"table": "6", "kind": "simulate", "map": "small", "seed": seed, "run": 0}
+        config.update(policy=policy, load="moderate")
+        if variant:
+            config.update(variant=variant, horizon=10, options={})
+        if policy == "hybrid-km":
+            config["predictor"] = "historical-average"
+        return {"config": config, "metrics": {"mpt_min": mpt, "mtr": 0.01}}
+
+    rows = [row("null-km", 0, 1.0), row("oracle-km", 0, 0.7, "full redesign")]
+    header, body, _ = render_table6(rows, ["small"])
+    line = next(r for r in body if r[0] == "full redesign")
+    assert line[1] == "oracle-km" and [c.text for c in line[2:]] == ["0.70", "30.0", "1.00"]
+    assert header[2:] == ["small MPT (min)", "small vs null-km (%)", "small MTR (%)"]
+
+
+@pytest.mark.slow
+def test_tables__headroom_and_ablation_sweep_through_the_cli(tmp_path: Path) -> None:
+    args = ["tables", "--table", "5", "6", "--out", str(tmp_path), "--workers", "2"]
+    args += ["--maps", "small", "--scenarios", "1", "--loads", "moderate", "saturated"]
+    args += ["--predictor", "historical-average", "--no-progress"]
+    assert main(args) == 0
+    for stem in ("table5", "table6"):
+        assert (tmp_path / f"{stem}.md").read_text().startswith("## Table")
+    assert (tmp_path / "table5_headroom.png").read_bytes()[:4] == b"\x89PNG"

@@ -119,6 +119,53 @@ def test_envs__invalid_choices_and_conflicts_are_resolved_and_counted() -> None:
     assert sim.robot_state[2] == RobotState.IDLE and sim.robot_state[3] == RobotState.IDLE
 
 
+def test_envs__node_candidate_sends_the_robot_to_an_anchor_serving_its_sector() -> None:
+    env = PreScheduleEnv(**SMALL, node_candidates=3)
+    obs, _ = env.reset(seed=1)
+    core = env.core
+    k, lam = core.num_slots, core.num_sectors
+    assert core.num_candidates == 1 + k + lam + 3 * lam
+    assert obs["candidate_xy"].shape == (3 * lam, 2)
+    assert obs["cost"].shape == (30, k + lam + 3 * lam)
+    action = np.zeros(30, dtype=np.int64)
+    action[4] = 1 + k + lam + 2 * 3 + 1  # sector 2, its second candidate
+    obs, _, _, _, info = env.step(action)
+    sim = core.sim
+    node = core.candidate_nodes[2 * 3 + 1]
+    assert info["invalid_actions"] == 0
+    assert sim.robot_state[4] == RobotState.PREPOSITIONING
+    assert sim.robot_target_node[4] == node and sim.robot_sector[4] == 2
+    assert env.warehouse.roadmap.sector[node] == 2
+    np.testing.assert_allclose(obs["candidate_xy"][7], env.warehouse.roadmap.xy[node])
+    # encode turns the node assignment back into the same candidate.
+    from warehouse_env.allocation import Assignment
+
+    again = core.encode(Assignment.nodes([4], [node], sectors=2))
+    assert again[4] == action[4]
+    # No node candidates: the action space is the sector-centre one.
+    plain = PreScheduleEnv(**SMALL, node_candidates=0)
+    assert plain.core.num_candidates == 1 + k + lam
+
+
+def test_envs__robot_task_slot_names_the_slot_a_robot_fetches() -> None:
+    env = PreScheduleEnv(**SMALL)
+    obs, _ = env.reset(seed=1)
+    while obs["task_valid"].sum() == 0:
+        obs, *_ = env.step(np.zeros(30, dtype=np.int64))
+    action = np.zeros(30, dtype=np.int64)
+    action[5] = 1  # slot 0
+    obs, *_ = env.step(action)
+    if env.core.sim.robot_state[5] == RobotState.TO_PICKUP:
+        task = env.core.sim.robot_task[5]
+        assert env.core._slots[obs["robot_task_slot"][5]] == task
+    assert (obs["robot_task_slot"][env.core.sim.robot_state != RobotState.TO_PICKUP] == -1).all()
+
+
+def test_envs__unknown_load_lists_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="unknown load 'rush'; valid loads: light"):
+        PreScheduleEnv(load="rush")
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.lists(st.integers(-5, 200), min_size=30, max_size=30), min_size=1, max_size=25))
 def test_envs__adversarial_actions_never_break_invariants(actions: list[list[int]]) -> None:

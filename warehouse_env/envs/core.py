@@ -10,8 +10,13 @@ Candidates of robot ``r`` (the action of one robot is an index into them):
 * ``0``: keep the current plan;
 * ``1 .. K``: fetch the task in open-task slot ``k - 1`` (slots hold the oldest ``K =
   max_open_tasks`` published tasks not yet picked up, in publish order);
-* ``K + 1 .. K + λ``: pre-position in sector ``s`` (until ``horizon_frames`` frames from now; the
-  same choice again renews the hold).
+* ``K + 1 .. K + λ``: pre-position at the centre of sector ``s`` (until ``horizon_frames`` frames
+  from now; the same choice again renews the hold);
+* ``K + λ + 1 .. K + λ + λ·C``: pre-position at node candidate ``c`` of sector ``s`` (index
+  ``K + λ + 1 + s·C + c``), serving that sector. The ``C = node_candidates`` candidates of a
+  sector are its first anchor nodes (greedy p-median of its storage nodes,
+  :mod:`warehouse_env.placement`): where the sector's next task is likely. The set is fixed per
+  map, so the spaces stay bounded; their coordinates are in the observation.
 
 Invalid choices never crash and never corrupt state: a masked or out-of-range choice is treated
 as keep-current and counted in ``info["invalid_actions"]``; a task slot chosen by several robots
@@ -30,9 +35,10 @@ import numpy as np
 from gymnasium import spaces
 
 from warehouse_env.allocation import AssignKind, Assignment
-from warehouse_env.layouts import PRESETS, preset
+from warehouse_env.layouts import DEFAULT_LOAD, PRESETS, check_load, preset
 from warehouse_env.metrics import EpisodeMetrics
-from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario
+from warehouse_env.placement import sector_anchors
+from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, load_window_s
 from warehouse_env.simulator import SimConfig, Simulator
 from warehouse_env.types import RobotState
 from warehouse_env.warehouse import Warehouse
@@ -51,11 +57,14 @@ class EnvConfig:
         sectors: Sector count for ``map_file`` (default about sqrt(storage / 10)).
         robots: Fleet size (the preset's when None; 20 for map files).
         tasks: Real tasks per episode (the preset's when None; 2000 for map files).
-        arrival_window_s: Publish window (the preset's calibrated load when None).
+        arrival_window_s: Publish window (when None: the preset's window at ``load``, scaled to
+            the fleet and tasks; 4 h for map files).
+        load: The preset's load (:data:`~warehouse_env.layouts.LOADS`), default ``moderate``.
         decision_interval_s: Seconds per step.
         frame_s: Frame of the task flow (history window, forecasts).
         horizon_frames: How long a pre-positioning holds, and the forecast horizon.
         max_open_tasks: Open-task slots ``K`` in the observation and action.
+        node_candidates: Node candidates ``C`` per sector in the action (0: sector centres only).
         wait_penalty: Reward penalty per waiting task per step, relative to one empty robot.
         max_episode_steps: Truncation (TimeLimit) after this many steps; None = the arrival
             window plus 4 hours.
@@ -67,10 +76,12 @@ class EnvConfig:
     robots: int | None = None
     tasks: int | None = None
     arrival_window_s: float | None = None
+    load: str = DEFAULT_LOAD
     decision_interval_s: float = 5.0
     frame_s: float = 30.0
     horizon_frames: int = 10
     max_open_tasks: int = 64
+    node_candidates: int = 2
     wait_penalty: float = 0.1
     max_episode_steps: int | None = None
 
@@ -92,18 +103,24 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.horizon_frames must be >= 1; got {self.horizon_frames!r}")
         if not isinstance(self.max_open_tasks, int | np.integer) or self.max_open_tasks < 1:
             raise ValueError(f"EnvConfig.max_open_tasks must be >= 1; got {self.max_open_tasks!r}")
+        check_load(self.load)
+        if not isinstance(self.node_candidates, int | np.integer) or self.node_candidates < 0:
+            raise ValueError(
+                f"EnvConfig.node_candidates must be an integer >= 0; got {self.node_candidates!r}"
+            )
         if not self.wait_penalty >= 0:
             raise ValueError(f"EnvConfig.wait_penalty must be >= 0; got {self.wait_penalty}")
 
     def scenario_config(self) -> ScenarioConfig:
         if self.map_file is None:
             spec = preset(self.preset)
-            robots, tasks, window = spec.robots, spec.tasks, spec.arrival_window_s
+            robots, tasks = self.robots or spec.robots, self.tasks or spec.tasks
+            window = load_window_s(spec, self.load, robots, tasks)
         else:
-            robots, tasks, window = 20, 2000, 4 * 3600.0
+            robots, tasks, window = self.robots or 20, self.tasks or 2000, 4 * 3600.0
         return ScenarioConfig(
-            robots=self.robots or robots,
-            tasks=self.tasks or tasks,
+            robots=robots,
+            tasks=tasks,
             arrival_window_s=self.arrival_window_s or window,
             frame_s=self.frame_s,
         )
@@ -129,7 +146,16 @@ class DecisionCore:
         self.num_robots = self.scenario_config.robots
         self.num_sectors = warehouse.sectors.num_sectors
         self.num_slots = config.max_open_tasks
-        self.num_candidates = 1 + self.num_slots + self.num_sectors
+        per_sector = config.node_candidates
+        if per_sector:
+            anchors = sector_anchors(warehouse, per_sector)
+            self.candidate_nodes = anchors.nodes.reshape(-1)  # (λ·C,) sector-major
+        else:
+            self.candidate_nodes = np.zeros(0, dtype=np.int64)
+        self.candidate_sector = np.repeat(np.arange(self.num_sectors), per_sector)  # (λ·C,)
+        self.num_targets = self.num_sectors + self.candidate_nodes.size  # pre-positioning targets
+        self.num_cost_columns = self.num_slots + self.num_targets
+        self.num_candidates = 1 + self.num_cost_columns
         roadmap = warehouse.roadmap
         self.extent_m = float(max(1.0, roadmap.xy.max()))
         to_centres = warehouse.distances.rows(warehouse.sectors.centre)
@@ -165,7 +191,11 @@ class DecisionCore:
                 "history": spaces.Box(
                     0.0, MAX_COUNT, shape=(lam, HISTORY_FRAMES), dtype=np.float32
                 ),
-                "cost": spaces.Box(0.0, far, shape=(r, k + lam), dtype=np.float64),
+                "robot_task_slot": spaces.Box(-1, k - 1, shape=(r,), dtype=np.int64),
+                "candidate_xy": spaces.Box(
+                    0.0, self.extent_m, shape=(self.candidate_nodes.size, 2), dtype=np.float32
+                ),
+                "cost": spaces.Box(0.0, far, shape=(r, self.num_cost_columns), dtype=np.float64),
                 "action_mask": spaces.MultiBinary((r, self.num_candidates)),
             }
         )
@@ -187,7 +217,7 @@ class DecisionCore:
     def observe(self) -> dict[str, np.ndarray]:
         sim = self._require_sim()
         roadmap = self.warehouse.roadmap
-        r, k, lam = self.num_robots, self.num_slots, self.num_sectors
+        r, k = self.num_robots, self.num_slots
         node, ready = sim.robot_positions()
         state = sim.robot_state
         open_ids = sim.open_task_ids()[:k]
@@ -204,9 +234,11 @@ class DecisionCore:
         wait = np.zeros(k, dtype=np.float32)
         wait[:m] = sim.now_s - sim.tasks.publish_s[open_ids]
         delay = np.maximum(0.0, ready - sim.now_s)
-        cost = np.zeros((r, k + lam))
-        targets = np.concatenate([sim.tasks.pickup[open_ids], self.warehouse.sectors.centre])
-        cost[:, np.r_[0:m, k : k + lam]] = (
+        cost = np.zeros((r, self.num_cost_columns))
+        targets = np.concatenate(
+            [sim.tasks.pickup[open_ids], self.warehouse.sectors.centre, self.candidate_nodes]
+        )
+        cost[:, np.r_[0:m, k : self.num_cost_columns]] = (
             self.warehouse.distances.matrix(node, targets) + delay[:, None] * sim.config.speed_mps
         )
         mask = np.zeros((r, self.num_candidates), dtype=np.int8)
@@ -214,6 +246,12 @@ class DecisionCore:
         free = state != RobotState.LOADED
         mask[free, 1 : 1 + m] = 1
         mask[free, 1 + k :] = 1
+        slot_of = np.full(len(sim.tasks), -1, dtype=np.int64)
+        slot_of[open_ids] = np.arange(m)
+        task = sim.robot_task
+        fetching = (state == RobotState.TO_PICKUP) & (task >= 0)
+        task_slot = np.full(r, -1, dtype=np.int64)
+        task_slot[fetching] = slot_of[task[fetching]]
         return {
             "robot_node": node.astype(np.int64),
             "robot_xy": roadmap.xy[node].astype(np.float32),
@@ -225,6 +263,8 @@ class DecisionCore:
             "task_sector": task_sector,
             "task_wait_s": np.minimum(wait, self.max_time_s).astype(np.float32),
             "history": np.minimum(sim.published_history(HISTORY_FRAMES).T, MAX_COUNT),
+            "robot_task_slot": task_slot,
+            "candidate_xy": roadmap.xy[self.candidate_nodes].astype(np.float32),
             "cost": np.minimum(cost, self.far_m),
             "action_mask": mask,
         }
@@ -259,10 +299,14 @@ class DecisionCore:
         loaded = sim.robot_state == RobotState.LOADED
         in_range = (act >= 0) & (act < self.num_candidates)
         is_task = in_range & (act >= 1) & (act <= k)
-        is_sector = in_range & (act > k)
-        invalid = ~in_range | (is_task & (act - 1 >= m)) | ((is_task | is_sector) & loaded)
+        is_sector = in_range & (act > k) & (act <= k + self.num_sectors)
+        is_node = in_range & (act > k + self.num_sectors)
+        invalid = (
+            ~in_range | (is_task & (act - 1 >= m)) | ((is_task | is_sector | is_node) & loaded)
+        )
         is_task &= ~invalid
         is_sector &= ~invalid
+        is_node &= ~invalid
         robots_t = np.flatnonzero(is_task)
         tasks = self._slots[act[robots_t] - 1]
         _, first = np.unique(tasks, return_index=True)
@@ -275,8 +319,16 @@ class DecisionCore:
         robots_s = np.flatnonzero(is_sector)
         sectors = act[robots_s] - 1 - k
         hold = sim.now_s + self.config.horizon_frames * self.config.frame_s
+        robots_n = np.flatnonzero(is_node)
+        pick = act[robots_n] - 1 - k - self.num_sectors
         assignment = Assignment.concat(
-            [Assignment.tasks(robots_t, tasks), Assignment.sectors(robots_s, sectors, hold)]
+            [
+                Assignment.tasks(robots_t, tasks),
+                Assignment.sectors(robots_s, sectors, hold),
+                Assignment.nodes(
+                    robots_n, self.candidate_nodes[pick], hold, self.candidate_sector[pick]
+                ),
+            ]
         )
         return assignment, {"invalid_actions": int(invalid.sum()), "conflicts": conflicts}
 
@@ -295,6 +347,10 @@ class DecisionCore:
                 action[robot] = 1 + slot_of[target]
             elif kind == AssignKind.SECTOR:
                 action[robot] = 1 + self.num_slots + target
+            elif kind == AssignKind.NODE:
+                hit = np.flatnonzero(self.candidate_nodes == target)
+                if hit.size:  # a node that is one of the candidates
+                    action[robot] = 1 + self.num_slots + self.num_sectors + int(hit[0])
         return action
 
     # ------------------------------------------------------------------ steps

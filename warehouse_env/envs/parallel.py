@@ -21,20 +21,22 @@ SHARED_KEYS = (
     "task_sector",
     "task_wait_s",
     "history",
+    "candidate_xy",
 )
 
 
 class PreScheduleParallelEnv(ParallelEnv):
     """Multi-agent version of :class:`~warehouse_env.envs.preschedule.PreScheduleEnv`.
 
-    Agents ``robot_0 .. robot_{R-1}``. Each agent's action is one ``Discrete(1 + K + λ)``
-    candidate (keep, a task slot, a sector: the same rules as the single-agent env, conflicts
-    resolved the same way). Each agent observes a ``Dict`` with the shared part of the
-    single-agent observation (all robots' positions and states, the open-task slots, the sector
-    history) plus its own ``node``, ``xy``, ``state``, ``ready_s``, ``cost`` row (K + λ,) and
-    ``action_mask`` (1 + K + λ,). The reward is shared: every agent gets the team reward of the
-    single-agent env. ``terminations`` are all True when every task is delivered,
-    ``truncations`` all True after ``max_episode_steps``. Same arguments as the single-agent env.
+    Agents ``robot_0 .. robot_{R-1}``. Each agent's action is one ``Discrete(1 + K + λ + λ·C)``
+    candidate (keep, a task slot, a sector centre, a node candidate: the same rules as the
+    single-agent env, conflicts resolved the same way). Each agent observes a ``Dict`` with the
+    shared part of the single-agent observation (all robots' positions and states, the open-task
+    slots, the sector history, the node candidates) plus its own ``node``, ``xy``, ``state``,
+    ``ready_s``, ``cost`` row (K + λ + λ·C,) and ``action_mask`` (1 + K + λ + λ·C,). The reward
+    is shared: every agent gets the team reward of the single-agent env. ``terminations`` are all
+    True when every task is delivered, ``truncations`` all True after ``max_episode_steps``.
+    Same arguments as the single-agent env.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -63,7 +65,7 @@ class PreScheduleParallelEnv(ParallelEnv):
         self._default_seed = seed
         self._rng = np.random.default_rng(seed)
         global_space = self.core.observation_space
-        k_plus = self.core.num_slots + self.core.num_sectors
+        k_plus = self.core.num_cost_columns
         self._agent_space = spaces.Dict(
             {
                 **{key: global_space[key] for key in SHARED_KEYS},

@@ -18,15 +18,19 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     A fleet of robots serves tasks (pick up at a storage node, drop off at a station) published
     by a task flow of several merchants with shifts, order waves and bursts. Every
     ``decision_interval_s`` seconds the agent decides, for each robot, whether to keep its plan,
-    fetch one of the open real tasks, or pre-position in a sector where tasks are expected: the
+    fetch one of the open real tasks, or pre-position where tasks are expected (a sector's centre,
+    or one of its node candidates, where its next task is likely): the
     hybrid allocation decision of *Foresee and Act Ahead* (Cao et al.). Motion, service times and
     metrics come from :mod:`warehouse_env.simulator`; collisions are not modelled (v0).
 
     ## Action Space
-    ``MultiDiscrete([1 + K + λ] * R)``: for each of the ``R`` robots a candidate index. ``0`` keeps
-    the current plan; ``1..K`` fetches the task in open-task slot ``k - 1``; ``K+1..K+λ``
-    pre-positions in sector ``s`` until ``horizon_frames`` frames from now. ``K`` is
-    ``max_open_tasks``, ``λ`` the number of sectors. Invalid choices (masked, out of range, a
+    ``MultiDiscrete([1 + K + λ + λ·C] * R)``: for each of the ``R`` robots a candidate index.
+    ``0`` keeps the current plan; ``1..K`` fetches the task in open-task slot ``k - 1``;
+    ``K+1..K+λ`` pre-positions at the centre of sector ``s``; ``K+λ+1 ..`` pre-positions at node
+    candidate ``c`` of sector ``s`` (index ``K+λ+1+s·C+c``), serving that sector; both hold the
+    robot until ``horizon_frames`` frames from now. ``K`` is ``max_open_tasks``, ``λ`` the
+    number of sectors, ``C`` ``node_candidates`` (a sector's first anchor nodes: a greedy
+    p-median of its storage nodes, fixed per map). Invalid choices (masked, out of range, a
     padding slot, a loaded robot) become keep-current and are counted in
     ``info["invalid_actions"]``; a task chosen by several robots goes to the lowest-numbered one
     (``info["conflicts"]`` counts the others). An action of the wrong shape or dtype raises
@@ -47,9 +51,11 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | ``task_sector`` | (K,) int64 | pickup sector, -1 for padding |
     | ``task_wait_s`` | (K,) float32 | seconds since it was published |
     | ``history`` | (λ, 12) float32 | tasks published per sector in the last 12 frames |
-    | ``cost`` | (R, K + λ) float64 | distance (m) from each robot, once free, to each pickup |
-    |  |  | and sector centre; 0 on padding |
-    | ``action_mask`` | (R, 1 + K + λ) MultiBinary | valid candidates per robot |
+    | ``robot_task_slot`` | (R,) int64 | open-task slot each robot is fetching, -1 if none |
+    | ``candidate_xy`` | (λ·C, 2) float32 | coordinates of the node candidates, sector-major |
+    | ``cost`` | (R, K + λ + λ·C) float64 | distance (m) from each robot, once free, to each |
+    |  |  | pickup, sector centre and node candidate; 0 on padding |
+    | ``action_mask`` | (R, 1 + K + λ + λ·C) MultiBinary | valid candidates per robot |
 
     With :class:`~warehouse_env.wrappers.ForecastObservation`, also ``forecast_mean`` and
     ``forecast_std`` of shape (λ, horizon).
@@ -74,13 +80,16 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     ## Arguments
     ``gymnasium.make("warehouse_env/PreSchedule-v0", preset="small", map_file=None, sectors=None,
-    robots=None, tasks=None, arrival_window_s=None, decision_interval_s=5.0, frame_s=30.0,
-    horizon_frames=10, max_open_tasks=64, wait_penalty=0.1, seed=None, render_mode=None)``;
+    robots=None, tasks=None, arrival_window_s=None, load="moderate", decision_interval_s=5.0,
+    frame_s=30.0, horizon_frames=10, max_open_tasks=64, node_candidates=2, wait_penalty=0.1,
+    seed=None, render_mode=None)``; ``load`` names the preset's load (classic-km utilisation:
+    ``light`` ~60 %, ``moderate`` ~75 %, ``heavy`` ~90 %, ``saturated`` ~95 %).
     ``PreSchedule-{small,middle,large}-v0`` fix the preset. ``seed`` seeds the first reset when
     ``reset`` is called without one. ``render_mode`` is ``"rgb_array"`` or ``"human"``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version; node candidates, ``robot_task_slot`` and ``candidate_xy`` and the
+      ``load`` argument (default ``moderate``) added with node-level pre-positioning.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 8}  # noqa: RUF012

@@ -1,0 +1,306 @@
+"""One policy on one scenario: what ``simulate``, ``quickstart`` and the tables' cells share.
+
+:func:`run_policy` builds the scenario (a preset at a load, or a map file) and calls
+:func:`run_on_scenario`, which builds the policy and simulates the episode:
+
+* ``greedy``, ``classic-km`` (with its options, e.g. ``rematch``, ``age_weight``): as registered;
+* the pre-scheduling family, all on Hybrid-KM's matcher: ``null-km`` (zero forecast: the
+  control that differs only in foresight), ``hybrid-km`` (a predictor fitted on the scenario's
+  past, or a checkpoint), ``oracle-km`` (the true future counts per sector) and
+  ``clairvoyant-km`` (the true future tasks, node by node, ``horizon`` frames ahead). Anchor nodes
+  come from the past tasks' pickups (``Scenario.history_pickups``), never from the episode;
+* ``ppo:MODEL.zip``: a trained PPO agent played through the environment.
+
+A hybrid-km forecaster is wrapped in :class:`~predictors.precomputed.PrecomputedForecaster`: the
+forecasts of all the episode's frames are made in one batched pass (each still from its own past
+only), instead of one forward pass per 30 s frame.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import allocators
+from warehouse_env.layouts import DEFAULT_LOAD
+from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
+from warehouse_env.simulator import SimConfig
+from warehouse_env.warehouse import Warehouse
+
+MAP_FILE_ROBOTS = 20
+MAP_FILE_TASKS = 2000
+MAP_FILE_WINDOW_H = 4.0
+PRESCHEDULING = ("null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
+EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
+
+
+def policy_label(policy: str, options: dict[str, Any] | None = None) -> str:
+    """The row name of a policy with its options: ``classic-km (rematch, age 0.5)``."""
+    if not options:
+        return policy
+    if policy == "classic-km":
+        parts = (["rematch"] if options.get("rematch") else []) + (
+            [f"age {options['age_weight']:g}"] if options.get("age_weight") else []
+        )
+    else:
+        parts = [f"{k}={v}" for k, v in sorted(options.items())]
+    return f"{policy} ({', '.join(parts)})" if parts else policy
+
+
+def run_policy(
+    preset_name: str | None,
+    policy: str,
+    seed: int,
+    *,
+    run: int = 0,
+    robots: int | None = None,
+    tasks: int | None = None,
+    window_h: float | None = None,
+    load: str = DEFAULT_LOAD,
+    map_file: str | None = None,
+    sectors: int | None = None,
+    connectivity: int = 4,
+    sim_config: SimConfig | None = None,
+    warehouse: Warehouse | None = None,
+    progress: bool = False,
+    max_steps: int | None = None,
+    predictor: str | None = None,
+    horizon: int = 10,
+    history_days: float = 7.0,
+    train_epochs: int = 2,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Runs one policy on one scenario and returns the metrics and settings as a dict.
+
+    ``hybrid-km`` takes a ``predictor``: a registered name (fitted first on ``history_days`` of
+    the scenario's own past, never the evaluated episode; learned models train for
+    ``train_epochs``) or a checkpoint path. The other policies need none.
+    """
+    start = time.perf_counter()
+    window_s = None if window_h is None else window_h * 3600.0
+    if map_file:
+        warehouse = warehouse or Warehouse.from_file(
+            map_file, sectors=sectors, connectivity=connectivity, progress=progress
+        )
+        config = ScenarioConfig(
+            robots=robots or MAP_FILE_ROBOTS,
+            tasks=tasks or MAP_FILE_TASKS,
+            arrival_window_s=window_s or MAP_FILE_WINDOW_H * 3600.0,
+        )
+        scenario = build_scenario(warehouse, config, seed=seed, run=run)
+    else:
+        assert preset_name is not None
+        scenario = preset_scenario(
+            preset_name,
+            seed=seed,
+            run=run,
+            robots=robots,
+            tasks=tasks,
+            arrival_window_s=window_s,
+            load=load,
+            warehouse=warehouse,
+            progress=progress,
+        )
+    out = run_on_scenario(
+        scenario,
+        policy,
+        sim_config=sim_config,
+        progress=progress,
+        max_steps=max_steps,
+        predictor=predictor,
+        horizon=horizon,
+        history_days=history_days,
+        train_epochs=train_epochs,
+        options=options,
+    )
+    out["load"] = None if map_file or window_h is not None else load
+    out["wall_s"] = time.perf_counter() - start
+    return out
+
+
+def run_on_scenario(
+    scenario: Scenario,
+    policy: str,
+    *,
+    sim_config: SimConfig | None = None,
+    progress: bool = False,
+    max_steps: int | None = None,
+    predictor: str | None = None,
+    horizon: int = 10,
+    history_days: float = 7.0,
+    train_epochs: int = 2,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Runs one policy on a built scenario (a preset's, a map file's or a lifelong one).
+
+    Returns the policy (and its table label), scenario identity, fleet and load, the episode's
+    metrics and, for the pre-scheduling family, the predictor's settings.
+    """
+    identity: dict[str, Any] = {
+        "policy": policy,
+        "policy_label": policy_label(policy, options),
+        "map": scenario.warehouse.name,
+        "seed": scenario.seed,
+        "run": scenario.run,
+        "robots": scenario.config.robots,
+        "tasks": scenario.config.tasks,
+        "arrival_window_s": scenario.config.arrival_window_s,
+    }
+    if policy.startswith("ppo:"):
+        return {
+            **identity,
+            **_run_ppo(policy[4:], scenario, sim_config or SimConfig(), max_steps),
+        }
+    extra: dict[str, Any] = {}
+    if policy in PRESCHEDULING:
+        allocator, extra = prescheduling_policy(
+            policy,
+            scenario,
+            predictor,
+            horizon,
+            history_days,
+            train_epochs,
+            progress,
+            options or {},
+        )
+    else:
+        allocator = allocators.make(policy, **(options or {}))
+    result = scenario.simulator(sim_config).run(allocator, progress=progress)
+    if "forecaster" in extra:
+        wrapper = extra.pop("forecaster")
+        extra["forecast_lookups"] = wrapper.lookups
+        extra["forecast_direct"] = wrapper.direct
+    return {
+        **identity,
+        **result.metrics.to_dict(),
+        **extra,
+        "steps": result.steps,
+        "truncated": bool(result.truncated),
+        "sim_wall_s": result.wall_s,
+    }
+
+
+def episode_counts(scenario: Scenario, tail_s: float = EPISODE_TAIL_S) -> np.ndarray:
+    """Tasks published per frame and sector over the episode and ``tail_s`` after its last
+    publish: what the simulator will have published by each frame. # (frames, λ) float32"""
+    tasks = scenario.tasks
+    frame_s = tasks.frame_s
+    last = float(tasks.publish_s[-1]) if len(tasks) else 0.0
+    frames = int(np.ceil((last + tail_s) / frame_s)) + 1
+    counts = np.zeros((frames, scenario.warehouse.sectors.num_sectors), dtype=np.float32)
+    if len(tasks):
+        np.add.at(counts, (np.floor(tasks.publish_s / frame_s).astype(np.int64), tasks.sector), 1)
+    return counts
+
+
+def prescheduling_policy(
+    policy: str,
+    scenario: Scenario,
+    predictor: str | None,
+    horizon: int,
+    history_days: float,
+    train_epochs: int,
+    progress: bool,
+    options: dict[str, Any],
+) -> tuple[Any, dict[str, Any]]:
+    """Builds null-km, hybrid-km (its predictor fitted on the scenario's past), oracle-km or
+    clairvoyant-km; returns the allocator and what to record about it."""
+    info: dict[str, Any] = {"horizon_frames": horizon}
+    if policy == "null-km":
+        return allocators.make("null-km", horizon_frames=horizon, **options), info
+    if policy == "clairvoyant-km":
+        lookahead = horizon * scenario.config.frame_s
+        return allocators.make("clairvoyant-km", lookahead_s=lookahead, **options), info
+    pickups = scenario.history_pickups(history_days)
+    if policy == "oracle-km":
+        made = allocators.make(
+            "oracle-km", horizon_frames=horizon, pickup_counts=pickups, **options
+        )
+        return made, info
+    if not predictor:
+        raise ValueError("hybrid-km needs --predictor NAME_OR_CHECKPOINT (e.g. historical-average)")
+    import predictors
+    from allocators.hybrid_km import HybridKMConfig
+    from predictors.precomputed import PrecomputedForecaster
+
+    start = time.perf_counter()
+    past = scenario.history(history_days)
+    if Path(predictor).exists():
+        model = predictors.load(predictor)
+        source = "checkpoint"
+    else:
+        fit_options = {"epochs": train_epochs, "max_windows": 2000, "progress": progress}
+        model = predictors.make(predictor, **training_options(predictor, fit_options))
+        model.fit(past)
+        source = f"fitted on {history_days:g} days of the scenario's past"
+    if getattr(model, "horizon", horizon) < horizon:
+        raise ValueError(
+            f"predictor {predictor} forecasts {model.horizon} frames; --horizon is {horizon}"
+        )
+    keep = int(options.get("past_frames", HybridKMConfig().past_frames))
+    past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
+    forecaster = PrecomputedForecaster(
+        model, past.extended(episode_counts(scenario)), first_frame=past.num_frames
+    )
+    allocator = allocators.make(
+        "hybrid-km",
+        forecaster=forecaster,
+        past=past,
+        horizon_frames=horizon,
+        pickup_counts=pickups,
+        **options,
+    )
+    info.update(
+        predictor=predictor,
+        predictor_source=source,
+        predictor_setup_s=time.perf_counter() - start,
+        forecaster=forecaster,
+    )
+    return allocator, info
+
+
+def training_options(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    """``options`` for a learned predictor, none for a statistical one (which takes no
+    training settings)."""
+    import predictors
+    from predictors.neural import NeuralPredictor
+
+    return options if isinstance(predictors.make(name), NeuralPredictor) else {}
+
+
+def _run_ppo(
+    model_path: str, scenario: Scenario, sim_config: SimConfig, max_steps: int | None
+) -> dict[str, Any]:
+    """Plays a saved PPO model on ``scenario`` through the environment."""
+    from benchmarks.rl import load_ppo, run_env_episode
+    from warehouse_env.envs import PreScheduleEnv
+
+    model, settings = load_ppo(model_path)
+    env = PreScheduleEnv(
+        robots=scenario.config.robots,
+        tasks=scenario.config.tasks,
+        arrival_window_s=scenario.config.arrival_window_s,
+        decision_interval_s=sim_config.decision_interval_s,
+        max_open_tasks=int(settings.get("max_open_tasks", 64)),
+        horizon_frames=int(settings.get("horizon_frames", 10)),
+        warehouse=scenario.warehouse,
+    )
+    expected = model.observation_space["robot_state"].shape
+    if env.core.observation_space["robot_state"].shape != expected:
+        raise ValueError(
+            f"the PPO model {model_path} was trained for {expected[0]} robots; this scenario has "
+            f"{scenario.config.robots} (pass --robots {expected[0]})"
+        )
+    start = time.perf_counter()
+    out = run_env_episode(
+        env,
+        lambda obs: model.predict(obs, deterministic=True)[0],
+        scenario.seed,
+        scenario.run,
+        max_steps=max_steps,
+    )
+    out["sim_wall_s"] = time.perf_counter() - start
+    return out

@@ -1,0 +1,81 @@
+"""The batched forecast of a whole episode equals the frame-by-frame one; each frame sees only
+its own past."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import predictors
+from predictors.precomputed import PrecomputedForecaster
+from tests.predictors.helpers import random_dataset
+from tests.predictors.test_interface import _make
+from warehouse_env.datasets import TaskFlowDataset
+
+
+@pytest.fixture(scope="module")
+def data() -> TaskFlowDataset:
+    return random_dataset(4, frames=400, seed=3)
+
+
+def fitted(name: str, data: TaskFlowDataset) -> predictors.Predictor:
+    model = (
+        _make(name, epochs=1, max_windows=32, max_val_windows=32)
+        if name in ("tiny", "stgcn", "tdtgcn")
+        else predictors.make(name)
+    )
+    model.fit(data)
+    return model
+
+
+@pytest.mark.parametrize(
+    "name", ["historical-average", "last-value", "seasonal-naive", "zero", "stgcn", "tdtgcn"]
+)
+def test_forecasts_at__equals_predict_on_each_prefix(name: str, data: TaskFlowDataset) -> None:
+    model = fitted(name, data)
+    frames = np.array([200, 201, 257, 399, 400])
+    mean, std = model.forecasts_at(data, frames)
+    assert mean.shape == std.shape == (5, 4, model.horizon)
+    for i, f in enumerate(frames.tolist()):
+        one = model.predict(data.slice_frames(0, f))
+        np.testing.assert_allclose(mean[i], one.mean, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(std[i], one.std, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["historical-average", "stgcn"])
+def test_precomputed__serves_every_prefix_as_predict_would(
+    name: str, data: TaskFlowDataset
+) -> None:
+    model = fitted(name, data)
+    past = data.slice_frames(0, 300)
+    episode = data.counts[300:]
+    wrapper = PrecomputedForecaster(model, past.extended(episode), first_frame=300)
+    for f in (0, 1, 37, 100):
+        history = past.extended(episode[:f])
+        got, want = wrapper.predict(history), model.predict(history)
+        np.testing.assert_allclose(got.mean, want.mean, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(got.std, want.std, rtol=1e-6, atol=1e-6)
+        assert got.frame == want.frame == 300 + f
+    assert wrapper.lookups == 4 and wrapper.direct == 0
+
+
+def test_precomputed__the_future_changes_no_forecast_before_it(data: TaskFlowDataset) -> None:
+    # Two episodes that agree up to frame 60 and differ after it: every forecast made at or
+    # before frame 60 is the same (each frame sees only its past).
+    model = fitted("stgcn", data)
+    past = data.slice_frames(0, 300)
+    episode = data.counts[300:].copy()
+    other = episode.copy()
+    other[60:] = 5.0
+    a = PrecomputedForecaster(model, past.extended(episode), first_frame=300)
+    b = PrecomputedForecaster(model, past.extended(other), first_frame=300)
+    for f in (0, 30, 60):
+        history = past.extended(episode[:f])
+        np.testing.assert_array_equal(a.predict(history).mean, b.predict(history).mean)
+    history = past.extended(other[:61])
+    assert a.predict(history).frame == 361 and a.direct == 1  # not a prefix of a's data set
+
+
+def test_precomputed__rejects_a_first_frame_outside_the_data_set(data: TaskFlowDataset) -> None:
+    with pytest.raises(ValueError, match="first_frame 500 lies outside"):
+        PrecomputedForecaster(fitted("zero", data), data, first_frame=500)
