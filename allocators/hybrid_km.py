@@ -65,7 +65,7 @@ from scipy.special import ndtr
 
 from allocators.registry import register
 from allocators.slots import Slots, slots_from_forecast
-from warehouse_env.allocation import AllocationView, Assignment
+from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.placement import SectorAnchors, sector_anchors
 from warehouse_env.types import Forecast, RobotState
@@ -140,6 +140,7 @@ class HybridKMConfig:
     rematch: bool = True
     retarget: bool = True
     plan_loaded: bool = True
+    plan_loaded_every_step: bool = True
     completion_window_s: float = 600.0
     entropy_frames: int = 20
     max_predicted_per_sector: int = 50
@@ -420,9 +421,11 @@ class HybridKMAllocator:
     # ------------------------------------------------------------------ matching
     def _candidates(self, view: AllocationView, new_round: bool) -> np.ndarray:
         state = view.robot_state
-        if self.config.plan_loaded and self._has_slots:
+        cfg = self.config
+        full = cfg.rematch or new_round
+        if cfg.plan_loaded and self._has_slots and (full or cfg.plan_loaded_every_step):
             return np.arange(state.size)
-        if self.config.rematch or new_round:  # every robot not carrying a task
+        if full:  # every robot not carrying a task
             return np.flatnonzero(state != LOADED)
         return np.flatnonzero((state == IDLE) | (state == PREPOSITIONING))
 
@@ -470,7 +473,10 @@ class HybridKMAllocator:
         cfg = self.config
         scale, speed = self._scale, view.speed_mps
         held_by = view.open_robot
-        real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
+        if robots.size >= np.count_nonzero(view.robot_state != LOADED):
+            real = np.arange(held_by.size)  # every holder (fetching, not loaded) is a candidate
+        else:
+            real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
         real_tasks = view.open_tasks[real]
         real_sector = view.open_sector[real]
         n_real, n_slot, n_rob = real.size, len(slots), robots.size
@@ -569,47 +575,41 @@ class HybridKMAllocator:
         hold_s = cfg.hold_s if cfg.hold_s is not None else cfg.horizon_frames * view.frame_s
         hold_until = view.now_s + hold_s
         state = view.robot_state
-        task_r, task_t, node_r, node_n, node_s, releases = [], [], [], [], [], []
+        robot = robots[rows]
+        free = state[robot] != LOADED  # a loaded robot's match is a reservation: nothing is sent
+        robot, cols = robot[free], cols[free]
         matched = np.zeros(robots.size, dtype=bool)
-        for i, c in zip(rows.tolist(), cols.tolist(), strict=True):
-            r = int(robots[i])
-            if state[r] == LOADED:
-                continue  # a reservation: it is planned for, nothing is sent
-            if c < n_real:
-                matched[i] = True
-                if view.robot_task[r] != real_tasks[c]:
-                    task_r.append(r)
-                    task_t.append(int(real_tasks[c]))
-            elif c < n_real + n_slot:
-                matched[i] = True
-                k = c - n_real
-                s, n = int(slots.sector[k]), int(slots.node[k])
-                kept = (
-                    state[r] == PREPOSITIONING
-                    and view.robot_sector[r] == s
-                    and view.robot_target_node[r] == n
-                )
-                if not kept or new_round:  # a kept target is renewed once per round
-                    node_r.append(r)
-                    node_n.append(n)
-                    node_s.append(s)
+        matched[rows[free][cols < n_real + n_slot]] = True
+        real = cols < n_real
+        task_r, task_t = robot[real], real_tasks[cols[real]]
+        changed = view.robot_task[task_r] != task_t
+        task_r, task_t = task_r[changed], task_t[changed]
+        pre = (cols >= n_real) & (cols < n_real + n_slot)
+        node_r, k = robot[pre], cols[pre] - n_real
+        node_s, node_n = slots.sector[k], slots.node[k]
+        kept = (
+            (state[node_r] == PREPOSITIONING)
+            & (view.robot_sector[node_r] == node_s)
+            & (view.robot_target_node[node_r] == node_n)
+        )
+        if not new_round:  # a kept target is renewed once per round
+            node_r, node_n, node_s = node_r[~kept], node_n[~kept], node_s[~kept]
+        releases = np.zeros(0, dtype=np.int64)
         if cfg.hold_s is None and new_round:  # v0: a round that does not support a hold ends it
-            unsupported = ~matched & (state[robots] == PREPOSITIONING)
-            releases = robots[unsupported].tolist()
-
-        if not (task_r or node_r or releases):
+            releases = robots[~matched & (state[robots] == PREPOSITIONING)]
+        n_t, n_n, n_x = task_r.size, node_r.size, releases.size
+        if n_t + n_n + n_x == 0:
             return Assignment.empty()
-        return Assignment.concat(
-            [
-                Assignment.tasks(np.asarray(task_r, np.int64), np.asarray(task_t, np.int64)),
-                Assignment.nodes(
-                    np.asarray(node_r, np.int64),
-                    np.asarray(node_n, np.int64),
-                    hold_until,
-                    np.asarray(node_s, np.int64),
-                ),
-                Assignment.releases(np.asarray(releases, np.int64)),
-            ]
+        kind = np.repeat(
+            np.array([AssignKind.TASK, AssignKind.NODE, AssignKind.RELEASE], dtype=np.int8),
+            [n_t, n_n, n_x],
+        )
+        return Assignment(
+            np.concatenate([task_r, node_r, releases]),
+            kind,
+            np.concatenate([task_t, node_n, np.full(n_x, -1, dtype=np.int64)]),
+            np.concatenate([np.full(n_t, np.inf), np.full(n_n, hold_until), np.full(n_x, np.inf)]),
+            np.concatenate([np.full(n_t, -1), node_s, np.full(n_x, -1)]).astype(np.int64),
         )
 
 

@@ -52,12 +52,16 @@ def variants() -> dict[str, dict[str, Any]]:
 
 
 def plan_table6(
-    maps: Sequence[str], scenarios: int, load: str, predictor: str, history_days: float
+    maps: Sequence[str],
+    seeds: Sequence[int],
+    load: str,
+    predictor: str,
+    history_days: float,
 ) -> list[dict[str, Any]]:
     """The simulate cells of Table VI (null-km once per scenario, then every variant)."""
     cells = []
     for map_name in maps:
-        for seed in range(scenarios):
+        for seed in seeds:
             base = {
                 "table": "6",
                 "kind": "simulate",

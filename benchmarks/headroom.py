@@ -30,7 +30,7 @@ REDUCED = (("mpt_min", "MPT"), ("err_pickup", "ERR (pickup)"))
 def plan_table5(
     maps: Sequence[str],
     loads: Sequence[str],
-    scenarios: int,
+    seeds: Sequence[int],
     predictors: Sequence[str],
     learned: dict[str, bool],
     train_cell: Any,
@@ -46,7 +46,7 @@ def plan_table5(
     trains, sims = [], []
     for map_name in maps:
         for load in loads:
-            for seed in range(scenarios):
+            for seed in seeds:
                 base = {
                     "table": "5",
                     "kind": "simulate",

@@ -98,6 +98,8 @@ class Scale:
         lifelong_days: Days of simulated time in Table IV.
         load: The load of Tables III and VI (Table V sweeps every load).
         loads: The loads of Table V.
+        first_seed: The first scenario seed (seeds ``first_seed .. first_seed + scenarios - 1``):
+            a sweep on seeds an allocator was not tuned on.
     """
 
     name: str
@@ -115,6 +117,11 @@ class Scale:
     lifelong_map: str = "small"
     load: str = DEFAULT_LOAD
     loads: tuple[str, ...] = HEADROOM_LOADS
+    first_seed: int = 0
+
+    @property
+    def seeds(self) -> range:
+        return range(self.first_seed, self.first_seed + self.scenarios)
 
     def __post_init__(self) -> None:
         for name in ("predict_epochs", "scenarios", "runs", "train_epochs"):
@@ -122,6 +129,8 @@ class Scale:
                 raise ValueError(f"Scale.{name} must be >= 1, got {getattr(self, name)}")
         for load in (self.load, *self.loads):
             check_load(load)
+        if self.first_seed < 0:
+            raise ValueError(f"Scale.first_seed must be >= 0, got {self.first_seed}")
         for name in ("dataset_days", "history_days", "lifelong_days"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"Scale.{name} must be > 0, got {getattr(self, name)}")
@@ -250,7 +259,7 @@ def plan_table3(
     learned = _is_learned(predictor)
     trains, sims = [], []
     for map_name in scale.maps:
-        for seed in range(scale.scenarios):
+        for seed in scale.seeds:
             train = _train_cell(scale, map_name, "preset", seed, predictor, scale.load)
             if learned:
                 trains.append(train)
@@ -287,7 +296,7 @@ def plan_table5(scale: Scale, predictor: str) -> tuple[list[dict[str, Any]], lis
         return _train_cell(scale, map_name, "preset", seed, name, load)
 
     return headroom.plan_table5(
-        scale.maps, scale.loads, scale.scenarios, names, learned, train, scale.history_days
+        scale.maps, scale.loads, scale.seeds, names, learned, train, scale.history_days
     )
 
 
@@ -357,6 +366,12 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument("--loads", nargs="+", metavar="NAME", help="the loads of Table V")
     parser.add_argument("--scenarios", type=int, help="override the scale's scenarios per map")
     parser.add_argument("--runs", type=int, help="override the scale's runs per scenario")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        help="first scenario seed of Tables III, V, VI (default 0): e.g. seeds held out from "
+        "tuning",
+    )
     parser.add_argument("--horizons", type=int, nargs="+", help="Table III horizons, frames")
     parser.add_argument("--lifelong-days", type=float, help="override Table IV's days")
     parser.add_argument("--dataset-days", type=float, help="override Table II's data set days")
@@ -386,6 +401,7 @@ def _scale_of(args: argparse.Namespace) -> Scale:
         ("epochs", "predict_epochs"),
         ("windows", "predict_windows"),
         ("load", "load"),
+        ("first_seed", "first_seed"),
     ):
         if getattr(args, name) is not None:
             changes[field_name] = getattr(args, name)
@@ -517,7 +533,7 @@ def run_tables(args: argparse.Namespace) -> int:
             plot_table5(rows5, scale.maps, out / "table5_headroom.png")
     if "6" in tables:
         cells6 = plan_table6(
-            scale.maps, scale.scenarios, scale.load, args.ablation_predictor, scale.history_days
+            scale.maps, scale.seeds, scale.load, args.ablation_predictor, scale.history_days
         )
         sweep(cells6, "table VI")
         rows6 = rows_of(store, cells6)

@@ -237,6 +237,21 @@ class DistanceTable:
             out[mask] = self._lazy_row(target)[src[mask]]
         return out
 
+    def dense_rows(self, target_nodes: np.ndarray) -> np.ndarray | None:
+        """The table rows of ``target_nodes`` when the table is dense and they are all its
+        targets (for :meth:`from_rows`), else None. # (k,) int64"""
+        if self._data is None:
+            return None
+        rows = self.row_of[target_nodes]
+        return rows if (rows >= 0).all() else None
+
+    def from_rows(self, rows: np.ndarray, from_nodes: np.ndarray) -> np.ndarray:
+        """``d(from_nodes[i, j] -> target of rows[i])`` on a dense table: the hot path of the
+        simulator's motion model (no checks; get ``rows`` from :meth:`dense_rows`).
+        # (k, m) float32"""
+        assert self._data is not None
+        return self._data[rows[:, None], from_nodes]
+
     def matrix(self, from_nodes: np.ndarray, to_nodes: np.ndarray) -> np.ndarray:
         """Distances from each of ``from_nodes`` to each of ``to_nodes``.
 

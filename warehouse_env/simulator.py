@@ -314,13 +314,18 @@ class Simulator:
         travelled = np.clip((t - depart) * self.config.speed_mps, 0.0, leg)
         heads_of, lengths_of = self.warehouse.roadmap.padded_out_edges
         goal = self.robot_goal[robots]
+        table = self.warehouse.distances
+        goal_rows = table.dense_rows(goal)  # the fast path when every goal is a table target
         active = (self._cursor_m[robots] < travelled) & (self._cursor_node[robots] != goal)
         while active.any():
             idx = robots[active]
             node = self._cursor_node[idx]
             heads = heads_of[node]  # (k, max_degree); padding repeats the node, at infinite length
             lengths = lengths_of[node]
-            field = self.warehouse.distances.between(heads, goal[active][:, None])
+            if goal_rows is not None:
+                field = table.from_rows(goal_rows[active], heads)
+            else:
+                field = table.between(heads, goal[active][:, None])
             j = np.argmin(lengths + field, axis=1)
             pick = np.arange(idx.size)
             self._cursor_node[idx] = heads[pick, j]

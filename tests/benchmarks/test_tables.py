@@ -520,7 +520,7 @@ def test_table5_and_6__plans_cover_every_load_policy_and_variant() -> None:
     assert len(learned_trains) == 4 * 2 and len(learned_cells) == 4 * 2 * 6
     assert all("-moderate-" in c["checkpoint"] or c.get("load") != "moderate"
                for c in learned_cells if c.get("checkpoint"))  # fmt: skip
-    table6 = plan_table6(["small"], 1, "moderate", "historical-average", 7.0)
+    table6 = plan_table6(["small"], [0], "moderate", "historical-average", 7.0)
     assert len(variants()) == 2 + 2 * len(CHANGES)
     assert len(table6) == 1 + 2 * len(variants())
     v0 = next(
