@@ -30,30 +30,19 @@ from typing import Any, cast
 import numpy as np
 
 import allocators
-from benchmarks.runs import (
-    MAP_FILE_ROBOTS,
-    MAP_FILE_TASKS,
-    MAP_FILE_WINDOW_H,
-    run_policy,
-    training_options,
+from benchmarks.quickstart import (
+    QUICKSTART_POLICIES,
+    QUICKSTART_PREDICTOR,
+    cmd_quickstart,
+    print_table,
 )
+from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS, MAP_FILE_WINDOW_H, run_policy
 from warehouse_env.datasets import save_csv, save_npz
 from warehouse_env.layouts import DEFAULT_LOAD, LOADS, PRESETS, check_load
 from warehouse_env.roadmap import RoadmapError
-from warehouse_env.scenario import preset_scenario
 from warehouse_env.simulator import SimConfig
 from warehouse_env.taskflow import PROFILES, generate_dataset
 from warehouse_env.warehouse import Warehouse
-
-QUICKSTART_POLICIES = (
-    "greedy",
-    "classic-km",
-    "null-km",
-    "hybrid-km",
-    "oracle-km",
-    "clairvoyant-km",
-)
-QUICKSTART_PREDICTOR = "tdtgcn"
 
 
 def _progress_wanted(args: argparse.Namespace) -> bool:
@@ -163,7 +152,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         _print_json(result)
     else:
-        _print_table([result])
+        print_table([result])
     return 0
 
 
@@ -235,195 +224,6 @@ def cmd_render(args: argparse.Namespace) -> int:
         _print_json(summary)
     else:
         print(f"wrote {len(frames)} frames ({step + 1} steps of {args.policy}) to {path}")
-    return 0
-
-
-# ---------------------------------------------------------------------- quickstart
-TABLE_COLUMNS = (
-    ("policy_label", "policy", "{}"),
-    ("err", "ERR %", "{:.1f}"),
-    ("err_pickup", "ERR(pickup) %", "{:.1f}"),
-    ("mpt_min", "MPT min", "{:.2f}"),
-    ("mtr", "MTR %", "{:.2f}"),
-    ("throughput_per_h", "tasks/h", "{:.0f}"),
-    ("utilisation", "util %", "{:.1f}"),
-    ("tasks_delivered", "delivered", "{}"),
-    ("makespan_s", "makespan h", "{:.2f}"),
-    ("sim_wall_s", "wall s", "{:.1f}"),
-)
-
-
-def _cell(key: str, fmt: str, row: dict[str, Any]) -> str:
-    value = row.get(key)
-    if value is None:
-        return "-"
-    if key in ("err", "err_pickup", "mtr", "utilisation"):
-        value = 100.0 * value
-    if key == "makespan_s":
-        value = value / 3600.0
-    return fmt.format(value)
-
-
-def _print_table(rows: list[dict[str, Any]]) -> None:
-    headers = [title for _, title, _ in TABLE_COLUMNS]
-    cells = [[_cell(key, fmt, row) for key, _, fmt in TABLE_COLUMNS] for row in rows]
-    widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(headers)]
-    print("  ".join(h.rjust(w) for h, w in zip(headers, widths, strict=False)))
-    for c in cells:
-        print("  ".join(v.rjust(w) for v, w in zip(c, widths, strict=False)))
-
-
-def _reading(rows: list[dict[str, Any]]) -> str:
-    """A short reading of the quickstart table: foresight's gain against its control."""
-    by_policy = {row["policy"]: row for row in rows}
-    null = by_policy.get("null-km")
-    if null is None:
-        return ""
-
-    def change(name: str) -> str:
-        row = by_policy[name]
-        pct = 100.0 * (row["mpt_min"] - null["mpt_min"]) / null["mpt_min"]
-        return f"{row.get('policy_label', name)} {pct:+.0f}%"
-
-    found = [p for p in ("hybrid-km", "oracle-km", "clairvoyant-km") if p in by_policy]
-    if not found:
-        return ""
-    lines = [
-        "\nreading: mean pickup time against null-km (the same matcher with no forecast, so the "
-        "difference is foresight alone): " + ", ".join(change(p) for p in found) + "."
-    ]
-    if "classic-km" in by_policy:
-        lines.append(
-            "classic-km matches idle robots only, without re-matching: "
-            + change("classic-km")
-            + " against null-km is the matcher, not foresight."
-        )
-    if "hybrid-km" in by_policy:
-        h = by_policy["hybrid-km"]
-        lines.append(
-            f"hybrid-km pays {100 * h['mtr']:.2f}% misguided trips (MTR); literal ERR moves only "
-            f"with the makespan ({100 * null['err']:.1f}% -> {100 * h['err']:.1f}%), ERR (pickup) "
-            f"with the pickup distance ({100 * null['err_pickup']:.1f}% -> "
-            f"{100 * h['err_pickup']:.1f}%)."
-        )
-    return "\n".join(lines)
-
-
-def _quickstart_predictor(
-    args: argparse.Namespace, scenario: Any, out_dir: Path, progress: bool
-) -> tuple[str, dict[str, Any]]:
-    """Fits the quickstart's predictor on the scenario's past; returns its checkpoint and scores.
-
-    The past is ``--history-days`` of task flow before the episode (never the episode). The
-    predictor is trained briefly (``--train-epochs``) on the chronological split of that past and
-    scored on its last tenth; a plot of predicted against true flow goes to ``forecast.png``.
-    """
-    import predictors
-    from benchmarks.plots import plot_forecast
-    from predictors.base import forecast_split
-    from predictors.metrics import horizon_metrics
-
-    if Path(args.predictor).exists():
-        return args.predictor, {"predictor_source": "checkpoint"}
-    past = scenario.history(args.history_days)
-    print(
-        f"  task history: {args.history_days:g} days before the episode, "
-        f"{past.num_frames} frames x {past.num_sectors} sectors, "
-        f"{int(past.counts.sum())} tasks",
-        file=sys.stderr,
-    )
-    import torch
-
-    # One thread: small models train fastest so, and a shared machine does not stall them.
-    torch.set_num_threads(1)
-    options = {
-        "epochs": args.train_epochs,
-        "max_windows": 1000,
-        "max_val_windows": 500,
-        "progress": progress,
-    }
-    model = predictors.make(args.predictor, **training_options(args.predictor, options))
-    start = time.perf_counter()
-    print(f"  training {args.predictor} ({args.train_epochs} epochs) ...", file=sys.stderr)
-    report = model.fit(past)
-    path = out_dir / "predictor.pt"
-    model.save(path)
-    frames, y_true, y_pred = forecast_split(model, past, "test")
-    scores = horizon_metrics(y_true, y_pred, (args.horizon,))[args.horizon]
-    plot_forecast(
-        past.name, frames, y_true, {args.predictor: y_pred}, args.horizon, out_dir / "forecast.png"
-    )
-    print(
-        f"  {args.predictor}: {report.num_parameters:,} parameters, "
-        f"fit {time.perf_counter() - start:.1f} s; on the last tenth of the history at "
-        f"horizon {args.horizon}: MAE {scores['mae']:.3f}, WMAPE {scores['wmape']:.3f}",
-        file=sys.stderr,
-    )
-    info = {
-        "predictor_fit_s": time.perf_counter() - start,
-        "predictor_parameters": report.num_parameters,
-        "predictor_test": scores,
-    }
-    return str(path), info
-
-
-def cmd_quickstart(args: argparse.Namespace) -> int:
-    from benchmarks.plots import plot_maps, plot_policy_bars
-
-    progress = _progress_wanted(args)
-    check_load(args.load)
-    print(
-        f"warehouse-bench quickstart: preset '{args.preset}', seed {args.seed}, load {args.load}",
-        file=sys.stderr,
-    )
-    warehouse = Warehouse.from_preset(args.preset, progress=progress)
-    counts = warehouse.roadmap.counts()
-    spec = PRESETS[args.preset]
-    print(
-        f"  map: {counts['nodes']} nodes, {counts['edges']} edges, {counts['sectors']} sectors, "
-        f"{counts['stations']} stations; {spec.robots} robots, {spec.tasks} tasks over "
-        f"{spec.window_s(args.load) / 3600:.2f} h (load {args.load}: classic-km about "
-        f"{100 * LOADS[args.load]:.0f}% busy)",
-        file=sys.stderr,
-    )
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    predictor_info: dict[str, Any] = {}
-    source = args.predictor
-    if "hybrid-km" in args.policies:
-        scenario = preset_scenario(args.preset, seed=args.seed, load=args.load, warehouse=warehouse)
-        source, predictor_info = _quickstart_predictor(args, scenario, out_dir, progress)
-    rows = []
-    for policy in args.policies:
-        label = f"{policy} ({args.predictor})" if policy == "hybrid-km" else policy
-        print(f"  running {label} ...", file=sys.stderr)
-        row = run_policy(
-            args.preset,
-            policy,
-            args.seed,
-            load=args.load,
-            warehouse=warehouse,
-            progress=progress,
-            predictor=source if policy == "hybrid-km" else None,
-            horizon=args.horizon,
-            history_days=args.history_days,
-        )
-        if policy == "hybrid-km":
-            row["policy_label"] = label
-            row["predictor"] = args.predictor
-            row.update(predictor_info)
-        rows.append(row)
-    (out_dir / "metrics.json").write_text(json.dumps(rows, indent=2))
-    plot_policy_bars(rows, out_dir / "metrics.png")
-    plot_maps([args.preset], out_dir / "map.png")
-    if args.json:
-        _print_json({"preset": args.preset, "seed": args.seed, "load": args.load, "results": rows})
-        return 0
-    print()
-    _print_table(rows)
-    print(_reading(rows))
-    pngs = ", ".join(p.name for p in sorted(out_dir.glob("*.png")))
-    print(f"results written to {out_dir / 'metrics.json'}; plots: {pngs}")
     return 0
 
 

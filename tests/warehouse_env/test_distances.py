@@ -211,6 +211,42 @@ def test_distances__non_target_raises_key_error_naming_it(small_map: Roadmap, la
         table.path(station, not_target)
 
 
+@pytest.mark.parametrize("lazy", [False, True], ids=["dense", "lazy"])
+def test_distances__added_targets_answer_like_a_table_built_with_them(
+    small_map: Roadmap, lazy: bool
+) -> None:
+    table = DistanceTable.build(
+        small_map, small_map.station_nodes, cache_dir=False, max_dense_bytes=1 if lazy else 1 << 30
+    )
+    extra = small_map.storage_nodes[:3]
+    reference = DistanceTable.build(
+        small_map, np.concatenate([small_map.station_nodes, extra]), cache_dir=False
+    )
+    table.add_targets(extra)
+    sources = np.arange(0, small_map.num_nodes, 7)
+    station = small_map.station_nodes[:2]
+    targets = np.concatenate([station, extra])
+    np.testing.assert_array_equal(table.rows(targets), reference.rows(targets))
+    np.testing.assert_array_equal(
+        table.matrix(sources, targets), reference.matrix(sources, targets)
+    )
+    pairs = np.resize(targets, sources.size)
+    np.testing.assert_array_equal(table.between(sources, pairs), reference.between(sources, pairs))
+    assert table.dense_rows(extra) is None  # the motion model's fast path is for table targets
+    with pytest.raises(ValueError, match="nodes must lie in"):
+        table.add_targets([small_map.num_nodes])
+
+
+def test_distances__from_rows_is_between_on_table_targets(small_table: DistanceTable) -> None:
+    goals = small_table.targets[:4].astype(np.int64)
+    rows = small_table.dense_rows(goals)
+    assert rows is not None
+    heads = np.arange(12).reshape(4, 3)
+    np.testing.assert_array_equal(
+        small_table.from_rows(rows, heads), small_table.between(heads, goals[:, None])
+    )
+
+
 # ---------------------------------------------------------------------- disk cache
 def _build(roadmap: Roadmap, cache: Path, **kwargs: object) -> DistanceTable:
     return DistanceTable.build(roadmap, targets_of(roadmap), cache_dir=cache, **kwargs)  # type: ignore[arg-type]

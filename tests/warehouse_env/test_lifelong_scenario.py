@@ -49,3 +49,18 @@ def test_lifelong_scenario__the_same_hours_get_the_same_rate_whatever_the_length
     first_day = int((two.tasks.publish_s < 86400.0).sum())
     # Two days carry the first day's tasks again (up to multinomial noise) plus the second's.
     assert abs(first_day - one.config.tasks) < 0.03 * one.config.tasks
+
+
+def test_scenario__history_pickups_match_the_history_counts_per_sector(small: Warehouse) -> None:
+    from warehouse_env.scenario import preset_scenario
+
+    scenario = preset_scenario("small", seed=2, warehouse=small)
+    pickups = scenario.history_pickups(1.0)
+    roadmap = small.roadmap
+    assert pickups.shape == (roadmap.num_nodes,)
+    assert (pickups[roadmap.role != 1] == 0).all()  # only storage nodes are pickups
+    per_sector = np.bincount(roadmap.sector[roadmap.storage_nodes],
+                             weights=pickups[roadmap.storage_nodes],
+                             minlength=small.sectors.num_sectors)  # fmt: skip
+    np.testing.assert_array_equal(per_sector, scenario.history(1.0).counts.sum(axis=0))
+    np.testing.assert_array_equal(pickups, scenario.history_pickups(1.0))  # same seed, same draw
