@@ -559,3 +559,28 @@ def test_tables__headroom_and_ablation_sweep_through_the_cli(tmp_path: Path) -> 
     for stem in ("table5", "table6"):
         assert (tmp_path / f"{stem}.md").read_text().startswith("## Table")
     assert (tmp_path / "table5_headroom.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_operating_point__plans_and_renders_a_knob_sweep_by_hand() -> None:
+    from benchmarks.operating_point import plan, render
+
+    cells = plan("misguide_weight", [1.0, 6.0], ["small"], [10, 11], "moderate", "zero")
+    assert len(cells) == 2 * (1 + 2)
+    assert {c["options"]["misguide_weight"] for c in cells if c["policy"] == "hybrid-km"} == {
+        1.0,
+        6.0,
+    }
+
+    def row(cell: dict, mpt: float, mtr: float = 0.0) -> dict:
+        return {"config": cell, "metrics": {"mpt_min": mpt, "mtr": mtr}}
+
+    null = {c["seed"]: c for c in cells if c["policy"] == "null-km"}
+    hybrid = {(c["seed"], c["options"]["misguide_weight"]): c for c in cells if "options" in c}
+    rows = [row(null[10], 1.0), row(null[11], 0.5)]
+    rows += [row(hybrid[(10, 1.0)], 0.8, 0.02), row(hybrid[(11, 1.0)], 0.4, 0.04)]
+    header, body, records = render(rows, "misguide_weight", [1.0, 6.0], ["small"])
+    assert header == ["misguide_weight", "small MPT (min)", "small vs null-km (%)", "small MTR (%)"]
+    # Paired: 20 % and 20 % below null-km -> 20 ± 0; MTR 2 and 4 % -> 3 %.
+    assert [c.text for c in body[0][1:]] == ["0.60 ± 2.54", "20.0 ± 0.0", "3.00 ± 12.71"]
+    assert [c.text for c in body[1][1:]] == ["-", "-", "-"]  # not run yet
+    assert records[0]["small"]["vs_null_pct"][0] == pytest.approx(20.0)
