@@ -140,7 +140,6 @@ class HybridKMConfig:
     rematch: bool = True
     retarget: bool = True
     plan_loaded: bool = True
-    plan_loaded_every_step: bool = True
     completion_window_s: float = 600.0
     entropy_frames: int = 20
     max_predicted_per_sector: int = 50
@@ -358,8 +357,10 @@ class HybridKMAllocator:
         cfg = self.config
         forecast = self._forecast(view)
         self.last_forecast = forecast
-        mean = forecast.mean[:, : cfg.horizon_frames]
-        std = forecast.std[:, : cfg.horizon_frames]
+        # Own C-ordered copies: the sums below then do not depend on how the forecaster laid
+        # out its arrays (a batched forecast and a per-frame one give the same decisions).
+        mean = np.ascontiguousarray(forecast.mean[:, : cfg.horizon_frames])
+        std = np.ascontiguousarray(forecast.std[:, : cfg.horizon_frames])
         con = confidence_term(mean, std)
         ens = entropy_score(view.history(cfg.entropy_frames))
         self._round.mean = mean
@@ -423,7 +424,7 @@ class HybridKMAllocator:
         state = view.robot_state
         cfg = self.config
         full = cfg.rematch or new_round
-        if cfg.plan_loaded and self._has_slots and (full or cfg.plan_loaded_every_step):
+        if cfg.plan_loaded and self._has_slots:
             return np.arange(state.size)
         if full:  # every robot not carrying a task
             return np.flatnonzero(state != LOADED)

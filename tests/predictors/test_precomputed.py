@@ -49,7 +49,7 @@ def test_precomputed__serves_every_prefix_as_predict_would(
     model = fitted(name, data)
     past = data.slice_frames(0, 300)
     episode = data.counts[300:]
-    wrapper = PrecomputedForecaster(model, past.extended(episode), first_frame=300)
+    wrapper = PrecomputedForecaster(model, past.extended(episode), first_frame=300, chunk_frames=30)
     for f in (0, 1, 37, 100):
         history = past.extended(episode[:f])
         got, want = wrapper.predict(history), model.predict(history)
@@ -57,6 +57,7 @@ def test_precomputed__serves_every_prefix_as_predict_would(
         np.testing.assert_allclose(got.std, want.std, rtol=1e-6, atol=1e-6)
         assert got.frame == want.frame == 300 + f
     assert wrapper.lookups == 4 and wrapper.direct == 0
+    assert wrapper.passes == 3  # chunks at frames 0, 37 and 100: frames 1..29 came with 0
 
 
 def test_precomputed__the_future_changes_no_forecast_before_it(data: TaskFlowDataset) -> None:
@@ -79,3 +80,29 @@ def test_precomputed__the_future_changes_no_forecast_before_it(data: TaskFlowDat
 def test_precomputed__rejects_a_first_frame_outside_the_data_set(data: TaskFlowDataset) -> None:
     with pytest.raises(ValueError, match="first_frame 500 lies outside"):
         PrecomputedForecaster(fitted("zero", data), data, first_frame=500)
+    with pytest.raises(ValueError, match="chunk_frames must be >= 1"):
+        PrecomputedForecaster(fitted("zero", data), data, first_frame=0, chunk_frames=0)
+
+
+def test_precomputed__hybrid_km_decides_the_same_with_batched_and_per_frame_forecasts() -> None:
+    import allocators
+    from benchmarks.runs import episode_counts
+    from warehouse_env.scenario import ScenarioConfig, build_scenario
+    from warehouse_env.warehouse import Warehouse
+
+    warehouse = Warehouse.from_preset("small")
+    config = ScenarioConfig(robots=10, tasks=300, arrival_window_s=1800.0)
+    scenario = build_scenario(warehouse, config, seed=4)
+    past = scenario.history(1.0)  # under Hybrid-KM's past_frames, so it is passed whole
+    model = predictors.make("historical-average")
+    model.fit(past)
+    batched = PrecomputedForecaster(
+        model, past.extended(episode_counts(scenario)), first_frame=past.num_frames
+    )
+    runs = [
+        scenario.simulator().run(allocators.make("hybrid-km", forecaster=f, past=past)).trace
+        for f in (model, batched)
+    ]
+    assert batched.lookups > 0 and batched.direct == 0
+    np.testing.assert_array_equal(runs[0].task_pickup_s, runs[1].task_pickup_s)
+    np.testing.assert_array_equal(runs[0].seg_distance_m, runs[1].seg_distance_m)
