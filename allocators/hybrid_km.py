@@ -9,8 +9,11 @@ off) and in space (the ``k``-th slot of a sector is served from its ``k``-th anc
 p-median of the sector's past pickups, :mod:`warehouse_env.placement`; or its centre).
 
 **Cost.** The matching (``scipy.optimize.linear_sum_assignment``) is over the candidate robots
-(every robot not carrying a task) against the open real tasks, the slots and one "stay" option
-per robot (cost 0: keep the current plan). The paper's cost, for robot ``j`` and task ``i``::
+(every robot not carrying a task; and, for slots only, loaded robots from their drop-off once
+free: a slot matched to one is reserved, nothing is sent) against the open real tasks, the slots
+and one "stay" option per robot (cost 0: keep the current plan). It runs at every step where
+something changed (a task published, a robot freed, a new round). The paper's cost, for robot
+``j`` and task ``i``::
 
     C_ij = alpha * u(T_i) + beta * d_h(r_j, T_i) + sigma * eta_S(T_i)    (alpha = 0 for real tasks)
     u(T) = mu * Con(T) - (1 - mu) * EnScore(X_raw)
@@ -22,15 +25,18 @@ keeps every element, and here is what each does:
   For a slot it enters through the **expected saving** (metres of pickup distance)::
 
       saving = q * max(0, D_S - rho - late) - (1 - q) * kappa * d - tau * slack
+               - t_w * (d - D_S)
 
   ``d`` the distance to the slot's node; ``late`` how far behind the slot's due time the robot
   arrives (``(arrival - due)+ * speed``); ``slack`` how early (``(due - arrival)+ * speed``:
   a robot sent now to a task needed in five minutes is tied up for nothing, and another can go
   later); ``D_S`` the distance a task of the sector waits for when a robot comes from the
   stations (where robots stand after delivering), ``rho`` the distance still to drive from the
-  slot's node; ``q = 1 - Con`` the confidence of the forecast; ``kappa`` the weight of a
-  misguided trip. The slot's cost is ``- beta * saving / scale``, and **a robot is sent only when
-  its expected saving is positive** (otherwise the pair is forbidden and it stays).
+  slot's node; ``q`` the chance that the sector gets at least ``k`` more tasks over the horizon
+  for its ``k``-th slot (:meth:`HybridKMAllocator.slot_terms`); ``kappa`` the weight of a
+  misguided trip; ``t_w`` the weight of driving farther than a robot from the stations would.
+  The slot's cost is ``- beta * saving / scale``, and **a robot is sent only when its expected
+  saving is positive** (otherwise the pair is forbidden and it stays).
 * ``u``: ``Con`` is the forecast's relative uncertainty ``sqrt(sum_h std^2) / (E + sqrt(sum_h
   std^2))`` in [0, 1); ``EnScore`` the normalised entropy of the sector's recent counts (a
   steady history makes a forecast more trustworthy). ``alpha * u`` shifts a slot's cost.
@@ -41,9 +47,10 @@ keeps every element, and here is what each does:
 
 **Holding.** A robot matched to a slot pre-positions at the slot's node, serving its sector, held
 for ``hold_s`` (its own setting; renewed at each round while it keeps a slot of that sector).
-It is **not locked** in the sector: it may take any real task, at ``+ leave_weight * beta *
-D_S / scale`` for a task outside its sector (what leaving loses: the trip it made becomes
-misguided). It is released when its hold ends (the prediction was false). A robot heading empty
+It is **not locked** in the sector: it may take any real task, or move to serve another sector,
+at ``+ leave_weight * beta * pending_m / scale`` (``pending_m`` the distance of its trip so far:
+what leaving loses, since that trip becomes misguided). It is released when its hold ends (the
+prediction was false). A robot heading empty
 to a real task may switch to a cheaper one (``rematch``); a robot's current choice is discounted
 by ``hysteresis`` so that nothing oscillates. A robot waiting at a node takes a task published
 there at publish (the simulator's rule).
@@ -51,7 +58,8 @@ there at publish (the simulator's rule).
 **The paper's first version** (kept for the ablation, each change its own flag): held robots
 locked into their sector (``sector_lock``), held for the forecast horizon and released when the
 next round does not support them (``hold_s=None``), slots all due now (``slot_timing=False``) at
-the sector centre (``placement="centre"``), sent when ``C < stay_cost`` (``saving_gate=False``).
+the sector centre (``placement="centre"``), sent when ``C < stay_cost`` (``saving_gate=False``),
+with robots free now only (``plan_loaded=False``). ``benchmarks/ablation.py`` measures each.
 """
 
 from __future__ import annotations
