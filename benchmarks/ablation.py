@@ -59,17 +59,12 @@ def plan_table6(
     history_days: float,
 ) -> list[dict[str, Any]]:
     """The simulate cells of Table VI (null-km once per scenario, then every variant)."""
+    from benchmarks.cells import simulate_cell
+
     cells = []
     for map_name in maps:
         for seed in seeds:
-            base = {
-                "table": "6",
-                "kind": "simulate",
-                "map": map_name,
-                "seed": seed,
-                "run": 0,
-                "load": load,
-            }
+            base = simulate_cell("6", map_name, seed, load)
             cells.append({**base, "policy": "null-km"})
             for label, options in variants().items():
                 for policy in ("hybrid-km", "oracle-km"):

@@ -58,6 +58,22 @@ def checkpoint_path(out: Path, cell: dict[str, Any]) -> Path:
     return out / "checkpoints" / name
 
 
+def simulate_cell(
+    table: str, map_name: str, seed: int, load: str, run: int = 0, **fields: Any
+) -> dict[str, Any]:
+    """The configuration of a ``simulate`` cell: one preset scenario (seed, load, run) and the
+    policy fields given (``policy``, ``horizon``, ``options``, ...)."""
+    return {
+        "table": table,
+        "kind": "simulate",
+        "map": map_name,
+        "seed": seed,
+        "run": run,
+        "load": load,
+        **fields,
+    }
+
+
 def cell_digest(cell: dict[str, Any]) -> str:
     """A short hash of the cell's whole configuration: its files' names carry it, so cells of
     different sweeps (scales, budgets) in one output folder never share a file."""

@@ -41,20 +41,13 @@ def plan_table5(
     Args:
         train_cell: ``(map, seed, predictor, load) -> train cell`` of the sweep's scale.
     """
-    from benchmarks.cells import checkpoint_path
+    from benchmarks.cells import checkpoint_path, simulate_cell
 
     trains, sims = [], []
     for map_name in maps:
         for load in loads:
             for seed in seeds:
-                base = {
-                    "table": "5",
-                    "kind": "simulate",
-                    "map": map_name,
-                    "seed": seed,
-                    "run": 0,
-                    "load": load,
-                }
+                base = simulate_cell("5", map_name, seed, load)
                 sims += [{**base, "policy": p} for p in ("classic-km", "null-km")]
                 sims += [{**base, "policy": p, "horizon": HEADROOM_HORIZON} for p in FORESIGHT]
                 for name in predictors:
@@ -200,7 +193,7 @@ def _record(stat: tuple[float, float, int] | None) -> dict[str, float] | None:
 
 def plot_table5(rows: Sequence[dict[str, Any]], maps: Sequence[str], path: Path) -> None:
     """MPT reduction against null-km versus classic-km's utilisation, one panel per map."""
-    from benchmarks.plots import pyplot
+    from benchmarks.plots import pyplot, save_figure
 
     data = reductions(rows)
     plt = pyplot()
@@ -225,7 +218,4 @@ def plot_table5(rows: Sequence[dict[str, Any]], maps: Sequence[str], path: Path)
         ax.set_ylabel("reduction (%)")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)

@@ -28,17 +28,12 @@ def plan(
     knob: str, values: list[Any], maps: list[str], seeds: list[int], load: str, predictor: str
 ) -> list[dict[str, Any]]:
     """One null-km cell per scenario and one hybrid-km cell per scenario and value."""
+    from benchmarks.cells import simulate_cell
+
     cells = []
     for map_name in maps:
         for seed in seeds:
-            base = {
-                "table": "operating-point",
-                "kind": "simulate",
-                "map": map_name,
-                "seed": seed,
-                "run": 0,
-                "load": load,
-            }
+            base = simulate_cell("operating-point", map_name, seed, load)
             cells.append({**base, "policy": "null-km"})
             for value in values:
                 cells.append(

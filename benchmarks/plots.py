@@ -27,6 +27,14 @@ def pyplot() -> Any:
     return plt
 
 
+def save_figure(fig: Any, path: Path) -> None:
+    """Lays out, writes (creating the folder) and closes a figure."""
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+
+
 def plot_horizon(rows: Sequence[dict[str, Any]], maps: Sequence[str], path: Path) -> None:
     """ERR and MPT against horizon, one column per map (mean ± 95 % interval)."""
     from benchmarks.render import aggregate
@@ -58,10 +66,7 @@ def plot_horizon(rows: Sequence[dict[str, Any]], maps: Sequence[str], path: Path
             ax.set_xlabel("horizon (30 s frames)")
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def _draw_flow(
@@ -92,10 +97,7 @@ def _draw_flow(
     axes[0, 0].set_title(title)
     axes[-1, 0].set_xlabel("frame (test part)")
     axes[0, 0].legend(fontsize=6, ncol=4, loc="upper right")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_flow_samples(out: Path, cells: Sequence[dict[str, Any]], path: Path) -> bool:
@@ -138,10 +140,7 @@ def plot_maps(maps: Sequence[str], path: Path) -> None:
         ax.set_aspect("equal")
         ax.axis("off")
     axes[0, 0].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_policy_bars(rows: Sequence[dict[str, Any]], path: Path) -> None:
@@ -160,10 +159,7 @@ def plot_policy_bars(rows: Sequence[dict[str, Any]], path: Path) -> None:
         ax.set_title(title)
         for i, v in enumerate(values):
             ax.text(i, v, f"{v:.2f}", ha="center", va="bottom", fontsize=7)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def plot_forecast(

@@ -256,6 +256,8 @@ def plan_table3(
     horizons: Sequence[int] = TABLE3_HORIZONS,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """``(train cells, simulate cells)`` of Table III (at ``scale.load``)."""
+    from benchmarks.cells import simulate_cell
+
     learned = _is_learned(predictor)
     trains, sims = [], []
     for map_name in scale.maps:
@@ -264,8 +266,7 @@ def plan_table3(
             if learned:
                 trains.append(train)
             for run in range(scale.runs):
-                base = {"table": "3", "kind": "simulate", "map": map_name, "seed": seed}
-                base.update(run=run, load=scale.load)
+                base = simulate_cell("3", map_name, seed, scale.load, run=run)
                 sims += _policy_cells(
                     base, scale, predictor, learned, horizons, extra_policies, train
                 )

@@ -47,11 +47,15 @@ def corridor_warehouse() -> Warehouse:
     src = np.array([0, 1, 1, 2, 2, 3, 3, 4])
     dst = np.array([1, 0, 2, 1, 3, 2, 4, 3])
     sector = np.array([-1, -1, 0, -1, 1])
-    roadmap = Roadmap.from_edges(xy, role, src, dst, name="corridor", sector=sector)
+    return warehouse_of(Roadmap.from_edges(xy, role, src, dst, name="corridor", sector=sector))
+
+
+def warehouse_of(roadmap: Roadmap, sigma: float = 10.0) -> Warehouse:
+    """A hand-built roadmap with its sector graph and an in-memory distance table."""
     centre = sector_centres(roadmap)
     targets = np.concatenate([roadmap.storage_nodes, roadmap.station_nodes, centre])
     table = DistanceTable.build(roadmap, targets, cache_dir=False)
-    graph = SectorGraph.build(roadmap, table, sigma=10.0, centre=centre)
+    graph = SectorGraph.build(roadmap, table, sigma=sigma, centre=centre)
     return Warehouse(roadmap=roadmap, sectors=graph, distances=table)
 
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warehouse_env.distances import DistanceTable
+from tests.conftest import warehouse_of
 from warehouse_env.placement import sector_anchors
 from warehouse_env.roadmap import Roadmap
-from warehouse_env.sectors import SectorGraph, sector_centres
 from warehouse_env.types import NodeRole
 from warehouse_env.warehouse import Warehouse
 
@@ -21,12 +20,7 @@ def line_warehouse() -> Warehouse:
     src = np.concatenate([np.arange(n - 1), np.arange(1, n)])
     dst = np.concatenate([np.arange(1, n), np.arange(n - 1)])
     sector = np.array([-1, 0, 0, 0, 0, 0, 1])
-    roadmap = Roadmap.from_edges(xy, role, src, dst, name="line", sector=sector)
-    centre = sector_centres(roadmap)
-    targets = np.concatenate([roadmap.storage_nodes, roadmap.station_nodes, centre])
-    table = DistanceTable.build(roadmap, targets, cache_dir=False)
-    graph = SectorGraph.build(roadmap, table, sigma=10.0, centre=centre)
-    return Warehouse(roadmap=roadmap, sectors=graph, distances=table)
+    return warehouse_of(Roadmap.from_edges(xy, role, src, dst, name="line", sector=sector))
 
 
 def test_sector_anchors__greedy_p_median_by_hand() -> None:

@@ -137,28 +137,18 @@ def test_simulator__rejects_bad_node_targets_naming_robot_and_target(corridor: W
 
 def test_simulator__unreachable_node_target_is_a_clear_error() -> None:
     # A one-way spur: node 5 can be entered from node 4 but never left.
-    from tests.conftest import corridor_warehouse
+    from tests.conftest import corridor_warehouse, warehouse_of
+    from warehouse_env.roadmap import Roadmap
+    from warehouse_env.types import NodeRole
 
     base = corridor_warehouse().roadmap
-    from warehouse_env.distances import DistanceTable
-    from warehouse_env.roadmap import Roadmap
-    from warehouse_env.sectors import SectorGraph, sector_centres
-    from warehouse_env.types import NodeRole
 
     xy = np.vstack([base.xy, [[50.0, 0.0]]])
     role = np.concatenate([base.role, [NodeRole.AISLE]])
     src = np.concatenate([base.edge_sources, [4]])
     dst = np.concatenate([base.indices, [5]])
     sector = np.concatenate([base.sector, [-1]])
-    roadmap = Roadmap.from_edges(xy, role, src, dst, name="spur", sector=sector)
-    centre = sector_centres(roadmap)
-    targets = np.concatenate([roadmap.storage_nodes, roadmap.station_nodes, centre])
-    table = DistanceTable.build(roadmap, targets, cache_dir=False)
-    warehouse = Warehouse(
-        roadmap=roadmap,
-        sectors=SectorGraph.build(roadmap, table, sigma=10.0, centre=centre),
-        distances=table,
-    )
+    warehouse = warehouse_of(Roadmap.from_edges(xy, role, src, dst, name="spur", sector=sector))
     sim = Simulator(warehouse, corridor_tasks([0.0], [2]), np.array([1]))
     with pytest.raises(AssignmentError, match=r"robot 0 -> node 5 .*unreachable"):
         sim.apply(Assignment.nodes([0], [5]))
