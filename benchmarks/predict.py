@@ -3,15 +3,30 @@
 For each model of ``--models``: build it with ``predictors.make``, fit it on the chronological
 7:2:1 split (training part; early stopping on the validation part), and score MAE, RMSE and
 WMAPE (unmasked, on the count scale) at each horizon frame of ``--horizons`` on the test part.
-Every model is scored on the same forecast frames (those whose 12 input frames and 15 target
-frames lie in the test part).
+Every model forecasts ``H = max(--horizons)`` frames (15 with the default horizons 3,5,10,15),
+so the series a data set must hold follows the horizons asked for: each part of the split holds
+a window of 12 input + ``H`` frames, at least ``10 * (12 + H)`` frames in all (270 for the
+default, 130 for ``--horizons 1``). Every model is scored on the same forecast frames (those
+whose 12 input frames and ``H`` target frames lie in the test part).
+
+``--interval-s SECONDS`` states the frame length of a data set file: a CSV timestamp off the grid
+``start + k * SECONDS`` is an error naming its line, an ``.npz`` must carry the same
+``interval_s`` or none (an ``.npz`` without one needs ``--interval-s``).
+
+A model that cannot be fitted on the data set (``seasonal-naive`` on frames longer than a day,
+say) is reported and skipped, with its reason, and the others are fitted, scored and written;
+when every model fails the command fails with all the reasons. Models that have something to say
+about the data (the calendar bins of ``historical-average``, chosen from the frame length) print
+it, and it is saved as their ``description``.
 
 Outputs:
 
-* stdout: with ``--json`` one JSON object ``{model: {horizon: {mae, rmse, wmape}}}`` and nothing
-  else (the table then goes to stderr); without it, the table.
-* ``--out`` (default ``results/predict/``): ``metrics.json`` (the metrics plus, per model, the
-  parameter count, seconds per epoch, epochs, best epoch and the run's settings), ``flow.png``
+* stdout: with ``--json`` one JSON object ``{model: {horizon: {mae, rmse, wmape}}}`` (a skipped
+  model: ``{model: {"skipped": reason}}``) and nothing else (the table then goes to stderr);
+  without it, the table.
+* ``--out`` (default ``results/predict/``): ``metrics.json`` (the metrics of the fitted models;
+  per model the parameter count, seconds per epoch, epochs, best epoch and description, or
+  ``{"skipped": reason}``; and the run's settings), rewritten after each model, ``flow.png``
   (predicted against true flow at the first horizon for the busiest sectors of the test part)
   and ``checkpoints/<model>/`` (``last.pt``, ``best.pt``) for the learned models.
 
@@ -40,7 +55,7 @@ import predictors
 from benchmarks.plots import plot_forecast
 from benchmarks.store import package_version
 from predictors.base import FitReport, forecast_split
-from predictors.data import load_dataset
+from predictors.data import HORIZON, load_dataset
 from predictors.metrics import HORIZONS, format_table, horizon_metrics
 from predictors.neural import NeuralPredictor
 from predictors.train import TrainConfig
@@ -69,6 +84,16 @@ def _int_list(text: str) -> tuple[int, ...]:
     return values
 
 
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return value
+
+
 def _name_list(text: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in text.split(",") if v.strip())
     if not names:
@@ -94,6 +119,14 @@ def add_predict_parser(subparsers: Any) -> None:
         help="a synthetic profile (synthetic-tg, synthetic-ja, synthetic-bb) or a .npz/.csv file",
     )
     p.add_argument(
+        "--interval-s",
+        type=_seconds,
+        metavar="SECONDS",
+        help="the frame length of the data set file: CSV timestamps off its grid are an error "
+        "naming the row; an .npz without interval_s needs it (default: the file's own, a CSV's "
+        "inferred from its timestamps)",
+    )
+    p.add_argument(
         "--models",
         type=_name_list,
         default=DEFAULT_MODELS,
@@ -106,7 +139,8 @@ def add_predict_parser(subparsers: Any) -> None:
         type=_int_list,
         default=HORIZONS,
         metavar="H,H,...",
-        help="horizon frames to report (default 3,5,10,15; at most 15)",
+        help="horizon frames to report (default 3,5,10,15; at most 15); the models forecast "
+        "max(H) frames, and the series must hold at least 10 * (12 + max(H)) frames",
     )
     p.add_argument("--epochs", type=int, default=20, metavar="E", help="max epochs (default 20)")
     p.add_argument(
@@ -195,11 +229,22 @@ def fit_and_score(
     return Scored(report, fit_seconds, frames, y_true, y_pred, metrics)
 
 
+def _reason(name: str, err: Exception) -> str:
+    """Why model ``name`` was skipped: the message, less a leading ``"<name>: "``, with the
+    exception type unless it is a ValueError (the package's error for data it cannot use)."""
+    text = (str(err) or type(err).__name__).removeprefix(f"{name}: ")
+    return text if isinstance(err, ValueError) else f"{type(err).__name__}: {text}"
+
+
 def run_predict(args: argparse.Namespace) -> int:
     """Run the ``predict`` subcommand; returns the exit status (0 on success).
 
+    A model that fails to build, fit or score is skipped with its reason (printed, and saved as
+    ``{"skipped": reason}``); the others are still fitted, scored and written.
+
     Raises:
-        ValueError: Unknown data set or model, bad option value (the CLI prints it).
+        ValueError: Unknown data set or model, bad option value, or every model failed (the
+            message lists each reason; the CLI prints it and exits with status 2).
     """
     if args.threads is not None:
         import torch
@@ -209,6 +254,9 @@ def run_predict(args: argparse.Namespace) -> int:
     models = with_embedded(args.models) if getattr(args, "embed", False) else tuple(args.models)
     if max(horizons) > 15:
         raise ValueError(f"--horizons {horizons}: the predictors forecast at most 15 frames")
+    horizon = max(horizons)
+    # The default horizon builds every model exactly as before (and plug-ins without a horizon).
+    make_options: dict[str, Any] = {} if horizon == HORIZON else {"horizon": horizon}
     unknown = [m for m in models if m not in predictors.available()]
     if unknown:
         raise ValueError(
@@ -217,18 +265,52 @@ def run_predict(args: argparse.Namespace) -> int:
         )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    dataset = load_dataset(args.dataset, days=args.days, seed=args.seed)
+    interval_s = getattr(args, "interval_s", None)
+    dataset = load_dataset(args.dataset, days=args.days, seed=args.seed, interval_s=interval_s)
     log = sys.stderr if args.json else sys.stdout
     progress = (not args.json) and sys.stderr.isatty()
     print(
         f"data set {dataset.name}: {dataset.num_frames} frames x {dataset.num_sectors} sectors, "
-        f"{dataset.interval_s:g} s frames, zero share {float((dataset.counts == 0).mean()):.3f}",
+        f"{dataset.interval_s:g} s frames, zero share {float((dataset.counts == 0).mean()):.3f}; "
+        f"forecasting {horizon} frames",
         file=log,
     )
     results: dict[str, dict[int, dict[str, float]]] = {}
     details: dict[str, dict[str, Any]] = {}
+    skipped: dict[str, str] = {}
     curves: dict[str, np.ndarray] = {}
     frames = np.zeros(0, dtype=np.int64)
+    y_true = np.zeros((0, horizon, dataset.num_sectors))
+    settings = {
+        "dataset": args.dataset,
+        "name": dataset.name,
+        "frames": dataset.num_frames,
+        "sectors": dataset.num_sectors,
+        "interval_s": dataset.interval_s,
+        "days": args.days,
+        "seed": args.seed,
+        "epochs": args.epochs,
+        "max_windows": args.max_windows,
+        "max_eval_windows": args.max_eval_windows,
+        "models": list(models),
+        "horizons": list(horizons),
+        "horizon_frames": horizon,
+        "version": package_version(),
+    }
+
+    def payload() -> dict[str, Any]:
+        scored = {
+            name: {str(h): {k: _finite(v) for k, v in per.items()} for h, per in m.items()}
+            for name, m in results.items()
+        }
+        return {name: scored.get(name, {"skipped": skipped.get(name)}) for name in details}
+
+    def write() -> None:
+        metrics = {name: m for name, m in payload().items() if name in results}
+        (out / "metrics.json").write_text(
+            json.dumps({"metrics": metrics, "models": details, "settings": settings}, indent=2)
+        )
+
     for name in models:
         config = TrainConfig(
             epochs=args.epochs,
@@ -241,18 +323,28 @@ def run_predict(args: argparse.Namespace) -> int:
             checkpoint_dir=str(out / "checkpoints" / name),
             progress=progress,
         )
-        scored = fit_and_score(
-            predictors.make(name),
-            dataset,
-            config,
-            horizons,
-            max_eval_windows=args.max_eval_windows,
-            resume=args.resume,
-        )
+        try:
+            model = predictors.make(name, **make_options)
+            scored = fit_and_score(
+                model,
+                dataset,
+                config,
+                horizons,
+                max_eval_windows=args.max_eval_windows,
+                resume=args.resume,
+            )
+        except Exception as err:  # any failure of one model: report it, keep the others
+            skipped[name] = _reason(name, err)
+            details[name] = {"skipped": skipped[name]}
+            print(f"{name}: skipped: {skipped[name]}", file=log)
+            write()
+            continue
         report, frames, y_true = scored.report, scored.frames, scored.y_true
         fit_s = scored.fit_seconds
         results[name] = scored.metrics
         curves[name] = scored.y_pred
+        describe = getattr(model, "describe", None)  # a plug-in may predate describe()
+        description = describe() if callable(describe) else None
         details[name] = {
             "num_parameters": report.num_parameters,
             "seconds_per_epoch": report.mean_epoch_seconds,
@@ -260,6 +352,7 @@ def run_predict(args: argparse.Namespace) -> int:
             "best_epoch": report.best_epoch,
             "fit_seconds": fit_s,
             "test_windows": len(frames),
+            "description": description,
         }
         print(
             f"{name}: {report.num_parameters:,} parameters, {report.epochs} epochs "
@@ -267,31 +360,18 @@ def run_predict(args: argparse.Namespace) -> int:
             f"fit {fit_s:.1f} s, {len(frames)} test windows",
             file=log,
         )
-    payload = {
-        name: {str(h): {k: _finite(v) for k, v in per.items()} for h, per in m.items()}
-        for name, m in results.items()
-    }
-    settings = {
-        "dataset": args.dataset,
-        "name": dataset.name,
-        "frames": dataset.num_frames,
-        "sectors": dataset.num_sectors,
-        "days": args.days,
-        "seed": args.seed,
-        "epochs": args.epochs,
-        "max_windows": args.max_windows,
-        "max_eval_windows": args.max_eval_windows,
-        "models": list(models),
-        "horizons": list(horizons),
-        "version": package_version(),
-    }
-    (out / "metrics.json").write_text(
-        json.dumps({"metrics": payload, "models": details, "settings": settings}, indent=2)
-    )
+        if description:
+            print(f"{name}: {description}", file=log)
+        write()
+    if not results:
+        reasons = "; ".join(f"{name}: {why}" for name, why in skipped.items())
+        raise ValueError(f"no model could be fitted on {dataset.name!r}: {reasons}")
     if len(frames):
         plot_forecast(dataset.name, frames, y_true, curves, horizons[0], out / "flow.png")
     print(format_table(results), file=log)
+    if skipped:
+        print(f"skipped {len(skipped)} of {len(models)} models: {', '.join(skipped)}", file=log)
     print(f"wrote {out / 'metrics.json'} and {out / 'flow.png'}", file=log)
     if args.json:
-        print(json.dumps(payload, indent=2))
+        print(json.dumps(payload(), indent=2))
     return 0

@@ -257,6 +257,11 @@ class Predictor(ABC):
             )
         return predictor
 
+    def describe(self) -> str | None:
+        """A line on what this predictor does with the data set it was fitted on, for reports
+        (e.g. the calendar bins of ``historical-average``); None when there is nothing to add."""
+        return None
+
     # ------------------------------------------------------------------ helpers
     def predict_at(self, dataset: TaskFlowDataset, frames: Iterable[int]) -> np.ndarray:
         """Batched mean forecasts made at each of ``frames`` (history = frames before it).

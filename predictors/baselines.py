@@ -3,12 +3,26 @@
 * ``zero``: always 0 tasks. On sparse counts it scores a deceptively low MAE (most sector-frames
   hold no task) but its WMAPE is exactly 1; always report WMAPE too.
 * ``last-value``: the counts of the latest frame, repeated over the horizon.
-* ``historical-average``: the mean count of the training part per sector, day of week and
-  time-of-day bin (``bin_s`` seconds, 10 minutes by default, so that each cell averages enough
-  frames). A (day, bin) cell with no training frame falls back to the bin's mean over all days,
-  then to the sector's mean.
+* ``historical-average``: the mean count of the training part per sector and calendar bin. A
+  bin with no training frame falls back to the same time of day over all days, then to the
+  sector's mean.
 * ``seasonal-naive``: the count one day earlier (``round(86400 / interval_s)`` frames back); it
-  needs a full day of history (``input_frames`` = frames per day).
+  needs a full day of history (``input_frames`` = frames per day), frames of at most a day, and
+  a day of at least ``horizon`` frames (a forecast must not read the future).
+
+**Calendar bins** of ``historical-average`` (:func:`calendar_bins`) follow the frame length
+unless ``bin_s`` is given: the bins are the first of these that is at least a frame long,
+
+* frames of at most 10 minutes: 10-minute-of-week bins (7 days x 144 bins of 600 s; the 30 s
+  data sets get exactly these);
+* at most an hour: hour-of-week bins (7 x 24);
+* at most a day: day-of-week bins (7 x 1);
+* longer (weekly, monthly frames): a single bin, the per-sector mean of the training part (a
+  calendar position inside a frame longer than a day means nothing).
+
+``by_day_of_week=False`` drops the day of week from any of these. The bins used are told by
+``bins_description`` and :meth:`~predictors.base.Predictor.describe` (``warehouse-bench predict``
+prints it).
 
 Their uncertainty is the root mean squared error per sector and horizon frame on the validation
 part (floored at ``1e-3`` so that ``std > 0``). They fit on the training part of the same
@@ -20,6 +34,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -47,14 +62,75 @@ from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.types import Forecast
 
 __all__ = [
+    "CalendarBins",
     "HistoricalAverage",
     "LastValue",
     "SeasonalNaive",
     "StatisticalPredictor",
     "ZeroPredictor",
+    "calendar_bins",
 ]
 
 _DAY_S = 86_400
+_BIN_TIERS: tuple[tuple[float, float], ...] = ((600.0, 600.0), (3600.0, 3600.0), (_DAY_S, _DAY_S))
+"""(longest frame in s, bin width in s): the calendar bins chosen for a frame length."""
+_WIDTH_NAMES = {600.0: "10-minute", 3600.0: "hour", float(_DAY_S): "day"}
+
+
+@dataclass(frozen=True)
+class CalendarBins:
+    """The calendar cells of ``historical-average``: time-of-day bins, by day of week or not.
+
+    Attributes:
+        bin_s: Width of a time-of-day bin in seconds, in ``(0, 86400]``; 86400 is one bin a day.
+        by_day_of_week: Separate cells per day of week (Monday = 0).
+    """
+
+    bin_s: float
+    by_day_of_week: bool = True
+
+    def __post_init__(self) -> None:
+        bin_s = self.bin_s
+        if isinstance(bin_s, bool) or not (
+            isinstance(bin_s, (int, float)) and 0 < bin_s <= _DAY_S and math.isfinite(bin_s)
+        ):
+            raise ValueError(f"bin_s must be a number in (0, 86400], got {bin_s!r}")
+        object.__setattr__(self, "bin_s", float(bin_s))
+        object.__setattr__(self, "by_day_of_week", bool(self.by_day_of_week))
+
+    @property
+    def num_bins(self) -> int:
+        """Time-of-day bins per day, ``ceil(86400 / bin_s)``."""
+        return math.ceil(_DAY_S / self.bin_s)
+
+    def describe(self) -> str:
+        """E.g. ``"hour-of-week bins (7 x 24 = 168 cells)"``."""
+        days, bins = (7 if self.by_day_of_week else 1), self.num_bins
+        if days * bins == 1:
+            return "a single bin (the per-sector mean of the training part)"
+        width = _WIDTH_NAMES.get(self.bin_s, f"{self.bin_s:g}-second")
+        if bins == 1:
+            return "day-of-week bins (7 cells)"
+        of = "week" if self.by_day_of_week else "day"
+        return f"{width}-of-{of} bins ({days} x {bins} = {days * bins} cells)"
+
+
+def calendar_bins(interval_s: float, by_day_of_week: bool | None = None) -> CalendarBins:
+    """The calendar bins that fit frames of ``interval_s`` seconds (rule in the module docstring).
+
+    Args:
+        interval_s: Frame length in seconds, ``> 0``.
+        by_day_of_week: Force the day of week in or out; None: the rule's choice (in, except
+            for the single bin of frames longer than a day).
+
+    Returns:
+        10-minute-of-week bins for frames ``<= 600`` s, hour-of-week ``<= 3600`` s,
+        day-of-week ``<= 86400`` s, else a single bin.
+    """
+    for longest, width in _BIN_TIERS:
+        if interval_s <= longest:
+            return CalendarBins(width, True if by_day_of_week is None else by_day_of_week)
+    return CalendarBins(float(_DAY_S), bool(by_day_of_week))
 
 
 def _check_horizon(horizon: Any) -> int:
@@ -83,9 +159,9 @@ class StatisticalPredictor(Predictor):
             raise ValueError(
                 f"{self.name}: expected a TaskFlowDataset, got {type(dataset).__name__}"
             )
+        self._configure(dataset)  # first: a frame length it cannot use is the reason to give
         bounds = split_bounds(dataset.num_frames)
         check_split(dataset, bounds, INPUT_FRAMES, self.horizon, SPLIT_RATIOS)
-        self._configure(dataset)
         self.signature = DatasetSignature(
             num_sectors=dataset.num_sectors,
             in_features=1 + dataset.num_extra_features,
@@ -199,13 +275,27 @@ class SeasonalNaive(StatisticalPredictor):
             raise ValueError("seasonal-naive needs a horizon of at most one day")
 
     def _configure(self, dataset: TaskFlowDataset) -> None:
-        day = round(_DAY_S / dataset.interval_s)
+        interval = dataset.interval_s
+        longest = _DAY_S / self.horizon  # the longest frame for which a day holds the horizon
+        if interval > _DAY_S:
+            raise ValueError(
+                f"seasonal-naive: frames of {interval:g} s are longer than a day, so there is no "
+                f"day-ago frame; it needs frames of at most {longest:g} s (a day of at least "
+                f"{self.horizon} frames, the horizon)"
+            )
+        day = round(_DAY_S / interval)
         if day < self.horizon:
             raise ValueError(
-                f"seasonal-naive: a day is {day} frames of {dataset.interval_s} s, shorter than "
-                f"the horizon of {self.horizon} frames"
+                f"seasonal-naive: frames of {interval:g} s make a day of {day} frames, fewer "
+                f"than the horizon of {self.horizon} (the day-ago frame of a later forecast frame "
+                f"is in the future); it needs frames of at most {longest:g} s, or a horizon of "
+                f"at most {day} frames"
             )
         self.input_frames = day
+
+    def describe(self) -> str:
+        """Which frame it copies, e.g. ``"the count one day (24 frames) earlier"``."""
+        return f"the count one day ({self.input_frames} frames) earlier"
 
     def _means(self, dataset: TaskFlowDataset, frames: np.ndarray) -> np.ndarray:
         index = frames[:, None] + np.arange(self.horizon)[None, :] - self.input_frames  # (W, H)
@@ -220,36 +310,73 @@ class SeasonalNaive(StatisticalPredictor):
 
 
 class HistoricalAverage(StatisticalPredictor):
-    """Mean count per sector, day of week and time-of-day bin, from the training part only.
+    """Mean count per sector and calendar bin (time of day, day of week), from training frames.
 
     Args:
         horizon: Frames forecast.
-        bin_s: Width of a time-of-day bin in seconds (divides a day into ``ceil(86400 / bin_s)``).
-        by_day_of_week: Average per day of week too (else per time-of-day bin only).
+        bin_s: Width of a time-of-day bin in seconds (divides a day into ``ceil(86400 / bin_s)``);
+            None: chosen from the frame length at ``fit`` (:func:`calendar_bins`).
+        by_day_of_week: Average per day of week too (else per time-of-day bin only); None: yes,
+            except for the single bin chosen for frames longer than a day.
+
+    Attributes:
+        bins: The calendar bins used (None before ``fit`` when chosen from the frame length).
     """
 
     name = "historical-average"
 
     def __init__(
-        self, horizon: int = HORIZON, bin_s: float = 600.0, by_day_of_week: bool = True
+        self,
+        horizon: int = HORIZON,
+        bin_s: float | None = None,
+        by_day_of_week: bool | None = None,
     ) -> None:
         super().__init__(horizon)
-        if isinstance(bin_s, bool) or not (
-            isinstance(bin_s, (int, float)) and 0 < bin_s <= _DAY_S and math.isfinite(bin_s)
-        ):
-            raise ValueError(f"bin_s must be a number in (0, 86400], got {bin_s!r}")
-        self.bin_s = float(bin_s)
-        self.by_day_of_week = bool(by_day_of_week)
-        self.num_bins = math.ceil(_DAY_S / self.bin_s)
+        self.bin_s = None if bin_s is None else CalendarBins(bin_s).bin_s
+        self.by_day_of_week = None if by_day_of_week is None else bool(by_day_of_week)
+        self.bins: CalendarBins | None = None
+        if self.bin_s is not None:
+            dow = True if self.by_day_of_week is None else self.by_day_of_week
+            self.bins = CalendarBins(self.bin_s, dow)
         self._table: np.ndarray | None = None  # (7, num_bins, num_sectors)
+
+    @property
+    def num_bins(self) -> int:
+        """Time-of-day bins per day (known once the bins are; see ``bins``)."""
+        return self._bins().num_bins
+
+    @property
+    def bins_description(self) -> str | None:
+        """The bins used and why, e.g. ``"hour-of-week bins (7 x 24 = 168 cells), chosen for
+        3600 s frames"``; None before ``fit`` when they are chosen from the frame length."""
+        if self.bins is None:
+            return None
+        if self.bin_s is not None:
+            return f"{self.bins.describe()}, bin_s={self.bin_s:g} given"
+        interval = self._require_fitted().interval_s
+        return f"{self.bins.describe()}, chosen for {interval:g} s frames"
+
+    def describe(self) -> str | None:
+        """The calendar bins used (:attr:`bins_description`)."""
+        return self.bins_description
+
+    def _bins(self) -> CalendarBins:
+        if self.bins is None:
+            raise ValueError(f"{self.name}: the calendar bins are chosen at fit; fit it first")
+        return self.bins
+
+    def _configure(self, dataset: TaskFlowDataset) -> None:
+        if self.bin_s is None:
+            self.bins = calendar_bins(dataset.interval_s, self.by_day_of_week)
 
     def _cells(self, dataset: TaskFlowDataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Day of week and time-of-day bin of the given frames of ``dataset``."""
+        bins = self._bins()
         start = float(dataset.start_time.astype(np.int64))
         seconds = np.mod(start + frames.astype(np.float64) * dataset.interval_s, _DAY_S)
-        bins = np.minimum(np.floor(seconds / self.bin_s).astype(np.int64), self.num_bins - 1)
+        index = np.minimum(np.floor(seconds / bins.bin_s).astype(np.int64), bins.num_bins - 1)
         _, dow = calendar(dataset, frames)
-        return dow, bins
+        return dow, index
 
     def _fit_stats(self, dataset: TaskFlowDataset, start: int, stop: int) -> None:
         frames = np.arange(start, stop)
@@ -263,7 +390,7 @@ class HistoricalAverage(StatisticalPredictor):
         by_bin = sums.sum(axis=0) / np.maximum(hits.sum(axis=0), 1.0)[:, None]  # (B, N)
         overall = counts.mean(axis=0)  # (N,)
         by_bin = np.where(hits.sum(axis=0)[:, None] > 0, by_bin, overall[None, :])
-        if self.by_day_of_week:
+        if self._bins().by_day_of_week:
             table = np.where(
                 hits[:, :, None] > 0, sums / np.maximum(hits, 1.0)[:, :, None], by_bin[None]
             )
@@ -282,11 +409,22 @@ class HistoricalAverage(StatisticalPredictor):
 
     def _state(self) -> dict[str, Any]:
         assert self._table is not None
-        return {**super()._state(), "table": torch.from_numpy(np.ascontiguousarray(self._table))}
+        bins = self._bins()
+        return {
+            **super()._state(),
+            "table": torch.from_numpy(np.ascontiguousarray(self._table)),
+            "bin_s": bins.bin_s,
+            "by_day_of_week": bins.by_day_of_week,
+        }
 
     def _restore(self, state: dict[str, Any], path: PathLike) -> None:
         table = np.asarray(state["table"], dtype=np.float64)
         sig = self._require_fitted()
+        if self.bin_s is None:  # chosen at fit: saved with the state (or the rule, if older)
+            if "bin_s" in state:
+                self.bins = CalendarBins(float(state["bin_s"]), bool(state["by_day_of_week"]))
+            else:
+                self.bins = calendar_bins(sig.interval_s, self.by_day_of_week)
         if table.shape != (7, self.num_bins, sig.num_sectors):
             raise ValueError(
                 f"checkpoint {str(path)!r}: table has shape {table.shape}; expected "

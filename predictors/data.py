@@ -18,8 +18,12 @@ Choices, in the order the data flows:
   :meth:`TaskFlowDataset.time_of_day` / :meth:`~TaskFlowDataset.day_of_week` do.
 * **Windows** (:func:`window_starts`, :class:`WindowDataset`): window ``k`` starting at frame
   ``s`` has inputs ``s .. s+I-1`` and targets ``s+I .. s+I+H-1`` (``I = 12`` input frames,
-  ``H = 15`` target frames, metrics read horizons 3, 5, 10, 15 from it). A window is a pair of
-  views into one shared tensor: no window copies the series.
+  ``H = 15`` target frames by default, metrics read horizons 3, 5, 10, 15 from it). A window is
+  a pair of views into one shared tensor: no window copies the series.
+* **Length needed** (:func:`check_split`): every part must hold one window of ``I + H`` frames,
+  so a series needs at least ``(I + H) / 0.1`` frames: 270 for ``H = 15``, 130 for ``H = 1``.
+  ``H`` is the predictor's ``horizon``; ``warehouse-bench predict`` sets it to the largest
+  horizon asked for, so the length a data set needs follows the horizons.
 
 Errors say what and where: the part, its frame range and the frames a window needs.
 """
@@ -69,7 +73,11 @@ _MIN_STD = 1e-6
 
 
 def load_dataset(
-    source: str | os.PathLike[str], *, days: float | None = None, seed: int = 0
+    source: str | os.PathLike[str],
+    *,
+    days: float | None = None,
+    seed: int = 0,
+    interval_s: float | None = None,
 ) -> TaskFlowDataset:
     """Load a synthetic profile or an external ``.npz`` / ``.csv`` file.
 
@@ -78,6 +86,9 @@ def load_dataset(
         days: For a profile, the number of days to generate (the profile's default, 60, when
             None). Not accepted for files.
         seed: For a profile, the generator's seed.
+        interval_s: The frame length in seconds, stated (``--interval-s``): a file's timestamps
+            must lie on its grid, an ``.npz`` must agree with it (or lack ``interval_s``), a
+            profile must have it. None: the file's own (a CSV's inferred).
 
     Returns:
         The validated data set.
@@ -89,8 +100,9 @@ def load_dataset(
     from warehouse_env.taskflow import PROFILES
 
     text = os.fspath(source)
+    given: dict[str, Any] = {} if interval_s is None else {"interval_s": interval_s}
     if text in PROFILES:
-        kw: dict[str, Any] = {"seed": seed}
+        kw: dict[str, Any] = {"seed": seed, **given}
         if days is not None:
             kw["days"] = days
         return load(text, **kw)
@@ -98,7 +110,7 @@ def load_dataset(
         raise ValueError(f"--days / days={days!r} applies to a synthetic profile, not to {text!r}")
     if text.lower().endswith((".npz", ".csv")) and not os.path.exists(text):
         raise ValueError(f"data set file {text!r} does not exist")
-    return load(text)
+    return load(text, **given)
 
 
 def split_bounds(

@@ -1,22 +1,29 @@
-"""Sector-level task-flow data sets and their file formats.
+"""Sector-level task-flow data sets: their file formats and the loader of any source.
 
 A task-flow data set is the paper's tensor ``X ∈ R^{λ×T×F}`` in its storage form: the number of
 tasks published in each sector during each frame of a fixed length (30 s by default), plus
 optional per-frame features and an optional sector adjacency matrix. :class:`TaskFlowDataset`
-holds it, checked when built, and derives the time features (time of day, day of week) from its
-start time.
+(defined in :mod:`warehouse_env.flowdata`, re-exported here) holds it, checked when built, and
+derives the time features (time of day, day of week) from its start time.
 
-Two documented external formats load into it.
+Two documented external formats load into it. Both loaders take ``interval_s``, the frame length
+in seconds (the CLI's ``--interval-s``), to state it rather than leave it to the file.
 
-**NPZ** (``save_npz`` / ``load_npz``), a NumPy ``.npz`` archive read with ``allow_pickle=False``:
+**NPZ** (``save_npz`` / ``load_npz``), a NumPy ``.npz`` archive (a zip) read with
+``allow_pickle=False``:
 
 * ``counts``: ``[T, N]`` tasks per frame and sector, or ``[T, N, F]`` where feature 0 is the
   counts and features ``1..F-1`` become ``extra_features``. Numeric, finite; counts ``>= 0``.
-* ``adjacency`` (optional): ``[N, N]`` numeric, finite.
-* ``interval_s`` (optional, default 30): frame length in seconds, a positive scalar.
+* ``adjacency`` (optional): ``[N, N]`` numeric, finite, ``>= 0``.
+* ``interval_s``: frame length in seconds, a positive scalar. A file without it needs
+  ``interval_s`` given to ``load_npz`` (there is no default); a file with it and a different
+  ``interval_s`` given is an error naming both.
 * ``start_time`` (optional, default ``2026-01-05T00:00:00``): time of frame 0, an ISO 8601 string
   or a number of seconds since the Unix epoch (UTC). Resolution is one second.
 * ``name`` (optional): the data set's name; otherwise the file's stem.
+
+A file that is not a zip archive (a text file named ``x.npz``, say) is refused as such, showing
+how it begins.
 
 **Long CSV** (``save_csv`` / ``load_csv``) with the header ``timestamp,sector,count``:
 
@@ -25,12 +32,15 @@ Two documented external formats load into it.
 * ``sector``: integer index ``0..N-1``; ``count``: finite number ``>= 0``.
 
 Missing ``(timestamp, sector)`` pairs mean 0. Every timestamp must lie on the grid
-``start + k * interval_s`` where ``start`` is the earliest timestamp; ``interval_s`` is inferred as
-the smallest positive gap between distinct timestamps unless given. ``N`` is ``max(sector) + 1``
-unless ``num_sectors`` is given. ``save_csv`` writes every sector of the first and the last frame
-(so ``T`` and ``N`` survive), one row of frame 1 (so the interval survives even when frame 1 holds
-no task) and only the non-zero rows otherwise. Counts are written in the shortest form that reads
-back to the same float32, so a save/load round trip is bit-for-bit.
+``start + k * interval_s`` where ``start`` is the earliest timestamp; a row off it is an error
+naming the file, its line (1-based, the header is line 1) and its timestamp. ``interval_s`` is
+the one given; else it is inferred as the smallest gap between distinct timestamps, which must
+also be the most common gap (the smallest on a tie): hourly data with one ``10:30`` row is an
+error naming that row and asking for ``--interval-s``, not 30-minute data. ``N`` is
+``max(sector) + 1`` unless ``num_sectors`` is given. ``save_csv`` writes every sector of the
+first and the last frame (so ``T`` and ``N`` survive), a row of sector 0 in each frame without a
+task (so the interval survives) and only the non-zero rows otherwise. Counts are written in the
+shortest form that reads back to the same float32, so a save/load round trip is bit-for-bit.
 
 Errors say what is wrong and where: the file, the key or the line number, and the index of the
 first bad value.
@@ -39,15 +49,24 @@ first bad value.
 from __future__ import annotations
 
 import csv
-import datetime as _dt
+import math
 import os
 import zipfile
 import zlib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+
+from warehouse_env.flowdata import (
+    DEFAULT_START,
+    TaskFlowDataset,
+    _first_nonfinite,
+    _is_numeric,
+    _parse_timestamp_us,
+    _stamp_text,
+    _to_datetime64_s,
+)
 
 __all__ = [
     "DEFAULT_START",
@@ -59,288 +78,9 @@ __all__ = [
     "save_npz",
 ]
 
-DEFAULT_START = np.datetime64("2026-01-05T00:00:00", "s")  # a Monday
-_SECONDS_PER_DAY = 86_400
 _CSV_HEADER = ("timestamp", "sector", "count")
-_EPOCH = _dt.datetime(1970, 1, 1, tzinfo=_dt.timezone.utc)
 
 PathLike = str | os.PathLike[str]
-
-
-def _is_numeric(arr: np.ndarray) -> bool:
-    return arr.dtype.kind in "biuf"
-
-
-def _index_str(index: tuple[int, ...]) -> str:
-    return "[" + ", ".join(str(int(i)) for i in index) + "]"
-
-
-def _first_nonfinite(name: str, arr: np.ndarray, original: np.ndarray | None = None) -> str | None:
-    """Message for the first NaN/inf entry of ``arr`` (C order), or None if all are finite."""
-    bad = ~np.isfinite(arr)
-    if not bad.any():
-        return None
-    flat = int(np.flatnonzero(bad)[0])
-    index = np.unravel_index(flat, arr.shape)
-    value = arr[index]
-    if np.isnan(value):
-        what = "is NaN"
-    elif original is not None and np.isfinite(original[index]):
-        what = f"= {original[index].item()!r} overflows float32"
-    else:
-        what = "is inf" if value > 0 else "is -inf"
-    return f"{name}{_index_str(tuple(int(i) for i in index))} {what}"
-
-
-def _as_float32(name: str, value: Any) -> np.ndarray:
-    """Convert a numeric array-like to a fresh float32 array, rejecting non-numeric dtypes."""
-    arr = np.asarray(value)
-    if not _is_numeric(arr):
-        raise ValueError(f"{name} has non-numeric dtype {arr.dtype}; expected a numeric array")
-    with np.errstate(over="ignore", invalid="ignore"):
-        out = np.array(arr, dtype=np.float32, copy=True)
-    msg = _first_nonfinite(name, out, arr)
-    if msg is not None:
-        raise ValueError(msg)
-    return out
-
-
-def _to_datetime64_s(value: Any, what: str = "start_time") -> np.datetime64:
-    """ISO string, datetime, datetime64 or epoch seconds -> datetime64[s] (whole seconds only)."""
-    if isinstance(value, np.datetime64):
-        if np.isnat(value):
-            raise ValueError(f"{what} is NaT")
-        as_s = value.astype("datetime64[s]")
-        if as_s.astype(value.dtype) != value:
-            raise ValueError(f"{what} {value} has a sub-second part; resolution is 1 s")
-        return as_s
-    if isinstance(value, _dt.datetime):
-        if value.tzinfo is not None:
-            value = value.astimezone(_dt.timezone.utc).replace(tzinfo=None)
-        return _to_datetime64_s(np.datetime64(value), what)
-    if isinstance(value, str):
-        try:
-            micros = _parse_iso_us(value)
-        except ValueError:
-            raise ValueError(f"{what} {value!r} is not an ISO 8601 date-time") from None
-        return _to_datetime64_s(np.datetime64(micros, "us"), what)
-    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
-        if not np.isfinite(value):
-            raise ValueError(f"{what} {value!r} is not finite")
-        micros = round(float(value) * 1_000_000)
-        return _to_datetime64_s(np.datetime64(micros, "us"), what)
-    raise ValueError(
-        f"{what} must be an ISO 8601 string, a datetime, a numpy datetime64 or seconds since "
-        f"the Unix epoch; got {type(value).__name__}"
-    )
-
-
-def _parse_iso_us(text: str) -> int:
-    """Parse an ISO 8601 date-time to integer microseconds since the Unix epoch (UTC)."""
-    text = text.strip()
-    if not text or not text[0].isdigit():
-        raise ValueError(text)
-    if text.endswith(("Z", "z")):
-        text = text[:-1] + "+00:00"
-    parsed = _dt.datetime.fromisoformat(text)
-    if parsed.tzinfo is None:
-        parsed = parsed.replace(tzinfo=_dt.timezone.utc)
-    return (parsed - _EPOCH) // _dt.timedelta(microseconds=1)
-
-
-@dataclass(frozen=True, eq=False)
-class TaskFlowDataset:
-    """Tasks published per frame and sector, with optional features and sector adjacency.
-
-    The storage form of the paper's ``X ∈ R^{λ×T×F}``: frames of ``interval_s`` seconds starting
-    at ``start_time``. Validated when built: arrays are copied and converted to float32, and
-    shapes, NaN/inf and negative counts are checked, so code downstream can trust it.
-
-    Attributes:
-        name: Human-readable name (a profile name such as ``"synthetic-tg"`` or a file stem).
-        counts: Tasks published per frame, ``>= 0`` and finite. # (num_frames, num_sectors)
-        interval_s: Frame length in seconds, ``> 0``.
-        start_time: Time of frame 0 (UTC, 1 s resolution); strings and datetimes are converted.
-        adjacency: Optional sector adjacency, finite. # (num_sectors, num_sectors)
-        extra_features: Optional further per-frame sector features, finite.
-            # (num_frames, num_sectors, F_extra)
-    """
-
-    name: str
-    counts: np.ndarray  # (num_frames, num_sectors) float32
-    interval_s: float = 30.0
-    start_time: np.datetime64 = DEFAULT_START
-    adjacency: np.ndarray | None = None  # (num_sectors, num_sectors) float32
-    extra_features: np.ndarray | None = None  # (num_frames, num_sectors, F_extra) float32
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str):
-            raise ValueError(f"name must be a str, got {type(self.name).__name__}")
-        counts = _as_float32("counts", self.counts)
-        if counts.ndim != 2:
-            raise ValueError(f"counts has shape {counts.shape}; expected (num_frames, num_sectors)")
-        if counts.shape[1] < 1:
-            raise ValueError(f"counts has shape {counts.shape}; expected at least one sector")
-        negative = counts < 0
-        if negative.any():
-            t, n = np.unravel_index(int(np.flatnonzero(negative)[0]), counts.shape)
-            raise ValueError(f"counts[{t}, {n}] is negative ({float(counts[t, n])!r})")
-        object.__setattr__(self, "counts", counts)
-        num_frames, num_sectors = counts.shape
-
-        interval = self.interval_s
-        if isinstance(interval, bool) or not isinstance(interval, (int, float, np.number)):
-            raise ValueError(f"interval_s must be a number, got {interval!r}")
-        if not (np.isfinite(interval) and interval > 0):
-            raise ValueError(f"interval_s must be a positive finite number, got {interval!r}")
-        object.__setattr__(self, "interval_s", float(interval))
-        object.__setattr__(self, "start_time", _to_datetime64_s(self.start_time))
-
-        if self.adjacency is not None:
-            adjacency = _as_float32("adjacency", self.adjacency)
-            if adjacency.shape != (num_sectors, num_sectors):
-                raise ValueError(
-                    f"adjacency has shape {adjacency.shape}; expected "
-                    f"({num_sectors}, {num_sectors}) for {num_sectors} sectors"
-                )
-            object.__setattr__(self, "adjacency", adjacency)
-        if self.extra_features is not None:
-            extra = _as_float32("extra_features", self.extra_features)
-            if extra.ndim != 3 or extra.shape[:2] != (num_frames, num_sectors):
-                raise ValueError(
-                    f"extra_features has shape {extra.shape}; expected "
-                    f"({num_frames}, {num_sectors}, F_extra) for {num_frames} frames and "
-                    f"{num_sectors} sectors"
-                )
-            object.__setattr__(self, "extra_features", extra)
-
-    @property
-    def num_frames(self) -> int:
-        """Number of frames ``T``."""
-        return int(self.counts.shape[0])
-
-    @property
-    def num_sectors(self) -> int:
-        """Number of sectors ``N`` (the paper's λ)."""
-        return int(self.counts.shape[1])
-
-    @property
-    def num_extra_features(self) -> int:
-        """Number of extra features (0 without ``extra_features``)."""
-        return 0 if self.extra_features is None else int(self.extra_features.shape[2])
-
-    def _frame_seconds(self) -> np.ndarray:
-        """Seconds since the Unix epoch of each frame's start. # (num_frames,) float64"""
-        start = float(self.start_time.astype(np.int64))
-        return start + np.arange(self.num_frames, dtype=np.float64) * self.interval_s
-
-    def frame_times(self) -> np.ndarray:
-        """Start time of every frame, rounded to whole seconds.
-
-        Returns:
-            ``(num_frames,)`` datetime64[s].
-        """
-        offsets = np.round(np.arange(self.num_frames, dtype=np.float64) * self.interval_s)
-        return self.start_time + offsets.astype(np.int64).astype("timedelta64[s]")
-
-    def time_of_day(self) -> np.ndarray:
-        """Fraction of the (UTC) day elapsed at each frame's start.
-
-        Returns:
-            ``(num_frames,)`` float32 in ``[0, 1)``; 0 at midnight.
-        """
-        seconds = np.mod(self._frame_seconds(), _SECONDS_PER_DAY)
-        tod = (seconds / _SECONDS_PER_DAY).astype(np.float32)
-        # float32 rounding could turn 0.99999999 into 1.0; keep the documented half-open range.
-        return np.minimum(tod, np.nextafter(np.float32(1.0), np.float32(0.0)))
-
-    def day_of_week(self) -> np.ndarray:
-        """Day of the week of each frame's start, Monday = 0 ... Sunday = 6.
-
-        Returns:
-            ``(num_frames,)`` int64.
-        """
-        days = np.floor(self._frame_seconds() / _SECONDS_PER_DAY).astype(np.int64)
-        return np.mod(days + 3, 7)  # 1970-01-01 was a Thursday (3)
-
-    def tensor(self, time_features: bool = True) -> np.ndarray:
-        """The paper's input tensor ``X``.
-
-        Args:
-            time_features: Append time of day in ``[0, 1)`` and day of week / 7 as the last two
-                features.
-
-        Returns:
-            ``(num_sectors, num_frames, F)`` float32 with feature 0 = counts, then the extra
-            features in order, then (if ``time_features``) time of day and day of week / 7, the
-            time features being equal across sectors.
-        """
-        T, N = self.counts.shape
-        parts = [self.counts[:, :, None]]
-        if self.extra_features is not None:
-            parts.append(self.extra_features)
-        if time_features:
-            tod = np.broadcast_to(self.time_of_day()[:, None, None], (T, N, 1))
-            dow = (self.day_of_week().astype(np.float32) / np.float32(7.0))[:, None, None]
-            parts.extend([tod, np.broadcast_to(dow, (T, N, 1))])
-        stacked = np.concatenate(parts, axis=2).astype(np.float32, copy=False)
-        return np.ascontiguousarray(stacked.transpose(1, 0, 2))
-
-    def extended(self, counts: np.ndarray) -> TaskFlowDataset:
-        """This data set followed by more frames of counts (e.g. an episode's frames so far).
-
-        Raises:
-            ValueError: When ``counts`` has another sector count, or the data set has extra
-                features (their continuation is unknown).
-        """
-        counts = np.asarray(counts, dtype=np.float32)
-        if counts.ndim != 2 or counts.shape[1] != self.num_sectors:
-            raise ValueError(
-                f"cannot extend {self.name!r} ({self.num_sectors} sectors) with counts of shape "
-                f"{counts.shape}"
-            )
-        if self.extra_features is not None:
-            raise ValueError(f"cannot extend {self.name!r}: it has extra features")
-        return TaskFlowDataset(
-            name=self.name,
-            counts=np.concatenate([self.counts, counts], axis=0),
-            interval_s=self.interval_s,
-            start_time=self.start_time,
-            adjacency=self.adjacency,
-        )
-
-    def slice_frames(self, start: int, stop: int) -> TaskFlowDataset:
-        """Frames ``start .. stop-1`` as a new data set with its start time moved accordingly.
-
-        Args:
-            start: First frame kept, ``0 <= start <= stop``.
-            stop: One past the last frame kept, ``<= num_frames``.
-
-        Returns:
-            A new data set (copies of the arrays; adjacency shared by value).
-
-        Raises:
-            ValueError: The range is out of bounds, or the new start is not a whole second.
-        """
-        if not (0 <= start <= stop <= self.num_frames):
-            raise ValueError(
-                f"slice [{start}, {stop}) is out of range for {self.num_frames} frames"
-            )
-        offset = start * self.interval_s
-        if offset != round(offset):
-            raise ValueError(
-                f"slice start {start} lies {offset} s after start_time, not a whole second; "
-                "start_time has 1 s resolution"
-            )
-        extra = None if self.extra_features is None else self.extra_features[start:stop]
-        return TaskFlowDataset(
-            name=self.name,
-            counts=self.counts[start:stop],
-            interval_s=self.interval_s,
-            start_time=self.start_time + np.timedelta64(round(offset), "s"),
-            adjacency=self.adjacency,
-            extra_features=extra,
-        )
 
 
 # --------------------------------------------------------------------------------------- NPZ
@@ -372,20 +112,67 @@ def _npz_scalar(path: PathLike, key: str, value: np.ndarray) -> Any:
     return value.reshape(()).item()
 
 
-def load_npz(path: PathLike, name: str | None = None) -> TaskFlowDataset:
+def _check_interval_arg(interval_s: Any) -> float | None:
+    """``interval_s`` as given to a loader: None or a positive finite number (as a float)."""
+    if interval_s is None:
+        return None
+    if isinstance(interval_s, bool) or not isinstance(interval_s, (int, float, np.number)):
+        raise ValueError(f"interval_s must be a positive finite number, got {interval_s!r}")
+    if not (np.isfinite(interval_s) and interval_s > 0):
+        raise ValueError(f"interval_s must be a positive finite number, got {interval_s!r}")
+    return float(interval_s)
+
+
+def _preview(head: bytes) -> str:
+    """The first line of a file's first bytes, for a message (text if it decodes, else bytes)."""
+    first = head.splitlines()[0] if head.strip() else head
+    try:
+        text = first.decode("utf-8")
+    except UnicodeDecodeError:
+        return repr(first[:24])
+    return repr(text[:40] + ("..." if len(text) > 40 else ""))
+
+
+def _check_npz_magic(path: PathLike) -> None:
+    """Refuse, with a clear message, a file that is not a zip archive (what ``.npz`` files are)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(256)
+    except OSError as err:
+        raise ValueError(f"{path}: cannot read the file ({err})") from err
+    if head.startswith(b"\x93NUMPY"):
+        raise ValueError(f"{path}: is a .npy array, not an .npz archive")
+    if not head.startswith(b"PK"):  # a zip: local header PK\x03\x04, or PK\x05\x06 when empty
+        what = "is empty" if not head else f"begins with {_preview(head)}"
+        raise ValueError(
+            f"{path}: not an .npz archive (a NumPy zip); the file {what}. Write one with "
+            "numpy.savez(path, counts=..., interval_s=...) or warehouse-bench taskflow; a long "
+            "CSV (timestamp,sector,count) needs the .csv suffix"
+        )
+
+
+def load_npz(
+    path: PathLike, name: str | None = None, interval_s: float | None = None
+) -> TaskFlowDataset:
     """Read a data set in the documented NPZ format.
 
     Args:
         path: The ``.npz`` file.
         name: Name of the data set; defaults to the stored ``name`` key, else the file's stem.
+        interval_s: Frame length in seconds (the CLI's ``--interval-s``). Required when the file
+            has no ``interval_s`` key; when it has one, the two must agree.
 
     Returns:
         The validated data set.
 
     Raises:
-        ValueError: The file is missing, not an ``.npz`` archive or corrupt, or a key is missing
-            or malformed; the message names the file and the key (and the first bad index).
+        ValueError: The file is missing, not an ``.npz`` archive or corrupt, a key is missing
+            or malformed, the frame length is unknown (no ``interval_s`` key and none given) or
+            disagrees with the one given; the message names the file and the key (and the
+            first bad index).
     """
+    given = _check_interval_arg(interval_s)
+    _check_npz_magic(path)
     try:
         loaded = np.load(path, allow_pickle=False)
     except ValueError as err:  # not an npz/npy: numpy refuses to unpickle it
@@ -442,10 +229,24 @@ def load_npz(path: PathLike, name: str | None = None) -> TaskFlowDataset:
         kwargs["adjacency"] = data["adjacency"]
     if name is None:
         name = str(_npz_scalar(path, "name", data["name"])) if "name" in data else Path(path).stem
+    stored = kwargs.get("interval_s")
+    if stored is None and given is not None:
+        kwargs["interval_s"] = given
     try:
-        return TaskFlowDataset(name=name, counts=counts, extra_features=extra, **kwargs)
+        dataset = TaskFlowDataset(name=name, counts=counts, extra_features=extra, **kwargs)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
+    if stored is None and given is None:
+        raise ValueError(
+            f"{path}: no 'interval_s' key, so the frame length is unknown; pass it "
+            "(--interval-s SECONDS, or interval_s=SECONDS) or store it in the file"
+        )
+    if stored is not None and given is not None and not math.isclose(stored, given):
+        raise ValueError(
+            f"{path}: the file's 'interval_s' is {stored:g} s but {given:g} s was given "
+            "(--interval-s / interval_s); they must agree"
+        )
+    return dataset
 
 
 # --------------------------------------------------------------------------------------- CSV
@@ -476,8 +277,7 @@ def save_csv(dataset: TaskFlowDataset, path: PathLike) -> None:
     keep = dataset.counts != 0
     keep[0, :] = True
     keep[-1, :] = True
-    if T > 2 and not keep[1].any():
-        keep[1, 0] = True  # so load_csv infers the interval from frames 0 and 1
+    keep[~keep.any(axis=1), 0] = True  # a row in every frame: load_csv infers the interval
     frames, sectors = np.nonzero(keep)
     values = dataset.counts[frames, sectors]
     if np.all(values == np.round(values)) and np.all(values < 2**24):
@@ -490,18 +290,6 @@ def save_csv(dataset: TaskFlowDataset, path: PathLike) -> None:
             f"{stamps[f]},{s},{c}\n"
             for f, s, c in zip(frames.tolist(), sectors.tolist(), texts.tolist(), strict=True)
         )
-
-
-def _parse_timestamp_us(text: str) -> int:
-    """ISO 8601 or epoch seconds -> integer microseconds since the epoch; ValueError if neither."""
-    stripped = text.strip()
-    try:
-        seconds = float(stripped)
-    except ValueError:
-        return _parse_iso_us(stripped)
-    if not np.isfinite(seconds):
-        raise ValueError(text)
-    return round(seconds * 1_000_000)
 
 
 def load_csv(
@@ -527,8 +315,7 @@ def load_csv(
             unparsable timestamp/sector/count, negative or non-finite count, off-grid timestamp,
             duplicate ``(timestamp, sector)`` rows, sector out of range, or an empty file.
     """
-    if interval_s is not None and not (np.isfinite(interval_s) and interval_s > 0):
-        raise ValueError(f"interval_s must be a positive finite number, got {interval_s!r}")
+    interval_s = _check_interval_arg(interval_s)
     if num_sectors is not None and (isinstance(num_sectors, bool) or num_sectors < 1):
         raise ValueError(f"num_sectors must be a positive integer, got {num_sectors!r}")
     stamp_cache: dict[str, int] = {}
@@ -606,25 +393,22 @@ def load_csv(
     sec = np.array(sectors, dtype=np.int64)
     line_no = np.array(lines, dtype=np.int64)
     t0 = int(ts.min())
-    distinct = np.unique(ts)
     if interval_s is None:
-        if distinct.size < 2:
-            raise ValueError(
-                f"{path}: a single distinct timestamp; cannot infer interval_s, pass it"
-            )
-        step_us = int(np.diff(distinct).min())
+        step_us = _infer_step_us(path, ts, line_no)
         interval_s = step_us / 1_000_000
+        how = "inferred from the smallest gap between timestamps; pass --interval-s SECONDS"
+        how += " (interval_s=) to state the frame length"
     else:
         step_us = round(interval_s * 1_000_000)
         if step_us <= 0:
             raise ValueError(f"interval_s {interval_s!r} is below the 1 µs resolution")
+        how = "given as the frame length (--interval-s / interval_s)"
     off = (ts - t0) % step_us != 0
     if off.any():
         i = int(np.flatnonzero(off)[0])
-        start_text = _stamp_text(t0)
         raise ValueError(
             f"{path} line {line_no[i]}: timestamp {_stamp_text(ts[i])} is not on the grid "
-            f"{start_text} + k * {interval_s} s"
+            f"{_stamp_text(t0)} + k * {interval_s} s ({how})"
         )
     frame = (ts - t0) // step_us
     N = int(sec.max()) + 1 if num_sectors is None else int(num_sectors)
@@ -655,12 +439,34 @@ def load_csv(
     )
 
 
-def _stamp_text(micros: int | np.integer) -> str:
-    """ISO 8601 text of a time given in microseconds since the epoch (for messages)."""
-    micros = int(micros)
-    if micros % 1_000_000 == 0:
-        return str(np.datetime64(micros // 1_000_000, "s"))
-    return str(np.datetime64(micros, "us"))
+def _infer_step_us(path: PathLike, ts: np.ndarray, line_no: np.ndarray) -> int:
+    """The frame length in µs of a CSV without ``interval_s``: the smallest gap between distinct
+    timestamps, provided it is also the most common gap (the smallest one on a tie).
+
+    Raises:
+        ValueError: A single distinct timestamp, or the most common gap is longer than the
+            smallest (a few timestamps off the grid the others follow, e.g. one ``10:30`` row in
+            hourly data, which would silently make 30-minute frames); the message names the
+            first row off the common grid and asks for ``--interval-s``.
+    """
+    distinct = np.unique(ts)
+    if distinct.size < 2:
+        raise ValueError(
+            f"{path}: a single distinct timestamp; cannot infer interval_s, pass it "
+            "(--interval-s SECONDS)"
+        )
+    gaps, hits = np.unique(np.diff(distinct), return_counts=True)
+    smallest, common = int(gaps[0]), int(gaps[np.argmax(hits)])
+    if common != smallest:
+        t0 = int(distinct[0])
+        i = int(np.flatnonzero((ts - t0) % common != 0)[0])  # exists: a gap is below `common`
+        raise ValueError(
+            f"{path} line {line_no[i]}: timestamp {_stamp_text(ts[i])} is off the grid "
+            f"{_stamp_text(t0)} + k * {common / 1e6:g} s that the most common gap between "
+            f"timestamps gives (the smallest gap, {smallest / 1e6:g} s, would make frames that "
+            "short); pass --interval-s SECONDS (interval_s=) to state the frame length"
+        )
+    return smallest
 
 
 # ------------------------------------------------------------------------------------ dispatch
@@ -673,7 +479,9 @@ def load(path_or_name: PathLike, **kw: Any) -> TaskFlowDataset:
         path_or_name: A synthetic profile name (``"synthetic-tg"``, ``"synthetic-ja"``,
             ``"synthetic-bb"``: generated by :func:`warehouse_env.taskflow.generate_dataset`),
             or a path ending in ``.npz`` or ``.csv``.
-        **kw: Passed on to ``generate_dataset``, ``load_npz`` or ``load_csv``.
+        **kw: Passed on to ``generate_dataset``, ``load_npz`` or ``load_csv``; ``interval_s``
+            (the frame length) is also accepted for a profile, where it must equal the
+            profile's own.
 
     Raises:
         ValueError: Anything else; the message lists the accepted forms.
@@ -682,6 +490,13 @@ def load(path_or_name: PathLike, **kw: Any) -> TaskFlowDataset:
 
     text = os.fspath(path_or_name)
     if text in taskflow.PROFILES:
+        interval_s = _check_interval_arg(kw.pop("interval_s", None))
+        frame_s = float(taskflow.profile(text).frame_s)
+        if interval_s is not None and not math.isclose(interval_s, frame_s):
+            raise ValueError(
+                f"{text} has frames of {frame_s:g} s; --interval-s / interval_s={interval_s:g} "
+                "disagrees (it states the frame length of a data set file)"
+            )
         return taskflow.generate_dataset(text, **kw)
     suffix = Path(text).suffix.lower()
     if suffix == ".npz":

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -78,3 +80,123 @@ def test_predict_cli__bad_arguments_fail_clearly(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         parser.parse_args(["predict", "--dataset", "synthetic-bb", "--horizons", "a,b"])
     assert "--horizons" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------- any data set
+
+
+def _save(path: Path, interval_s: float | None, frames: int = 300, sectors: int = 3) -> str:
+    """An external ``.npz`` of Poisson counts, with ``interval_s`` unless it is None."""
+    counts = np.random.default_rng(0).poisson(3.0, size=(frames, sectors)).astype(np.float32)
+    if interval_s is None:
+        np.savez(path, counts=counts)
+    else:
+        np.savez(path, counts=counts, interval_s=np.float64(interval_s))
+    return str(path)
+
+
+def test_predict_cli__unfittable_model_is_skipped_with_its_reason_and_the_others_written(
+    tmp_path, capsys
+) -> None:
+    data = _save(tmp_path / "weekly.npz", 604800.0)
+    args = _parser().parse_args(
+        ["predict", "--dataset", data, "--models", "zero,seasonal-naive,historical-average",
+         "--out", str(tmp_path / "out"), "--json"]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    captured = capsys.readouterr()
+    reason = (
+        "frames of 604800 s are longer than a day, so there is no day-ago frame; it needs "
+        "frames of at most 5760 s (a day of at least 15 frames, the horizon)"
+    )
+    payload = json.loads(captured.out)
+    assert list(payload) == ["zero", "seasonal-naive", "historical-average"]
+    assert payload["seasonal-naive"] == {"skipped": reason}
+    assert set(payload["historical-average"]["15"]) == {"mae", "rmse", "wmape"}
+    assert f"seasonal-naive: skipped: {reason}" in captured.err
+    saved = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert list(saved["metrics"]) == ["zero", "historical-average"]
+    assert saved["models"]["seasonal-naive"] == {"skipped": reason}
+    assert "skipped 1 of 3 models: seasonal-naive" in captured.err
+
+
+def test_predict_cli__every_model_failing_exits_non_zero_with_the_reasons(tmp_path, capsys) -> None:
+    from benchmarks.cli import main
+
+    data = _save(tmp_path / "short.npz", 604800.0, frames=200)
+    status = main(
+        ["predict", "--dataset", data, "--models", "zero,seasonal-naive",
+         "--out", str(tmp_path / "out")]
+    )  # fmt: skip
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "warehouse-bench predict: error: no model could be fitted on 'short': zero: " in err
+    assert "needs 27 (at least 270 frames in all)" in err
+    assert "; seasonal-naive: frames of 604800 s are longer than a day" in err
+    saved = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert set(saved["models"]) == {"zero", "seasonal-naive"} and saved["metrics"] == {}
+
+
+def test_predict_cli__required_series_length_follows_the_horizons(tmp_path, capsys) -> None:
+    data = _save(tmp_path / "daily.npz", 86400.0, frames=150)
+    parser = _parser()
+    with pytest.raises(ValueError, match=r"no model could be fitted on 'daily': zero: .*needs 27"):
+        run_predict(parser.parse_args(
+            ["predict", "--dataset", data, "--models", "zero", "--out", str(tmp_path / "a")]
+        ))  # fmt: skip
+    capsys.readouterr()
+    args = parser.parse_args(
+        ["predict", "--dataset", data, "--models", "zero,last-value,historical-average,stgcn",
+         "--horizons", "1", "--epochs", "1", "--out", str(tmp_path / "b"), "--json"]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert list(payload) == ["zero", "last-value", "historical-average", "stgcn"]
+    assert all(list(per) == ["1"] for per in payload.values())
+    assert "forecasting 1 frames" in captured.err
+    assert "historical-average: day-of-week bins (7 cells), chosen for 86400 s frames" in (
+        captured.err
+    )
+    saved = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert saved["settings"]["horizon_frames"] == 1
+    assert saved["models"]["historical-average"]["description"] == (
+        "day-of-week bins (7 cells), chosen for 86400 s frames"
+    )
+
+
+def test_predict_cli__interval_s_states_the_frame_length(tmp_path, capsys) -> None:
+    parser = _parser()
+    bare = _save(tmp_path / "bare.npz", None)
+    with pytest.raises(ValueError, match=r"bare.npz: no 'interval_s' key, .*--interval-s"):
+        run_predict(parser.parse_args(["predict", "--dataset", bare, "--out", str(tmp_path)]))
+    stated = _save(tmp_path / "hourly.npz", 3600.0)
+    with pytest.raises(
+        ValueError, match=r"hourly.npz: the file's 'interval_s' is 3600 s but 1800 s was given"
+    ):
+        run_predict(parser.parse_args(
+            ["predict", "--dataset", stated, "--interval-s", "1800", "--out", str(tmp_path)]
+        ))  # fmt: skip
+    csv = tmp_path / "hourly.csv"
+    rows = [f"2026-01-05T{h:02d}:00:00,0,{h}" for h in range(24)]
+    rows.insert(5, "2026-01-05T04:30:00,1,7")
+    csv.write_text("timestamp,sector,count\n" + "\n".join(rows) + "\n")
+    with pytest.raises(
+        ValueError,
+        match=r"hourly.csv line 7: timestamp 2026-01-05T04:30:00 is not on the grid "
+        r"2026-01-05T00:00:00 \+ k \* 3600.0 s",
+    ):
+        run_predict(parser.parse_args(
+            ["predict", "--dataset", str(csv), "--interval-s", "3600", "--out", str(tmp_path)]
+        ))  # fmt: skip
+    args = parser.parse_args(
+        ["predict", "--dataset", bare, "--interval-s", "3600", "--models", "historical-average",
+         "--out", str(tmp_path / "ok")]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    out = capsys.readouterr().out
+    assert "3600 s frames" in out
+    assert "historical-average: hour-of-week bins (7 x 24 = 168 cells), chosen for 3600 s" in out
+    with pytest.raises(SystemExit):
+        parser.parse_args(["predict", "--dataset", bare, "--interval-s", "0"])
+    assert "expected a positive number of seconds, got '0'" in capsys.readouterr().err

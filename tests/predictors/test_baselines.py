@@ -126,3 +126,100 @@ def test_baselines__mismatched_history_and_unfitted_use_fail_clearly() -> None:
         model.predict(_daily(sectors=3))
     with pytest.raises(ValueError, match="bin_s must be a number"):
         predictors.make("historical-average", bin_s=-1.0)
+
+
+# ---------------------------------------------------------------- any frame length
+
+
+def _series(interval_s: float, frames: int, sectors: int = 2, seed: int = 0) -> TaskFlowDataset:
+    counts = np.random.default_rng(seed).poisson(2.0, size=(frames, sectors))
+    return TaskFlowDataset("series", counts.astype(np.float32), interval_s=interval_s)
+
+
+@pytest.mark.parametrize(
+    ("interval_s", "description"),
+    [
+        (30.0, "10-minute-of-week bins (7 x 144 = 1008 cells), chosen for 30 s frames"),
+        (600.0, "10-minute-of-week bins (7 x 144 = 1008 cells), chosen for 600 s frames"),
+        (900.0, "hour-of-week bins (7 x 24 = 168 cells), chosen for 900 s frames"),
+        (3600.0, "hour-of-week bins (7 x 24 = 168 cells), chosen for 3600 s frames"),
+        (21600.0, "day-of-week bins (7 cells), chosen for 21600 s frames"),
+        (86400.0, "day-of-week bins (7 cells), chosen for 86400 s frames"),
+        (
+            604800.0,
+            "a single bin (the per-sector mean of the training part), chosen for 604800 s frames",
+        ),
+    ],
+)
+def test_historical_average__calendar_bins_follow_the_frame_length(
+    interval_s: float, description: str
+) -> None:
+    model = predictors.make("historical-average")
+    assert model.describe() is None  # chosen at fit
+    model.fit(_series(interval_s, 400))
+    assert isinstance(model, HistoricalAverage)
+    assert model.bins_description == description
+    assert model.describe() == description
+
+
+def test_historical_average__30_s_frames_keep_the_10_minute_weekday_table() -> None:
+    data = _series(30.0, 3 * 2880, sectors=3)
+    auto = predictors.make("historical-average")
+    auto.fit(data)
+    given = HistoricalAverage(bin_s=600.0, by_day_of_week=True)
+    given.fit(data)
+    assert (
+        given.bins_description == "10-minute-of-week bins (7 x 144 = 1008 cells), bin_s=600 given"
+    )
+    frames = np.arange(2 * 2880, 3 * 2880 - 15, 97)
+    np.testing.assert_array_equal(auto.predict_at(data, frames), given.predict_at(data, frames))
+
+
+def test_historical_average__hourly_frames_average_each_hour_of_the_week() -> None:
+    t = np.arange(4 * 168)  # four weeks of hourly frames; the value is the hour of the week
+    data = TaskFlowDataset("hourly", (t % 168)[:, None].astype(np.float32), interval_s=3600.0)
+    model = predictors.make("historical-average")
+    model.fit(data)
+    history = data.slice_frames(0, 3 * 168 + 30)
+    np.testing.assert_array_equal(model.predict(history).mean[0], np.arange(30, 45))
+
+
+def test_historical_average__weekly_frames_forecast_the_training_mean_per_sector() -> None:
+    data = _series(604800.0, 300, sectors=3)
+    model = predictors.make("historical-average")
+    model.fit(data)
+    train_mean = data.counts[: round(0.7 * 300)].astype(np.float64).mean(axis=0)
+    np.testing.assert_allclose(model.predict(data).mean, np.repeat(train_mean[:, None], 15, 1))
+
+
+def test_historical_average__checkpoint_keeps_the_bins_chosen_at_fit(tmp_path) -> None:
+    data = _series(3600.0, 400)
+    model = predictors.make("historical-average")
+    model.fit(data)
+    model.save(tmp_path / "m.pt")
+    loaded = predictors.load(tmp_path / "m.pt")
+    assert loaded.describe() == "hour-of-week bins (7 x 24 = 168 cells), chosen for 3600 s frames"
+    np.testing.assert_array_equal(loaded.predict(data).mean, model.predict(data).mean)
+
+
+def test_seasonal_naive__frames_longer_than_a_day_blame_the_frame_length() -> None:
+    with pytest.raises(
+        ValueError,
+        match=r"^seasonal-naive: frames of 604800 s are longer than a day, so there is no "
+        r"day-ago frame; it needs frames of at most 5760 s \(a day of at least 15 frames, the "
+        r"horizon\)$",
+    ):
+        predictors.make("seasonal-naive").fit(_series(604800.0, 300))
+
+
+def test_seasonal_naive__a_day_of_fewer_frames_than_the_horizon_says_both_ways_out() -> None:
+    with pytest.raises(
+        ValueError,
+        match=r"^seasonal-naive: frames of 7200 s make a day of 12 frames, fewer than the horizon "
+        r"of 15 \(the day-ago frame of a later forecast frame is in the future\); it needs frames "
+        r"of at most 5760 s, or a horizon of at most 12 frames$",
+    ):
+        predictors.make("seasonal-naive").fit(_series(7200.0, 300))
+    model = predictors.make("seasonal-naive", horizon=12)
+    model.fit(_series(7200.0, 300))
+    assert model.describe() == "the count one day (12 frames) earlier"

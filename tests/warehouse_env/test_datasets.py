@@ -187,12 +187,102 @@ def test_datasets__npz_round_trip_bit_for_bit(tmp_path: Path) -> None:
 def test_datasets__npz_minimal_external_file_uses_defaults(tmp_path: Path) -> None:
     path = tmp_path / "ext.npz"
     np.savez(path, counts=np.ones((6, 2), dtype=np.int32), start_time=np.int64(1_767_571_200))
-    data = load_npz(path)
+    data = load_npz(path, interval_s=3600)
     assert data.name == "ext"
-    assert data.interval_s == 30.0
+    assert data.interval_s == 3600.0
     assert data.start_time == np.datetime64("2026-01-05T00:00:00", "s")
     np.savez(path, counts=np.ones((6, 2, 1)))
-    assert load_npz(path).extra_features is None
+    assert load_npz(path, interval_s=30.0).extra_features is None
+
+
+def test_load_npz__without_interval_s_key_or_argument_is_an_error_naming_file(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "weekly.npz"
+    np.savez(path, counts=np.ones((6, 2)))
+    with pytest.raises(
+        ValueError,
+        match=r"weekly.npz: no 'interval_s' key, so the frame length is unknown; pass it "
+        r"\(--interval-s SECONDS, or interval_s=SECONDS\) or store it in the file",
+    ):
+        load_npz(path)
+    assert load(str(path), interval_s=604800.0).interval_s == 604800.0
+
+
+def test_load_npz__given_interval_s_disagreeing_with_the_file_names_both(tmp_path: Path) -> None:
+    path = tmp_path / "hourly.npz"
+    save_npz(_dataset(interval_s=3600.0), path)
+    with pytest.raises(
+        ValueError,
+        match=r"hourly.npz: the file's 'interval_s' is 3600 s but 1800 s was given "
+        r"\(--interval-s / interval_s\); they must agree",
+    ):
+        load_npz(path, interval_s=1800)
+    assert load_npz(path, interval_s=3600).interval_s == 3600.0
+    with pytest.raises(ValueError, match=r"interval_s must be a positive finite number, got -1"):
+        load_npz(path, interval_s=-1)
+
+
+def test_load_npz__text_file_named_npz_says_it_is_not_an_npz_archive(tmp_path: Path) -> None:
+    path = tmp_path / "x.npz"
+    path.write_text("timestamp,sector,count\n0,0,1\n")
+    with pytest.raises(
+        ValueError,
+        match=r"x.npz: not an .npz archive \(a NumPy zip\); the file begins with "
+        r"'timestamp,sector,count'\. Write one with numpy.savez",
+    ):
+        load_npz(path)
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    with pytest.raises(
+        ValueError,
+        match=r"empty.npz: not an .npz archive \(a NumPy zip\); the "
+        r"file is empty",
+    ):
+        load_npz(empty)
+
+
+def test_load_npz__rejects_negative_adjacency_naming_file_and_entry(tmp_path: Path) -> None:
+    path = tmp_path / "graph.npz"
+    adjacency = np.ones((3, 3))
+    adjacency[1, 2] = -0.5
+    np.savez(path, counts=np.ones((4, 3)), interval_s=np.float64(60.0), adjacency=adjacency)
+    with pytest.raises(
+        ValueError,
+        match=r"graph.npz: adjacency\[1, 2\] is negative \(-0.5\); sector adjacency weights "
+        r"must be >= 0",
+    ):
+        load_npz(path)
+
+
+@pytest.mark.parametrize(
+    ("adjacency", "pattern"),
+    [
+        (
+            np.ones((3, 2)),
+            r"graph.npz: adjacency has shape \(3, 2\); expected \(3, 3\) for 3 sectors",
+        ),
+        (
+            np.ones((2, 2)),
+            r"graph.npz: adjacency has shape \(2, 2\); expected \(3, 3\) for 3 sectors",
+        ),
+        (
+            np.array([[1.0, np.nan, 0], [0, 1, 0], [0, 0, 1]]),
+            r"graph.npz: adjacency\[0, 1\] is NaN",
+        ),
+        (
+            np.array([[1.0, 0, 0], [0, 1, np.inf], [0, 0, 1]]),
+            r"graph.npz: adjacency\[1, 2\] is inf",
+        ),
+    ],
+)
+def test_load_npz__rejects_non_square_mismatched_or_non_finite_adjacency_naming_file(
+    tmp_path: Path, adjacency: np.ndarray, pattern: str
+) -> None:
+    path = tmp_path / "graph.npz"
+    np.savez(path, counts=np.ones((4, 3)), interval_s=np.float64(60.0), adjacency=adjacency)
+    with pytest.raises(ValueError, match=pattern):
+        load_npz(path)
 
 
 @pytest.mark.parametrize(
@@ -225,7 +315,7 @@ def test_datasets__npz_bad_content_names_file_and_key(
 def test_datasets__npz_corrupt_or_missing_file_names_path(tmp_path: Path) -> None:
     text = tmp_path / "text.npz"
     text.write_text("this is not an archive\n")
-    with pytest.raises(ValueError, match=r"text.npz: cannot read as an .npz archive"):
+    with pytest.raises(ValueError, match=r"text.npz: not an .npz archive \(a NumPy zip\)"):
         load_npz(text)
     good = tmp_path / "good.npz"
     save_npz(_dataset(), good)
@@ -361,6 +451,60 @@ def test_datasets__csv_sector_out_of_given_range(tmp_path: Path) -> None:
         load_csv(path, num_sectors=4)
 
 
+def test_load_csv__rejects_off_grid_timestamp_naming_row(tmp_path: Path) -> None:
+    path = tmp_path / "hourly.csv"
+    rows = [f"2026-01-05T{h:02d}:00:00,0,{h}" for h in range(6)]
+    rows.insert(3, "2026-01-05T02:30:00,1,7")  # line 5 of the file (the header is line 1)
+    path.write_text("timestamp,sector,count\n" + "\n".join(rows) + "\n")
+    with pytest.raises(
+        ValueError,
+        match=r"hourly.csv line 5: timestamp 2026-01-05T02:30:00 is not on the grid "
+        r"2026-01-05T00:00:00 \+ k \* 3600.0 s \(given as the frame length "
+        r"\(--interval-s / interval_s\)\)",
+    ):
+        load_csv(path, interval_s=3600)
+
+
+def test_load_csv__one_off_grid_row_without_interval_is_an_error_not_shorter_frames(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "hourly.csv"
+    rows = [f"2026-01-05T{h:02d}:00:00,0,{h}" for h in range(6)]
+    rows.insert(3, "2026-01-05T02:30:00,1,7")
+    path.write_text("timestamp,sector,count\n" + "\n".join(rows) + "\n")
+    with pytest.raises(
+        ValueError,
+        match=r"hourly.csv line 5: timestamp 2026-01-05T02:30:00 is off the grid "
+        r"2026-01-05T00:00:00 \+ k \* 3600 s that the most common gap between timestamps gives "
+        r"\(the smallest gap, 1800 s, would make frames that short\); pass --interval-s SECONDS "
+        r"\(interval_s=\) to state the frame length",
+    ):
+        load_csv(path)
+    half_hourly = load_csv(path, interval_s=1800)  # stated: the rows are half-hourly after all
+    assert half_hourly.counts.shape == (11, 2) and half_hourly.counts[5, 1] == 7.0
+
+
+def test_load_csv__off_grid_with_inferred_interval_asks_for_interval_s(tmp_path: Path) -> None:
+    path = tmp_path / "data.csv"
+    path.write_text("timestamp,sector,count\n0,0,1\n20,0,1\n40,0,1\n70,0,1\n")
+    with pytest.raises(
+        ValueError,
+        match=r"data.csv line 5: timestamp 1970-01-01T00:01:10 is not on the grid "
+        r"1970-01-01T00:00:00 \+ k \* 20.0 s \(inferred from the smallest gap between "
+        r"timestamps; pass --interval-s SECONDS \(interval_s=\) to state the frame length\)",
+    ):
+        load_csv(path)
+
+
+def test_save_csv__round_trip_of_sparse_frames_keeps_the_interval(tmp_path: Path) -> None:
+    counts = np.zeros((40, 2), dtype=np.float32)
+    counts[[0, 1, 5, 9, 13, 17, 30], 1] = 1.0  # gaps of 4 frames between most non-zero frames
+    data = TaskFlowDataset("sparse", counts, interval_s=3600.0)
+    path = tmp_path / "sparse.csv"
+    save_csv(data, path)
+    _assert_same(data, load_csv(path))
+
+
 def test_datasets__csv_off_grid_with_given_interval(tmp_path: Path) -> None:
     path = tmp_path / "data.csv"
     path.write_text("timestamp,sector,count\n0,0,1\n30,0,1\n")
@@ -388,3 +532,13 @@ def test_datasets__load_unknown_form_lists_accepted_ones() -> None:
         r"synthetic-ja, synthetic-tg\), a path ending in .npz, or a path ending in .csv",
     ):
         load("data.parquet")
+
+
+def test_load__interval_s_for_a_profile_must_be_its_own() -> None:
+    with pytest.raises(
+        ValueError,
+        match=r"^synthetic-bb has frames of 30 s; --interval-s / interval_s=60 disagrees \(it "
+        r"states the frame length of a data set file\)$",
+    ):
+        load("synthetic-bb", interval_s=60.0, days=0.01)
+    assert load("synthetic-bb", interval_s=30.0, days=0.01).interval_s == 30.0
