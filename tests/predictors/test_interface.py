@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import torch
@@ -179,17 +177,16 @@ def test_checkpoint__mismatched_setting_fails_clearly(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("name", ["stgcn", "graph-wavenet"])
-def test_learned__predict_is_fast_at_29_sectors(name: str) -> None:
+def test_learned__repeated_predict_is_identical_at_29_sectors(name: str) -> None:
+    # Inference has no dropout or other randomness: the env may call predict any number of times.
+    # (Its speed is measured by benchmarks/perf_hybrid.py, not asserted here.)
     data = _random(29, frames=300)
     model = predictors.make(name, epochs=1, max_windows=8, max_val_windows=8, progress=False)
     model.fit(data)  # the default (paper-size) configuration
-    model.predict(data)
-    times = []
-    for _ in range(5):
-        start = time.perf_counter()
-        model.predict(data)
-        times.append(time.perf_counter() - start)
-    assert float(np.median(times)) < 0.05
+    first = model.predict(data)
+    again = model.predict(data)
+    assert first.mean.shape == (29, 15) and np.isfinite(first.mean).all()
+    np.testing.assert_array_equal(first.mean, again.mean)
 
 
 @pytest.mark.parametrize("name", ["stgcn", "graph-wavenet"])

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 import pytest
@@ -93,17 +92,17 @@ def test_tdtgcn__uncertainty_is_the_calibrated_mixture_spread(tmp_path) -> None:
     assert all(np.isfinite(m["mae"]) for m in metrics.values())
 
 
-def test_tdtgcn__predict_is_fast_at_29_sectors() -> None:
+def test_tdtgcn__repeated_predict_is_identical_at_29_sectors() -> None:
+    # The default configuration has no MC dropout (the spread is the mixture's), so inference is
+    # deterministic; its speed is measured by benchmarks/perf_hybrid.py, not asserted here.
     data = _random(29, frames=300)
     model = predictors.make("tdtgcn", epochs=1, max_windows=8, max_val_windows=8, progress=False)
-    model.fit(data)  # the default configuration (no MC dropout: the mixture spread)
-    model.predict(data)
-    times = []
-    for _ in range(5):
-        start = time.perf_counter()
-        model.predict(data)
-        times.append(time.perf_counter() - start)
-    assert float(np.median(times)) < 0.05
+    model.fit(data)
+    first = model.predict(data)
+    again = model.predict(data)
+    assert first.mean.shape == (29, 15) and np.isfinite(first.std).all()
+    np.testing.assert_array_equal(first.mean, again.mean)
+    np.testing.assert_array_equal(first.std, again.std)
 
 
 def test_tdtgcn__ablation_flags_reach_the_model_through_make() -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
@@ -242,14 +241,12 @@ def test_taskflow__sample_counts_poisson_and_overdispersed() -> None:
     assert model.sample_counts(0, 10, np.random.default_rng(0), scale=0.0).sum() == 0
 
 
-def test_taskflow__sample_counts_is_fast_for_two_months_of_24_sectors() -> None:
+def test_taskflow__sample_counts_draws_two_months_of_24_sectors() -> None:
+    # Its speed is measured by benchmarks/perf_world.py, not asserted here.
     model = TaskFlowModel.from_seed(profile("synthetic-tg"), 0)
-    rng = np.random.default_rng(0)
-    t0 = time.perf_counter()
-    counts = model.sample_counts(0, 172_800, rng)
-    elapsed = time.perf_counter() - t0
+    counts = model.sample_counts(0, 172_800, np.random.default_rng(0))
     assert counts.shape == (172_800, 24)
-    assert elapsed < 2.0
+    assert counts.dtype.kind in "iu" and counts.min() >= 0 and counts.sum() > 0
 
 
 def test_taskflow__generate_dataset_two_months_shape_and_name() -> None:
