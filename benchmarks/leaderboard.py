@@ -46,8 +46,9 @@ def collect_rows(results: Path) -> list[dict[str, Any]]:
 
 
 def _label(config: dict[str, Any]) -> str:
-    """The policy's row name, with its predictor's training budget: hybrid-km rows of
-    different checkpoints are different entries."""
+    """The policy's row name, with its predictor's training budget and its options: hybrid-km
+    rows of different checkpoints, and a policy run with other settings (an ablation variant,
+    ``--option KEY=VALUE``), are different entries."""
     label = str(config["policy"])
     if label == "hybrid-km" and config.get("predictor"):
         budget = ""
@@ -58,6 +59,10 @@ def _label(config: dict[str, Any]) -> str:
         label += f" ({config['predictor']}{budget})"
     if config.get("horizon") is not None:
         label += f" h={config['horizon']}"
+    if config.get("variant") and config.get("options"):
+        label += f" [{config['variant']}]"  # a Table VI ablation variant
+    elif config.get("options"):
+        label += " [" + ", ".join(f"{k}={v}" for k, v in sorted(config["options"].items())) + "]"
     return label
 
 

@@ -584,3 +584,28 @@ def test_operating_point__plans_and_renders_a_knob_sweep_by_hand() -> None:
     assert [c.text for c in body[0][1:]] == ["0.60 ± 2.54", "20.0 ± 0.0", "3.00 ± 12.71"]
     assert [c.text for c in body[1][1:]] == ["-", "-", "-"]  # not run yet
     assert records[0]["small"]["vs_null_pct"][0] == pytest.approx(20.0)
+
+
+def test_leaderboard__an_ablation_variant_is_its_own_entry_not_the_default(
+    tmp_path: Path,
+) -> None:
+    def sim(seed: int, mpt: float, **extra: object) -> dict:
+        config = {"kind": "simulate", "map": "small", "seed": seed, "run": 0,
+                  "policy": "hybrid-km", "predictor": "p1", "horizon": 10,
+                  "history_days": 7.0, **extra}  # fmt: skip
+        return {"key": cell_key(config), "config": config,
+                "metrics": {"err": 0.3, "mpt_min": mpt, "mtr": 0.0}}  # fmt: skip
+
+    rows = [
+        sim(0, 1.0, table="5"),
+        sim(0, 2.0, table="6", variant="full redesign", options={}),  # the default itself
+        sim(0, 3.0, table="6", variant="v0 + no sector lock", options={"sector_lock": False}),
+        sim(0, 4.0, options={"leave_weight": 3.0}),  # an --option run
+    ]
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert main(["leaderboard", "--results", str(tmp_path)]) == 0
+    text = (tmp_path / "LEADERBOARD.md").read_text()
+    assert "| hybrid-km (p1, 7 days) h=10 [v0 + no sector lock] | <u>3.00</u> |" in text
+    assert "| hybrid-km (p1, 7 days) h=10 [leave_weight=3.0] | 4.00 |" in text
+    assert "[full redesign]" not in text  # no options: the same entry as the default
+    assert text.count("| hybrid-km (p1, 7 days) h=10 |") == 1
