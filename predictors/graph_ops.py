@@ -11,6 +11,8 @@ without a map):
   random-walk matrices ``P_f = A / rowsum(A)`` and ``P_b = A^T / rowsum(A^T)`` of Graph WaveNet's
   diffusion convolution (Wu et al., IJCAI 2019, Sec. 3.2; the paper under study, Sec. IV-A).
 * :func:`num_parameters` counts trainable parameters (the trainer prints it).
+* :func:`diffuse` applies an ``(N, N)`` operator along the node axis of a
+  ``(batch, channels, nodes, frames)`` tensor (the one product every diffusion layer uses).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from torch import nn
 
 __all__ = [
     "chebyshev_polynomials",
+    "diffuse",
     "num_parameters",
     "scaled_laplacian",
     "symmetrize",
@@ -212,3 +215,22 @@ def num_parameters(module: nn.Module) -> int:
         The total element count of its parameters that require gradients.
     """
     return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+def diffuse(support: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``P X`` along the node axis: ``out[:, :, i] = sum_j P[i, j] x[:, :, j]``.
+
+    One matrix product ``(batch channels frames, nodes) @ P^T`` (``torch.tensordot``); the
+    result is a ``(batch, channels, nodes, frames)`` view of a frames-major tensor, so that a
+    chain ``P (P X)`` copies ``x`` only once (an ``einsum`` copies input and output every time;
+    a broadcast ``torch.matmul`` runs ``batch * channels`` narrow products, slow for few
+    frames).
+
+    Args:
+        support: ``(nodes, nodes)`` operator ``P``.
+        x: ``(batch, channels, nodes, frames)``.
+
+    Returns:
+        ``(batch, channels, nodes, frames)``.
+    """
+    return torch.tensordot(x, support, dims=([2], [1])).transpose(2, 3)

@@ -26,7 +26,12 @@ import torch
 from torch import nn
 
 from predictors.embedding import EmbeddedBackbone
-from predictors.graph_ops import check_model_input, check_model_sizes, transition_matrices
+from predictors.graph_ops import (
+    check_model_input,
+    check_model_sizes,
+    diffuse,
+    transition_matrices,
+)
 from predictors.graph_wavenet.config import GraphWaveNetConfig
 
 __all__ = ["EmbeddedGraphWaveNet", "GraphWaveNet"]
@@ -43,7 +48,7 @@ def _diffuse(support: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     Returns:
         ``(batch, channels, nodes, frames)`` with ``out[:, :, i] = sum_j P[i, j] x[:, :, j]``.
     """
-    return torch.einsum("ij,bcjt->bcit", support, x)
+    return diffuse(support, x)
 
 
 class DiffusionGraphConv(nn.Module):

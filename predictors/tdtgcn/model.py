@@ -35,9 +35,11 @@ from predictors.tdtgcn.blocks import (
     DWTBands,
     FFTPeriodBlock,
     GraphTensors,
+    IncidencePairs,
     ReverseMapping,
     STBlock,
     graph_structures,
+    incidence_pairs,
 )
 from predictors.tdtgcn.config import TDTGCNConfig
 from predictors.train import ModelOutput
@@ -95,8 +97,10 @@ class TDTGCN(nn.Module):
 
     Buffers (from ``adjacency``): ``supports`` ``(2, N, N)`` (``P_f``, ``P_b``), ``incidence``
     ``(N, E)``, ``edge_rows`` / ``edge_cols`` (its nonzeros), ``edge_distance`` ``(E,)`` and
-    ``relation_transitions`` ``(R, N, N)``. Parameters ``embedding_source`` / ``embedding_target``
-    ``(N, node_embedding_dim)`` give ``A_adp = softmax(relu(E1 E2^T))`` (with the D-GCN).
+    ``relation_transitions`` ``(R, N, N)``; not saved: ``pair_*``, the hyperedges' end pairs
+    (:func:`~predictors.tdtgcn.hypergraph.incidence_pairs`). Parameters ``embedding_source`` /
+    ``embedding_target`` ``(N, node_embedding_dim)`` give ``A_adp = softmax(relu(E1 E2^T))``
+    (with the D-GCN).
 
     Args:
         config: Hyper-parameters.
@@ -116,6 +120,11 @@ class TDTGCN(nn.Module):
     edge_cols: torch.Tensor
     edge_distance: torch.Tensor
     relation_transitions: torch.Tensor
+    pair_rows: torch.Tensor
+    pair_cols: torch.Tensor
+    pair_edges: torch.Tensor
+    pair_nz_rows: torch.Tensor
+    pair_nz_cols: torch.Tensor
     embedding_source: nn.Parameter | None
     embedding_target: nn.Parameter | None
 
@@ -146,6 +155,9 @@ class TDTGCN(nn.Module):
         self.register_buffer("edge_cols", torch.from_numpy(cols.astype(np.int64)))
         self.register_buffer("edge_distance", torch.from_numpy(g.edge_distance))
         self.register_buffer("relation_transitions", torch.from_numpy(g.relation_transitions))
+        # Derived from ``incidence``, built once; not saved (checkpoints keep their keys).
+        for field, value in zip(IncidencePairs._fields, incidence_pairs(g.incidence), strict=True):
+            self.register_buffer(f"pair_{field}", value, persistent=False)
         if config.use_dgcn:
             dim = config.node_embedding_dim
             self.embedding_source = nn.Parameter(torch.randn(num_nodes, dim))
@@ -196,6 +208,13 @@ class TDTGCN(nn.Module):
             edge_cols=self.edge_cols,
             edge_distance=self.edge_distance,
             relation_transitions=self.relation_transitions,
+            pairs=IncidencePairs(
+                self.pair_rows,
+                self.pair_cols,
+                self.pair_edges,
+                self.pair_nz_rows,
+                self.pair_nz_cols,
+            ),
         )
 
     def latent(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
