@@ -53,7 +53,8 @@ def checkpoint_path(out: Path, cell: dict[str, Any]) -> Path:
     load = f"-{cell['load']}" if cell.get("load") else ""
     name = (
         f"{cell['map']}-{cell['scenario']}{load}-seed{cell['seed']}-{_slug(cell['predictor'])}"
-        f"-e{cell['epochs']}-w{cell['max_windows']}-d{cell['history_days']:g}.pt"
+        f"-e{cell['epochs']}-w{cell['max_windows']}-d{cell['history_days']:g}"
+        f"{'-' + cell['loss'] if cell.get('loss') else ''}.pt"
     )
     return out / "checkpoints" / name
 
@@ -182,6 +183,7 @@ def _train(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         seed=cell["seed"],
         device="cpu",
         progress=False,
+        **({"loss": cell["loss"]} if cell.get("loss") else {}),
     )
     report = model.fit(scenario.history(cell["history_days"]))
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
@@ -53,7 +54,9 @@ def _label(config: dict[str, Any]) -> str:
     if label == "hybrid-km" and config.get("predictor"):
         budget = ""
         if config.get("checkpoint"):
-            budget = ", " + "-".join(Path(config["checkpoint"]).stem.split("-")[-3:])
+            stem = Path(config["checkpoint"]).stem
+            found = re.search(r"e\d+-w[^-]+-d[^-]+(-m[as]e)?$", stem)
+            budget = ", " + (found.group(0) if found else stem)
         elif config.get("history_days") is not None:
             budget = f", {config['history_days']:g} days"
         label += f" ({config['predictor']}{budget})"

@@ -56,7 +56,8 @@ def rows_of(store: ResultsStore, cells: Sequence[dict[str, Any]]) -> list[dict[s
 def policy_label(config: dict[str, Any]) -> str:
     """``hybrid-km (tdtgcn)``, ``classic-km (rematch, age 0.5)``, ...: a policy's row name."""
     if config["policy"] == "hybrid-km" and config.get("predictor"):
-        base = f"hybrid-km ({config['predictor']})"
+        loss = f", {config['train_loss']} loss" if config.get("train_loss") else ""
+        base = f"hybrid-km ({config['predictor']}{loss})"
         return base if not config.get("options") else f"{base} {config['options']}"
     return _options_label(str(config["policy"]), config.get("options"))
 

@@ -100,6 +100,9 @@ class Scale:
         loads: The loads of Table V.
         first_seed: The first scenario seed (seeds ``first_seed .. first_seed + scenarios - 1``):
             a sweep on seeds an allocator was not tuned on.
+        train_loss: The loss the hybrid-km predictor is trained with: ``"mae"`` (the paper's;
+            it fits the median, which for sparse counts is below the mean) or ``"mse"`` (the
+            mean, which Hybrid-KM's expected saving reads).
     """
 
     name: str
@@ -118,6 +121,7 @@ class Scale:
     load: str = DEFAULT_LOAD
     loads: tuple[str, ...] = HEADROOM_LOADS
     first_seed: int = 0
+    train_loss: str = "mae"
 
     @property
     def seeds(self) -> range:
@@ -129,6 +133,8 @@ class Scale:
                 raise ValueError(f"Scale.{name} must be >= 1, got {getattr(self, name)}")
         for load in (self.load, *self.loads):
             check_load(load)
+        if self.train_loss not in ("mae", "mse"):
+            raise ValueError(f"Scale.train_loss must be 'mae' or 'mse', got {self.train_loss!r}")
         if self.first_seed < 0:
             raise ValueError(f"Scale.first_seed must be >= 0, got {self.first_seed}")
         for name in ("dataset_days", "history_days", "lifelong_days"):
@@ -223,6 +229,8 @@ def _train_cell(
         "epochs": scale.train_epochs,
         "max_windows": scale.train_windows,
         "history_days": scale.history_days,
+        # Only a non-default loss enters the key, so the stores of MAE runs stay valid.
+        **({"loss": scale.train_loss} if scale.train_loss != "mae" else {}),
     }
 
 
@@ -243,6 +251,8 @@ def _policy_cells(
         hybrid["history_days"] = scale.history_days  # the past the forecasts start from
         if learned:
             hybrid["checkpoint"] = str(checkpoint_path(Path("."), train))
+            if train.get("loss"):
+                hybrid["train_loss"] = train["loss"]
         cells.append(hybrid)
         cells += [{**base, "policy": p, "horizon": h} for p in ("oracle-km", "clairvoyant-km")]
     cells += [{**base, "policy": p} for p in extra_policies]
@@ -374,6 +384,12 @@ def add_tables_parser(sub: Any) -> None:
         "tuning",
     )
     parser.add_argument("--horizons", type=int, nargs="+", help="Table III horizons, frames")
+    parser.add_argument(
+        "--train-loss",
+        choices=("mae", "mse"),
+        help="loss of the hybrid-km predictor trained on each scenario's past (default mae, the "
+        "paper's; mse fits the mean that Hybrid-KM's expected saving reads)",
+    )
     parser.add_argument("--lifelong-days", type=float, help="override Table IV's days")
     parser.add_argument("--dataset-days", type=float, help="override Table II's data set days")
     parser.add_argument("--epochs", type=int, help="override Table II's training epochs")
@@ -403,6 +419,7 @@ def _scale_of(args: argparse.Namespace) -> Scale:
         ("windows", "predict_windows"),
         ("load", "load"),
         ("first_seed", "first_seed"),
+        ("train_loss", "train_loss"),
     ):
         if getattr(args, name) is not None:
             changes[field_name] = getattr(args, name)

@@ -609,3 +609,25 @@ def test_leaderboard__an_ablation_variant_is_its_own_entry_not_the_default(
     assert "| hybrid-km (p1, 7 days) h=10 [leave_weight=3.0] | 4.00 |" in text
     assert "[full redesign]" not in text  # no options: the same entry as the default
     assert text.count("| hybrid-km (p1, 7 days) h=10 |") == 1
+
+
+def test_plan_table3__train_loss_mse_enters_the_training_key_checkpoint_and_row_name() -> None:
+    from benchmarks.cells import checkpoint_path
+    from benchmarks.render import policy_label
+
+    smoke = dataclasses.replace(SCALES["smoke"], maps=("small",), scenarios=1)
+    trains_mae, sims_mae = plan_table3(smoke, "tdtgcn", horizons=(10,))
+    assert "loss" not in trains_mae[0]  # the default keeps the keys of earlier stores
+    mse = dataclasses.replace(smoke, train_loss="mse")
+    trains, sims = plan_table3(mse, "tdtgcn", horizons=(10,))
+    assert trains[0]["loss"] == "mse" and cell_key(trains[0]) != cell_key(trains_mae[0])
+    assert checkpoint_path(Path("."), trains[0]).name.endswith("-e2-w1000-d7-mse.pt")
+    hybrid = next(c for c in sims if c["policy"] == "hybrid-km")
+    assert hybrid["train_loss"] == "mse" and hybrid["checkpoint"].endswith("-mse.pt")
+    assert policy_label(hybrid) == "hybrid-km (tdtgcn, mse loss)"
+    plain = next(c for c in sims_mae if c["policy"] == "hybrid-km")
+    assert policy_label(plain) == "hybrid-km (tdtgcn)"
+    null_keys = {cell_key(c) for c in sims if c["policy"] == "null-km"}
+    assert null_keys == {cell_key(c) for c in sims_mae if c["policy"] == "null-km"}  # reused
+    with pytest.raises(ValueError, match="train_loss must be 'mae' or 'mse', got 'l2'"):
+        dataclasses.replace(smoke, train_loss="l2")
