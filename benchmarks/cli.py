@@ -235,7 +235,12 @@ def _add_map_args(parser: argparse.ArgumentParser) -> None:
         default="small",
         help="generated layout (default small)",
     )
-    parser.add_argument("--map", metavar="FILE", help="an octile .map file or a roadmap .json")
+    parser.add_argument(
+        "--map",
+        metavar="FILE",
+        help="an octile .map file, a roadmap .json, or a bundled map by name "
+        "(warehouse_small, warehouse_large)",
+    )
     parser.add_argument(
         "--sectors",
         type=int,

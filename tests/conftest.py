@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import settings
 
 from warehouse_env.distances import DistanceTable
+from warehouse_env.mapfile import BUNDLED_MAPS_DIR
 from warehouse_env.roadmap import Roadmap
 from warehouse_env.sectors import SectorGraph, sector_centres
 from warehouse_env.types import NodeRole
@@ -21,8 +21,8 @@ settings.register_profile("default", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False, max_examples=500)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
-# The real maps live in shared/ beside the checkout (read-only), in development and in CI.
-MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "maps"
+# The real maps ship with the package (warehouse_env/maps/): a plain clone has them.
+MAPS_DIR = BUNDLED_MAPS_DIR
 
 
 @pytest.fixture(autouse=True)

@@ -17,6 +17,10 @@ League of Robot Runners), or 8-connected with diagonals of length sqrt(2) that n
 blocked corner.
 
 Errors name the file, the line (1-based, as an editor shows it) and, for a cell, the column.
+
+Two real maps ship with the package (``warehouse_env/maps/``, from the League of Robot Runners
+2024 start kit): :func:`resolve_map_path` finds them by name (``"warehouse_small"``,
+``"warehouse_large"``) wherever a map file is asked for.
 """
 
 from __future__ import annotations
@@ -36,6 +40,25 @@ FREE_ROLES = {
 }
 BLOCKED = frozenset("@TOW")
 HEADER_LINES = 4
+BUNDLED_MAPS_DIR = Path(__file__).resolve().parent / "maps"
+
+
+def bundled_maps() -> tuple[str, ...]:
+    """Names of the maps shipped with the package, e.g. ``("warehouse_large", ...)``."""
+    return tuple(sorted(p.stem for p in BUNDLED_MAPS_DIR.glob("*.map")))
+
+
+def resolve_map_path(path_or_name: str | Path) -> Path:
+    """An existing file as given, else the bundled map of that name (with or without ``.map``).
+
+    A name that is neither comes back unchanged, so the loader's error names what was asked for
+    (and :class:`MapFormatError` lists the bundled names).
+    """
+    path = Path(path_or_name)
+    if path.exists() or path.parent != Path("."):
+        return path
+    bundled = BUNDLED_MAPS_DIR / (path.name if path.suffix == ".map" else f"{path.name}.map")
+    return bundled if bundled.is_file() else path
 
 
 class MapFormatError(RoadmapError):
@@ -91,7 +114,8 @@ def load_octile_map(
     except UnicodeDecodeError as exc:
         raise MapFormatError(path, f"not a text file ({exc.reason})") from exc
     except OSError as exc:
-        raise MapFormatError(path, f"cannot read the map: {exc.strerror or exc}") from exc
+        hint = f" (bundled maps: {', '.join(bundled_maps())})" if not path.exists() else ""
+        raise MapFormatError(path, f"cannot read the map: {exc.strerror or exc}{hint}") from exc
     lines = text.splitlines()
     height, width = _parse_header(path, lines)
     rows = lines[HEADER_LINES:]

@@ -13,7 +13,7 @@ import numpy as np
 
 from warehouse_env.distances import DistanceTable
 from warehouse_env.layouts import generate_layout, preset
-from warehouse_env.mapfile import load_octile_map
+from warehouse_env.mapfile import load_octile_map, resolve_map_path
 from warehouse_env.roadmap import Roadmap
 from warehouse_env.sectors import DEFAULT_EPSILON, SectorGraph, partition_storage, sector_centres
 
@@ -85,7 +85,8 @@ class Warehouse:
         """A warehouse from an octile ``.map`` file or a roadmap ``.json`` file.
 
         Args:
-            path: The file.
+            path: The file, or the name of a bundled map
+                (:func:`~warehouse_env.mapfile.bundled_maps`).
             sectors: Number of sectors; :func:`default_sector_count` for a ``.map``, the file's
                 own partition for a ``.json`` that has one.
             connectivity: 4 or 8, for ``.map`` files.
@@ -93,7 +94,7 @@ class Warehouse:
             cache_dir: Distance-table cache folder (None = default, False = none).
             progress: Show progress while building the distance table.
         """
-        path = Path(path)
+        path = resolve_map_path(path)
         if path.suffix.lower() == ".json":
             roadmap = Roadmap.load_json(path)
         else:

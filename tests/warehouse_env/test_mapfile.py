@@ -15,6 +15,7 @@ from warehouse_env.distances import DistanceTable
 from warehouse_env.mapfile import MapFormatError, load_octile_map
 from warehouse_env.roadmap import RoadmapError
 from warehouse_env.types import NodeRole
+from warehouse_env.warehouse import Warehouse
 
 MAPS = MAPS_DIR
 SMALL_MAP = MAPS / "warehouse_small.map"
@@ -375,3 +376,26 @@ def test_mapfile__missing_file_and_binary_file(tmp_path: Path) -> None:
     binary.write_bytes(b"\xff\xfe\x00\x80" * 16)
     with pytest.raises(MapFormatError, match=re.escape(str(binary)) + ": not a text file"):
         load_octile_map(binary)
+
+
+def test_bundled_maps__ship_with_the_package_and_resolve_by_name(tmp_path: Path) -> None:
+    from warehouse_env.mapfile import BUNDLED_MAPS_DIR, bundled_maps, resolve_map_path
+
+    assert bundled_maps() == ("warehouse_large", "warehouse_small")
+    small = BUNDLED_MAPS_DIR / "warehouse_small.map"
+    assert resolve_map_path("warehouse_small") == small
+    assert resolve_map_path("warehouse_small.map") == small
+    own = tmp_path / "warehouse_small.map"  # a path the user gives wins over a bundled name
+    own.write_text(small.read_text())
+    assert resolve_map_path(own) == own
+    assert resolve_map_path("no_such_map") == Path("no_such_map")  # the loader names it
+
+
+def test_load_octile_map__missing_file_lists_the_bundled_maps() -> None:
+    with pytest.raises(MapFormatError, match=r"no_such\.map.*bundled maps: warehouse_large, "):
+        load_octile_map("no_such.map")
+
+
+def test_warehouse_from_file__takes_a_bundled_map_name() -> None:
+    warehouse = Warehouse.from_file("warehouse_small", sectors=4, cache_dir=False)
+    assert warehouse.name == "warehouse_small" and warehouse.sectors.num_sectors == 4
