@@ -6,7 +6,7 @@ import numpy as np
 
 from warehouse_env.datasets import TaskFlowDataset
 
-__all__ = ["gaussian_adjacency", "random_dataset"]
+__all__ = ["gaussian_adjacency", "kernel_adjacency", "random_dataset"]
 
 
 def gaussian_adjacency(n: int, seed: int = 0) -> np.ndarray:
@@ -19,6 +19,18 @@ def gaussian_adjacency(n: int, seed: int = 0) -> np.ndarray:
     np.fill_diagonal(a, 0.0)
     if n > 2:
         a[n - 1] = 0.0
+    return a
+
+
+def kernel_adjacency(n: int, seed: int = 0) -> np.ndarray:
+    """An asymmetric Eq. 1-like Gaussian-kernel adjacency with a zero diagonal (every row
+    linked: the TDTGCN tests' graph)."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0.0, 10.0, size=(n, 2))
+    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
+    a = np.exp(-d2 / 9.0) * rng.uniform(0.5, 1.0, size=(n, n))
+    a[a < 0.1] = 0.0
+    np.fill_diagonal(a, 0.0)
     return a
 
 

@@ -23,6 +23,7 @@ from predictors.tdtgcn.blocks import (
     wavelet_band_operators,
 )
 from predictors.train import ModelOutput
+from tests.predictors.helpers import kernel_adjacency
 
 TINY = TDTGCNConfig(
     channels=8,
@@ -35,20 +36,9 @@ TINY = TDTGCNConfig(
 )
 
 
-def _adjacency(n: int, seed: int = 0) -> np.ndarray:
-    """An asymmetric Eq. 1-like Gaussian-kernel adjacency with a zero diagonal."""
-    rng = np.random.default_rng(seed)
-    xy = rng.uniform(0.0, 10.0, size=(n, 2))
-    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
-    a = np.exp(-d2 / 9.0) * rng.uniform(0.5, 1.0, size=(n, n))
-    a[a < 0.1] = 0.0
-    np.fill_diagonal(a, 0.0)
-    return a
-
-
 def _model(config: TDTGCNConfig = TINY, n: int = 6, f: int = 3, horizon: int = 4) -> TDTGCN:
     torch.manual_seed(0)
-    return TDTGCN(config, n, f, 12, horizon, _adjacency(n))
+    return TDTGCN(config, n, f, 12, horizon, kernel_adjacency(n))
 
 
 # ------------------------------------------------------------------------------- FFT
@@ -163,7 +153,7 @@ def test_graph_structures__relation_types_and_no_edges() -> None:
 @pytest.mark.parametrize(("n", "batch", "frames"), [(6, 1, 12), (29, 3, 12), (4, 2, 5)])
 def test_tdtgcn__output_contract(n: int, batch: int, frames: int) -> None:
     torch.manual_seed(0)
-    model = TDTGCN(TDTGCNConfig(), n, 3, frames, 15, _adjacency(n))
+    model = TDTGCN(TDTGCNConfig(), n, 3, frames, 15, kernel_adjacency(n))
     for train in (True, False):
         model.train(train)
         out = model(torch.randn(batch, frames, n, 3))
@@ -300,7 +290,7 @@ def test_uncertainty__positive_and_larger_on_noisier_input() -> None:
     x = torch.stack([series[:, :12], torch.zeros_like(series[:, :12])], dim=-1)
     y = series[:, 12:]
     torch.manual_seed(0)
-    model = TDTGCN(TINY, n, 2, 12, horizon, _adjacency(n))
+    model = TDTGCN(TINY, n, 2, 12, horizon, kernel_adjacency(n))
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
     model.train()
     for _ in range(150):

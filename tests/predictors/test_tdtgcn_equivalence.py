@@ -22,6 +22,7 @@ from predictors.tdtgcn import blocks as tdtgcn_blocks
 from predictors.tdtgcn.blocks import GraphTensors, HeteroGCN
 from predictors.tdtgcn.hypergraph import DualHypergraphGCN, HypergraphConv, incidence_pairs
 from predictors.tdtgcn.temporal import FFTPeriodBlock
+from tests.predictors.helpers import kernel_adjacency
 
 ATOL = 1e-6
 RTOL = 1e-5
@@ -29,16 +30,6 @@ RTOL = 1e-5
 # batch of 6 and dropout's 1 / (1 - p); still float32 round-off.
 MODEL_ATOL = 1e-5
 MODEL_RTOL = 1e-4
-
-
-def _adjacency(n: int, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    xy = rng.uniform(0.0, 10.0, size=(n, 2))
-    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
-    a = np.exp(-d2 / 9.0) * rng.uniform(0.5, 1.0, size=(n, n))
-    a[a < 0.1] = 0.0
-    np.fill_diagonal(a, 0.0)
-    return a
 
 
 # ------------------------------------------------------------------------------- references
@@ -162,7 +153,7 @@ def test_incidence_pairs__sum_a_b_transposed_over_the_hyperedges() -> None:
 
 
 def test_hypergraph_operators__equal_the_dense_products() -> None:
-    model = TDTGCN(TDTGCNConfig(), 9, 3, 12, 4, _adjacency(9))
+    model = TDTGCN(TDTGCNConfig(), 9, 3, 12, 4, kernel_adjacency(9))
     _perturb(model)
     graph = model.graph_tensors()
     conv = model.blocks[0].hgcn.conv
@@ -180,7 +171,7 @@ def test_hypergraph_operators__equal_the_dense_products() -> None:
 @pytest.mark.parametrize("n", [1, 2, 9])
 def test_dual_hypergraph__node_side_equals_edge_features(n: int) -> None:
     torch.manual_seed(0)
-    model = TDTGCN(TDTGCNConfig(dropout=0.0), n, 3, 12, 4, _adjacency(n))
+    model = TDTGCN(TDTGCNConfig(dropout=0.0), n, 3, 12, 4, kernel_adjacency(n))
     _perturb(model)
     graph = model.graph_tensors()
     x = torch.randn(5, 32, n, 11)
@@ -196,7 +187,7 @@ def test_tdtgcn__forward_and_gradients_equal_the_former_implementation(
     train: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     torch.manual_seed(0)
-    model = TDTGCN(TDTGCNConfig(), 11, 3, 12, 15, _adjacency(11, seed=2))
+    model = TDTGCN(TDTGCNConfig(), 11, 3, 12, 15, kernel_adjacency(11, seed=2))
     _perturb(model)
     model.train(train)
     x = torch.randn(6, 12, 11, 3, generator=torch.Generator().manual_seed(5))
@@ -241,7 +232,7 @@ def test_graph_wavenet__forward_and_gradients_equal_the_former_implementation(
     train: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     torch.manual_seed(0)
-    model = GraphWaveNet(GraphWaveNetConfig(), 11, 3, 12, 15, _adjacency(11, seed=2))
+    model = GraphWaveNet(GraphWaveNetConfig(), 11, 3, 12, 15, kernel_adjacency(11, seed=2))
     model.train(train)
     x = torch.randn(6, 12, 11, 3, generator=torch.Generator().manual_seed(5))
     results = []
