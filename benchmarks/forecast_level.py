@@ -76,19 +76,12 @@ def measure(
     map_name: str, seed: int, load: str, predictor: str, horizon: int, stride: int
 ) -> dict[str, Any]:
     """One predictor on one scenario's episode: :func:`level_stats` plus what was measured."""
-    import predictors
-    from benchmarks.runs import episode_counts
+    from benchmarks.runs import episode_counts, fitted_predictor
     from warehouse_env.scenario import preset_scenario
 
     scenario = preset_scenario(map_name, seed=seed, load=load)
     past = scenario.history(HISTORY_DAYS)
-    if Path(predictor).suffix == ".pt":
-        model = predictors.load(predictor)
-    else:
-        model = predictors.make(predictor)
-        model.fit(past)
-    if getattr(model, "horizon", horizon) < horizon:
-        raise ValueError(f"{predictor} forecasts {model.horizon} frames; --horizon is {horizon}")
+    model, _ = fitted_predictor(predictor, past, horizon)  # as hybrid-km would get it
     episode = episode_counts(scenario)  # (frames, sectors), with hours of tail after the tasks
     # Windows inside the publishing span only: the tail after the last task would dilute the
     # truth and make every forecast look too high.

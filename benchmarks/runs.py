@@ -222,24 +222,12 @@ def prescheduling_policy(
         return made, info
     if not predictor:
         raise ValueError("hybrid-km needs --predictor NAME_OR_CHECKPOINT (e.g. historical-average)")
-    import predictors
     from allocators.hybrid_km import HybridKMConfig
     from predictors.precomputed import PrecomputedForecaster
 
     start = time.perf_counter()
     past = scenario.history(history_days)
-    if Path(predictor).exists():
-        model = predictors.load(predictor)
-        source = "checkpoint"
-    else:
-        fit_options = {"epochs": train_epochs, "max_windows": 2000, "progress": progress}
-        model = predictors.make(predictor, **training_options(predictor, fit_options))
-        model.fit(past)
-        source = f"fitted on {history_days:g} days of the scenario's past"
-    if getattr(model, "horizon", horizon) < horizon:
-        raise ValueError(
-            f"predictor {predictor} forecasts {model.horizon} frames; --horizon is {horizon}"
-        )
+    model, source = fitted_predictor(predictor, past, horizon, train_epochs, progress)
     keep = int(options.get("past_frames", HybridKMConfig().past_frames))
     past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
     forecaster = PrecomputedForecaster(
@@ -260,6 +248,33 @@ def prescheduling_policy(
         forecaster=forecaster,
     )
     return allocator, info
+
+
+def fitted_predictor(
+    predictor: str, past: Any, horizon: int, train_epochs: int = 2, progress: bool = False
+) -> tuple[Any, str]:
+    """The predictor hybrid-km forecasts with: a checkpoint loaded, or a registered name fitted
+    on ``past`` (a learned one for ``train_epochs``); and where it came from.
+
+    Raises:
+        ValueError: It forecasts fewer than ``horizon`` frames.
+    """
+    import predictors
+
+    if Path(predictor).exists():
+        model = predictors.load(predictor)
+        source = "checkpoint"
+    else:
+        fit_options = {"epochs": train_epochs, "max_windows": 2000, "progress": progress}
+        model = predictors.make(predictor, **training_options(predictor, fit_options))
+        model.fit(past)
+        days = past.num_frames * past.interval_s / 86400.0
+        source = f"fitted on {days:g} days of the scenario's past"
+    if getattr(model, "horizon", horizon) < horizon:
+        raise ValueError(
+            f"predictor {predictor} forecasts {model.horizon} frames; --horizon is {horizon}"
+        )
+    return model, source
 
 
 def training_options(name: str, options: dict[str, Any]) -> dict[str, Any]:
