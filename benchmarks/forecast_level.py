@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from predictors.metrics import wmape
+
 HISTORY_DAYS = 7.0
 
 
@@ -67,7 +69,7 @@ def level_stats(truth: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
         "true_mean": float(truth.mean()),
         "predicted_mean": float(predicted.mean()),
         "level": float(predicted.sum()) / total if total > 0 else nan,
-        "wmape": float(np.abs(predicted - truth).sum()) / total if total > 0 else nan,
+        "wmape": wmape(truth, predicted) if total > 0 else nan,
         "correlation": nan if constant else float(np.corrcoef(flat_t, flat_p)[0, 1]),
     }
 
