@@ -86,13 +86,11 @@ def render_table6(
 ) -> tuple[list[str], list[list[Cell | str]], list[dict[str, Any]]]:
     """Rows per variant and policy; per map MPT (min), its paired reduction against null-km
     (%) and MTR (%)."""
-    null: dict[tuple[str, int], float] = {}
+    null = null_mpt(rows)
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for row in rows:
         c = row["config"]
-        if c["policy"] == "null-km":
-            null[(c["map"], int(c["seed"]))] = row["metrics"]["mpt_min"]
-        else:
+        if c["policy"] != "null-km":
             name = c["policy"] if c["policy"] != "hybrid-km" else f"hybrid-km ({c['predictor']})"
             groups.setdefault((c["variant"], name, c["map"]), []).append(row)
     header = ["Variant", "Policy"]
@@ -106,25 +104,39 @@ def render_table6(
             line: list[Cell | str] = [label if i == 0 else "", name]
             record: dict[str, Any] = {"variant": label, "policy": name}
             for m in maps:
-                members = groups.get((label, name, m), [])
-                mpt = scenario_means(members, "mpt_min", 1.0)
-                mtr = scenario_means(members, "mtr", 100.0)
-                paired = [
-                    100.0 * (1.0 - r["metrics"]["mpt_min"] / null[(m, int(r["config"]["seed"]))])
-                    for r in members
-                    if (m, int(r["config"]["seed"])) in null and r["metrics"].get("mpt_min")
-                ]
-                stats = [mean_ci(v) if v else None for v in (mpt, paired, mtr)]
-                line += [Cell(_fmt(s, d)) for s, d in zip(stats, (2, 1, 2), strict=True)]
-                record[m] = {
-                    "mpt_min": stats[0],
-                    "vs_null_pct": stats[1],
-                    "mtr_pct": stats[2],
-                    "n": len(mpt),
-                }
+                cells, record[m] = paired_map_stats(groups.get((label, name, m), []), null, m)
+                line += cells
             body.append(line)
             records.append(record)
     return header, body, records
+
+
+def null_mpt(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, int], float]:
+    """``(map, seed) -> MPT`` of the null-km rows: the control each paired reduction divides by."""
+    return {
+        (r["config"]["map"], int(r["config"]["seed"])): r["metrics"]["mpt_min"]
+        for r in rows
+        if r["config"]["policy"] == "null-km"
+    }
+
+
+def paired_map_stats(
+    members: Sequence[dict[str, Any]], null: dict[tuple[str, int], float], map_name: str
+) -> tuple[list[Cell | str], dict[str, Any]]:
+    """One policy's rows on one map: the table cells MPT (min), its reduction against null-km
+    on the same scenario (%) and MTR (%), and their record (each a mean and 95 % interval over
+    the scenarios, None without rows)."""
+    mpt = scenario_means(members, "mpt_min", 1.0)
+    mtr = scenario_means(members, "mtr", 100.0)
+    paired = [
+        100.0 * (1.0 - r["metrics"]["mpt_min"] / null[(map_name, int(r["config"]["seed"]))])
+        for r in members
+        if (map_name, int(r["config"]["seed"])) in null and r["metrics"].get("mpt_min")
+    ]
+    stats = [mean_ci(v) if v else None for v in (mpt, paired, mtr)]
+    cells: list[Cell | str] = [Cell(_fmt(s, d)) for s, d in zip(stats, (2, 1, 2), strict=True)]
+    record = {"mpt_min": stats[0], "vs_null_pct": stats[1], "mtr_pct": stats[2], "n": len(mpt)}
+    return cells, record
 
 
 def _fmt(stat: tuple[float, float] | None, digits: int) -> str:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.render import provenance_note, rows_of
-from benchmarks.report import Cell, markdown_table, mean_ci
+from benchmarks.report import Cell, markdown_table
 from benchmarks.store import ResultsStore
 from benchmarks.sweep import run_cells
 
@@ -53,11 +53,9 @@ def render(
     rows: list[dict[str, Any]], knob: str, values: list[Any], maps: list[str]
 ) -> tuple[list[str], list[list[Cell | str]], list[dict[str, Any]]]:
     """Rows per value; per map MPT (min), its paired reduction against null-km (%), MTR (%)."""
-    null = {
-        (r["config"]["map"], r["config"]["seed"]): r["metrics"]["mpt_min"]
-        for r in rows
-        if r["config"]["policy"] == "null-km"
-    }
+    from benchmarks.ablation import null_mpt, paired_map_stats
+
+    null = null_mpt(rows)
     header = [knob]
     for m in maps:
         header += [f"{m} MPT (min)", f"{m} vs null-km (%)", f"{m} MTR (%)"]
@@ -74,18 +72,8 @@ def render(
                 and r["config"]["map"] == m
                 and r["config"]["options"][knob] == value
             ]
-            mpt = [r["metrics"]["mpt_min"] for r in mine]
-            mtr = [100.0 * r["metrics"]["mtr"] for r in mine]
-            paired = [
-                100.0 * (1.0 - r["metrics"]["mpt_min"] / null[(m, r["config"]["seed"])])
-                for r in mine
-                if (m, r["config"]["seed"]) in null
-            ]
-            stats = [mean_ci(v) if v else None for v in (mpt, paired, mtr)]
-            for stat, digits in zip(stats, (2, 1, 2), strict=True):
-                text = "-" if stat is None else f"{stat[0]:.{digits}f} ± {stat[1]:.{digits}f}"
-                line.append(Cell(text))
-            record[m] = {"mpt_min": stats[0], "vs_null_pct": stats[1], "mtr_pct": stats[2]}
+            cells, record[m] = paired_map_stats(mine, null, m)
+            line += cells
         body.append(line)
         records.append(record)
     return header, body, records

@@ -580,8 +580,9 @@ def test_operating_point__plans_and_renders_a_knob_sweep_by_hand() -> None:
     rows += [row(hybrid[(10, 1.0)], 0.8, 0.02), row(hybrid[(11, 1.0)], 0.4, 0.04)]
     header, body, records = render(rows, "misguide_weight", [1.0, 6.0], ["small"])
     assert header == ["misguide_weight", "small MPT (min)", "small vs null-km (%)", "small MTR (%)"]
-    # Paired: 20 % and 20 % below null-km -> 20 ± 0; MTR 2 and 4 % -> 3 %.
-    assert [c.text for c in body[0][1:]] == ["0.60 ± 2.54", "20.0 ± 0.0", "3.00 ± 12.71"]
+    # Paired: 20 % and 20 % below null-km -> 20 (a zero interval is not printed, as in Table
+    # VI); MTR 2 and 4 % -> 3 %.
+    assert [c.text for c in body[0][1:]] == ["0.60 ± 2.54", "20.0", "3.00 ± 12.71"]
     assert [c.text for c in body[1][1:]] == ["-", "-", "-"]  # not run yet
     assert records[0]["small"]["vs_null_pct"][0] == pytest.approx(20.0)
 
