@@ -75,11 +75,11 @@ from allocators.registry import register
 from allocators.slots import Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.matching import BIG, RealTaskWeights, real_task_costs
 from warehouse_env.placement import SectorAnchors, sector_anchors
 from warehouse_env.types import Forecast, RobotState
 from warehouse_env.warehouse import Warehouse
 
-BIG = 1.0e9  # a forbidden pair
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
 
 
@@ -471,6 +471,22 @@ class HybridKMAllocator:
             view, robots, rows[valid], cols[valid], real_tasks, slots, new_round
         )
 
+    def real_task_weights(self) -> RealTaskWeights:
+        """The real-task part of the config, for :func:`~warehouse_env.matching.real_task_costs`."""
+        cfg = self.config
+        return RealTaskWeights(
+            beta=cfg.beta,
+            sigma=cfg.sigma,
+            real_task_bonus=cfg.real_task_bonus,
+            age_weight=cfg.age_weight,
+            hysteresis=cfg.hysteresis,
+            leave_weight=cfg.leave_weight,
+            leave_bonus_share=cfg.leave_bonus_share,
+            sector_lock=cfg.sector_lock,
+            completion_window_s=cfg.completion_window_s,
+            rematch=cfg.rematch,
+        )
+
     def cost_matrix(
         self, view: AllocationView, robots: np.ndarray, slots: Slots
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -481,49 +497,18 @@ class HybridKMAllocator:
         """
         cfg = self.config
         scale, speed = self._scale, view.speed_mps
-        held_by = view.open_robot
-        if robots.size >= np.count_nonzero(view.robot_state != LOADED):
-            real = np.arange(held_by.size)  # every holder (fetching, not loaded) is a candidate
-        else:
-            real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
-        real_tasks = view.open_tasks[real]
-        real_sector = view.open_sector[real]
-        n_real, n_slot, n_rob = real.size, len(slots), robots.size
         node, ready = view.robot_positions(robots)
         delay_m = np.maximum(0.0, ready - view.now_s) * speed  # (robots,)
         eta = view.recent_completion(cfg.completion_window_s)
-        cost = np.zeros((n_rob, n_real + n_slot + n_rob))
-        # Real tasks.
-        d_real = view.warehouse.distances.matrix(node, view.open_pickup[real]) + delay_m[:, None]
-        age = view.now_s - view.open_publish_s[real]
-        cost[:, :n_real] = (
-            cfg.beta * d_real / scale
-            + cfg.sigma * eta[real_sector][None, :]
-            - cfg.real_task_bonus
-            - cfg.age_weight * age[None, :] * speed / scale
+        # Real tasks: the matcher null-km is, shared with the residual env (warehouse_env).
+        real_cost, real_tasks = real_task_costs(
+            view, robots, node, delay_m, eta, scale, self.real_task_weights()
         )
-        task = view.robot_task[robots]
-        fetching = np.flatnonzero((task >= 0) & (view.robot_state[robots] == TO_PICKUP))
-        if fetching.size:
-            col = np.searchsorted(real_tasks, task[fetching])
-            cost[fetching, col] -= cfg.hysteresis
+        n_real, n_slot, n_rob = real_tasks.size, len(slots), robots.size
+        cost = np.zeros((n_rob, n_real + n_slot + n_rob))
+        cost[:, :n_real] = real_cost
         sector = view.robot_sector[robots]
         holding = (view.robot_state[robots] == PREPOSITIONING) & (sector >= 0)
-        serving = view.robot_pending_sector[robots]  # the sector a trip so far was for
-        if (serving >= 0).any() and n_real:
-            rows = np.flatnonzero(serving >= 0)
-            away = (real_sector[None, :] != serving[rows][:, None]) & (
-                view.open_pickup[real][None, :] != view.robot_target_node[robots][rows][:, None]
-            )
-            if cfg.sector_lock:  # v0: a held robot takes only its sector's tasks
-                leave = np.where(holding[rows], BIG, 0.0)[:, None]
-            else:  # what leaving loses: the trip so far becomes misguided
-                leave = cfg.leave_weight * cfg.beta * view.robot_pending_m[robots][rows] / scale
-                leave = leave[:, None] + cfg.leave_bonus_share * cfg.real_task_bonus
-            cost[np.ix_(rows, np.arange(n_real))] += np.where(away, leave, 0.0)
-        loaded = view.robot_state[robots] == LOADED
-        if loaded.any():  # loaded robots only reserve slots
-            cost[loaded, :n_real] = BIG
         # Slots.
         if n_slot:
             uniq, where = np.unique(slots.node, return_inverse=True)

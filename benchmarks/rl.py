@@ -14,9 +14,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-from warehouse_env.envs import PreScheduleEnv
+from warehouse_env.envs import PreScheduleEnv, PreScheduleSectorsEnv
 
 
 def env_settings_path(model_path: str | Path) -> Path:
@@ -50,19 +51,28 @@ def load_ppo(model_path: str | Path) -> tuple[Any, dict[str, Any]]:
 
 
 def run_env_episode(
-    env: PreScheduleEnv,
+    env: PreScheduleEnv | PreScheduleSectorsEnv | gym.Env[Any, Any],
     act: Callable[[dict[str, np.ndarray]], np.ndarray],
     scenario_seed: int,
     run: int = 0,
     max_steps: int | None = None,
 ) -> dict[str, Any]:
-    """Plays one scenario with ``action = act(obs)`` until it ends; returns the metrics."""
+    """Plays one scenario with ``action = act(obs)`` until it ends; returns the metrics.
+
+    ``env`` is a PreSchedule or PreScheduleSectors env or any wrapper chain over one
+    (``gymnasium.make``). The episode
+    stops at ``max_steps``, else at the limit in the env's config (which
+    ``gymnasium.make(..., max_episode_steps=N)`` sets), or when the env truncates.
+    """
     obs, _ = env.reset(options={"scenario_seed": scenario_seed, "run": run})
-    limit = max_steps or env.config.max_episode_steps or env.config.default_max_steps()
+    base = env.unwrapped
+    if not isinstance(base, PreScheduleEnv | PreScheduleSectorsEnv):
+        raise TypeError(f"{type(base).__name__} is not a warehouse_env PreSchedule environment")
+    limit = max_steps or base.max_episode_steps()
     steps = 0
-    terminated = False
-    while not terminated and steps < limit:
-        obs, _, terminated, _, _ = env.step(act(obs))
+    terminated = truncated = False
+    while not (terminated or truncated) and steps < limit:
+        obs, _, terminated, truncated, _ = env.step(act(obs))
         steps += 1
-    metrics = env.core.metrics().to_dict()
+    metrics = base.core.metrics().to_dict()
     return {**metrics, "steps": steps, "truncated": not terminated}

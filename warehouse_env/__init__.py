@@ -37,20 +37,30 @@ def parallel_env(**kwargs: Any) -> Any:
 def _register_envs() -> None:
     from gymnasium.envs.registration import register, registry
 
-    from warehouse_env.envs.core import EnvConfig
+    entries = {
+        "PreSchedule": "warehouse_env.envs.preschedule:PreScheduleEnv",
+        "PreScheduleSectors": "warehouse_env.envs.residual:PreScheduleSectorsEnv",
+    }
+    for family, entry in entries.items():
+        _register_family(register, registry, family, entry)
 
-    entry = "warehouse_env.envs.preschedule:PreScheduleEnv"
-    ids = {"warehouse_env/PreSchedule-v0": "small"}
-    ids.update({f"warehouse_env/PreSchedule-{name}-v0": name for name in PRESETS})
+
+def _register_family(register: Any, registry: Any, family: str, entry: str) -> None:
+    """``warehouse_env/{family}-v0`` (the small preset) and one id per preset."""
+    from warehouse_env.envs.limits import WRAPPER_SPEC
+
+    ids: dict[str, str | None] = {f"warehouse_env/{family}-v0": None}
+    ids.update({f"warehouse_env/{family}-{name}-v0": name for name in PRESETS})
     for env_id, name in ids.items():
         if env_id in registry:
             continue
-        kwargs = {} if env_id.endswith("PreSchedule-v0") else {"preset": name}
         register(
             id=env_id,
             entry_point=entry,
-            kwargs=kwargs,
-            max_episode_steps=EnvConfig(preset=name).default_max_steps(),
+            kwargs={} if name is None else {"preset": name},
+            # The limit follows each make's own keywords: ScenarioTimeLimit (envs/limits.py).
+            max_episode_steps=None,
+            additional_wrappers=(WRAPPER_SPEC,),
         )
 
 

@@ -79,6 +79,10 @@ class ForecastObservation(
             predictor must return at least this many.
         history_days: Days of pre-episode history in front of the episode's frames.
 
+    The forecast is shown in the units of the env's other task counts: divided by the env's
+    ``count_scale`` where it has one (``PreScheduleSectors``, whose observation is
+    normalised), raw counts otherwise.
+
     Raises:
         ValueError: When the predictor returns a forecast of the wrong shape or with NaN (the
             message names the predictor and the shape).
@@ -97,7 +101,9 @@ class ForecastObservation(
         self.horizon = horizon_frames or self.core.config.horizon_frames
         self.history_days = history_days
         lam = self.core.num_sectors
-        box = spaces.Box(0.0, MAX_COUNT, shape=(lam, self.horizon), dtype=np.float32)
+        self.scale = float(getattr(env.unwrapped, "count_scale", 1.0))
+        high = MAX_COUNT / self.scale
+        box = spaces.Box(0.0, high, shape=(lam, self.horizon), dtype=np.float32)
         inner = env.observation_space
         assert isinstance(inner, spaces.Dict)
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
@@ -143,9 +149,12 @@ class ForecastObservation(
             self._forecast = forecast
             self._frame = frame
             self.core.last_forecast = forecast
-        f = self._forecast
+        f, scale = self._forecast, self.scale
+        high = MAX_COUNT / scale
         return {
             **observation,
-            "forecast_mean": np.clip(f.mean[:, : self.horizon], 0.0, MAX_COUNT).astype(np.float32),
-            "forecast_std": np.clip(f.std[:, : self.horizon], 0.0, MAX_COUNT).astype(np.float32),
+            "forecast_mean": np.clip(f.mean[:, : self.horizon] / scale, 0.0, high).astype(
+                np.float32
+            ),
+            "forecast_std": np.clip(f.std[:, : self.horizon] / scale, 0.0, high).astype(np.float32),
         }

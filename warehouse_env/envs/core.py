@@ -27,7 +27,7 @@ takes it from that robot (which stops where it is), as the simulator's rules say
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -126,8 +126,13 @@ class EnvConfig:
         )
 
     def default_max_steps(self) -> int:
+        """The scenario's own limit: its arrival window plus 4 hours, in decision steps."""
         window = self.scenario_config().arrival_window_s
         return int(np.ceil((window + 4 * 3600.0) / self.decision_interval_s))
+
+    def max_steps(self) -> int:
+        """The episode limit: ``max_episode_steps``, or the scenario's default when None."""
+        return int(self.max_episode_steps or self.default_max_steps())
 
 
 class DecisionCore:
@@ -175,7 +180,7 @@ class DecisionCore:
         r, k, lam = self.num_robots, self.num_slots, self.num_sectors
         n = self.warehouse.roadmap.num_nodes
         far = self.far_m = 4.0 * self._max_distance + 3600.0
-        steps = self.config.max_episode_steps or self.config.default_max_steps()
+        steps = self.config.max_steps()
         max_time = self.max_time_s = float(steps * self.config.decision_interval_s + 86400.0)
         return spaces.Dict(
             {
@@ -207,6 +212,11 @@ class DecisionCore:
         self.sim = self.scenario.simulator(self.sim_config)
         self._loaded_before = 0.0
         self.last_forecast = None
+
+    def set_max_episode_steps(self, steps: int) -> None:
+        """Replaces the config's episode limit and the observation bounds that follow it."""
+        self.config = replace(self.config, max_episode_steps=steps)
+        self.observation_space = self._observation_space()
 
     def _require_sim(self) -> Simulator:
         if self.sim is None:

@@ -60,7 +60,7 @@ class PreScheduleParallelEnv(ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(self.core.num_robots)]
         self.agents: list[str] = []
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
-        self._max_steps = self.config.max_episode_steps or self.config.default_max_steps()
+        self._max_steps = self.config.max_steps()
         self._steps = 0
         self._default_seed = seed
         self._rng = np.random.default_rng(seed)

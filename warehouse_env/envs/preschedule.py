@@ -76,7 +76,12 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     ## Episode End
     ``terminated`` when every task of the episode is delivered. Truncation by ``TimeLimit``
-    (``max_episode_steps``, default the arrival window plus 4 hours of steps).
+    after ``max_episode_steps`` steps; by default the scenario's own limit, its arrival window
+    plus 4 hours of steps (``ceil((arrival_window_s + 14400) / decision_interval_s)``, so it
+    follows the ``tasks`` / ``arrival_window_s`` / ``robots`` / ``decision_interval_s``
+    keywords). ``gymnasium.make(..., max_episode_steps=N)`` sets it in the env's config too
+    (observation bounds, :func:`benchmarks.rl.run_env_episode`); see
+    :mod:`warehouse_env.envs.limits`.
 
     ## Arguments
     ``gymnasium.make("warehouse_env/PreSchedule-v0", preset="small", map_file=None, sectors=None,
@@ -116,6 +121,20 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     @property
     def warehouse(self) -> Warehouse:
         return self.core.warehouse
+
+    def max_episode_steps(self) -> int:
+        """The episode limit of the config (the scenario's default when none was given)."""
+        return self.config.max_steps()
+
+    def set_max_episode_steps(self, steps: int) -> None:
+        """Sets the episode limit in the config and the observation bounds that follow it.
+
+        :class:`~warehouse_env.envs.limits.ScenarioTimeLimit` calls it, so that
+        ``gymnasium.make(..., max_episode_steps=N)`` reaches the config.
+        """
+        self.core.set_max_episode_steps(steps)
+        self.config = self.core.config
+        self.observation_space = self.core.observation_space  # type: ignore[assignment]
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

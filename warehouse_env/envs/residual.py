@@ -1,0 +1,433 @@
+"""The residual pre-scheduling environment: an agent holds robots in sectors, null-km does the rest.
+
+The per-robot environment (:mod:`warehouse_env.envs.preschedule`) asks an agent for every
+robot's move every 5 s: a large, mostly trivial decision (real tasks are best served by a
+matching). Here the agent only decides what foresight adds on top of ``null-km`` (Hybrid-KM with
+a zero forecast): once per prediction frame, how many robots to hold in each sector. Real tasks
+are always served by ``null-km``'s matcher (:class:`~warehouse_env.matching.RealTaskMatcher`,
+the code ``allocators`` uses too), so an agent that always answers 0 plays ``null-km``'s episode
+bit for bit, and what it gains or loses is attributable to where it holds robots.
+
+**Within a step** (one frame, ``frame_s / decision_interval_s`` decision steps), at each decision
+step: (1) the real-task matcher decides on the allocation view, as ``null-km`` would; (2) the
+robots it left idle fill the held targets by a min-cost matching (``linear_sum_assignment`` on
+the distance once free): a sector short of its target gets robots sent, empty, to its free
+anchor nodes (the ``k``-th held robot of a sector waits at its ``k``-th anchor, a greedy p-median
+of its storage nodes, :mod:`warehouse_env.placement`, as Hybrid-KM places its robots), held
+until told otherwise; a sector over its target gives up the robots at its last anchors, which
+may fill another sector or are released. (1) and (2) go to the simulator as one assignment. A
+held robot is a candidate of the real-task matcher like any robot not carrying a task: it takes
+a real task when the matcher says so (paying Hybrid-KM's cost of leaving its sector), and a
+robot waiting at its anchor takes a task published there at publish (the simulator's rule).
+With every target 0, step (2) never assigns anything and the assignment is step (1)'s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from scipy.optimize import linear_sum_assignment
+
+from warehouse_env.allocation import AllocationView, Assignment
+from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig
+from warehouse_env.layouts import DEFAULT_LOAD
+from warehouse_env.matching import BIG, RealTaskMatcher
+from warehouse_env.metrics import EpisodeMetrics
+from warehouse_env.placement import sector_anchors
+from warehouse_env.types import RobotState
+from warehouse_env.warehouse import Warehouse
+
+IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SectorsEnvConfig:
+    """Settings of the residual environment (class docstring of :class:`PreScheduleSectorsEnv`).
+
+    Attributes:
+        preset, map_file, sectors, robots, tasks, arrival_window_s, load, decision_interval_s,
+            frame_s, horizon_frames: The world, as in :class:`~warehouse_env.envs.core.EnvConfig`
+            (``horizon_frames``: the forecast horizon of a predictor wrapper).
+        max_held_per_sector: ``H``: a sector's target is ``0 .. H`` held robots.
+        max_episode_steps: Truncation after this many steps (frames); None = the arrival window
+            plus 4 hours.
+    """
+
+    preset: str = "small"
+    map_file: str | None = None
+    sectors: int | None = None
+    robots: int | None = None
+    tasks: int | None = None
+    arrival_window_s: float | None = None
+    load: str = DEFAULT_LOAD
+    decision_interval_s: float = 5.0
+    frame_s: float = 30.0
+    horizon_frames: int = 10
+    max_held_per_sector: int = 2
+    max_episode_steps: int | None = None
+
+    def __post_init__(self) -> None:
+        self.env_config()  # validates the world settings
+        held = self.max_held_per_sector
+        if not isinstance(held, int | np.integer) or held < 1:
+            raise ValueError(f"max_held_per_sector must be a positive integer; got {held!r}")
+        steps = self.max_episode_steps
+        if steps is not None and (not isinstance(steps, int | np.integer) or steps < 1):
+            raise ValueError(f"max_episode_steps must be a positive integer; got {steps!r}")
+        ratio = self.frame_s / self.decision_interval_s
+        if abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(
+                f"frame_s ({self.frame_s}) must be a multiple of decision_interval_s "
+                f"({self.decision_interval_s}): a step is a whole number of decision steps"
+            )
+
+    def env_config(self) -> EnvConfig:
+        """The world part, as the per-robot env's config (which validates it)."""
+        shared = {f.name for f in fields(EnvConfig)} - {"max_episode_steps"}
+        world = {name: getattr(self, name) for name in shared if hasattr(self, name)}
+        return EnvConfig(**world, node_candidates=0, max_open_tasks=1)
+
+    @property
+    def decision_steps(self) -> int:
+        """Decision steps per env step."""
+        return round(self.frame_s / self.decision_interval_s)
+
+    def default_max_steps(self) -> int:
+        """The scenario's own limit: its arrival window plus 4 hours, in frames."""
+        window = self.env_config().scenario_config().arrival_window_s
+        return int(np.ceil((window + 4 * 3600.0) / self.frame_s))
+
+    def max_steps(self) -> int:
+        """The episode limit: ``max_episode_steps``, or the scenario's default when None."""
+        return int(self.max_episode_steps or self.default_max_steps())
+
+
+class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """Residual pre-scheduling: hold robots in sectors on top of ``null-km``.
+
+    ## Description
+    The warehouse of ``warehouse_env/PreSchedule-v0`` (same scenarios, same simulator), with a
+    smaller decision: once per prediction frame (``frame_s``, 30 s) the agent sets, per sector,
+    how many robots are held there, waiting at the sector's anchor nodes for tasks to come. Real
+    tasks are always served by ``null-km``'s matcher; the held targets are filled from the robots
+    it leaves idle (module docstring of :mod:`warehouse_env.envs.residual`). An agent that
+    always answers 0 is ``null-km``, bit for bit; foresight pays where holding robots where tasks
+    are about to appear cuts the wait.
+
+    ## Action Space
+    ``MultiDiscrete([H + 1] * λ)``: the target of held robots per sector, ``0 .. H`` (``H =
+    max_held_per_sector``, default 2; ``λ`` sectors). It stands for the whole step and is
+    filled as robots become idle; lowering it releases the robots at the sector's last anchors.
+    Values out of range are clipped and counted in ``info["invalid_actions"]``; an action of the
+    wrong shape or a non-integer dtype raises ``ValueError``.
+
+    ## Observation Space
+    A ``Dict`` of float32 arrays, normalised: task counts are divided by ``count_scale`` (the
+    scenario's mean tasks per sector and frame, ``tasks * frame_s / (window * λ)``, so 1 is an
+    average frame), robot counts by the fleet size ``R``.
+
+    | key | shape | meaning |
+    |---|---|---|
+    | ``history`` | (λ, 12) | tasks published per sector in the last 12 frames / count_scale |
+    | ``waiting`` | (λ,) | published tasks not yet picked up, per sector / count_scale |
+    | ``idle`` | (λ,) | idle robots by the sector they stand in / R |
+    | ``held`` | (λ,) | robots held for the sector (heading there or waiting) / R |
+    | ``busy`` | (λ,) | robots with a task, by the sector where they are next free (the |
+    |  |  | pickup's when fetching, the drop-off station's when loaded) / R |
+    | ``target`` | (λ,) | the held target in force / H |
+    | ``clock`` | (1,) | time / (max_episode_steps * frame_s), in [0, 1] |
+
+    A node outside the sectors (aisle, station) counts for the sector whose centre is nearest.
+    With :class:`~warehouse_env.wrappers.ForecastObservation`, also ``forecast_mean`` and
+    ``forecast_std`` of shape (λ, horizon), divided by ``count_scale`` too.
+
+    ## Rewards
+    ``r = -W / (R * frame_s)``: ``W`` the waiting time (s) of published tasks not yet picked
+    up, accumulated over the step (each task counts the part of ``[publish, pickup)`` that
+    falls in the step). So ``r`` is minus the mean number of waiting tasks per robot over the
+    step, and the return of a finished episode is ``-N * MPT / (R * frame_s)`` (``N`` tasks,
+    ``MPT`` the mean pickup time in seconds): maximising it minimises MPT.
+
+    ## Starting State
+    As ``warehouse_env/PreSchedule-v0``: ``reset(seed=...)`` draws a scenario seed from
+    ``self.np_random``; ``reset(options={"scenario_seed": S, "run": R})`` plays the scenario of
+    ``warehouse-bench simulate --seed S --run R``. All robots idle, every target 0.
+
+    ## Episode End
+    ``terminated`` when every task is delivered (possibly within a step: the step then stops
+    there). Truncation by a ``TimeLimit`` after ``max_episode_steps`` steps; by default the
+    scenario's own, ``ceil((arrival_window_s + 14400) / frame_s)``
+    (:mod:`warehouse_env.envs.limits`). The metrics (DESIGN 3.5) are in ``info["metrics"]`` at
+    the end.
+
+    ## Arguments
+    ``gymnasium.make("warehouse_env/PreScheduleSectors-v0", preset="small", map_file=None,
+    sectors=None, robots=None, tasks=None, arrival_window_s=None, load="moderate",
+    decision_interval_s=5.0, frame_s=30.0, horizon_frames=10, max_held_per_sector=2, seed=None,
+    render_mode=None)``; ``PreScheduleSectors-{small,middle,large}-v0`` fix the preset.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}  # noqa: RUF012
+
+    def __init__(
+        self,
+        seed: int | None = None,
+        render_mode: str | None = None,
+        warehouse: Warehouse | None = None,
+        **settings: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None; "
+                f"got {render_mode!r}"
+            )
+        self.config = SectorsEnvConfig(**settings)  # validated there
+        self.core = DecisionCore(self.config.env_config(), warehouse)
+        self.render_mode = render_mode
+        self._default_seed = seed
+        wh = self.core.warehouse
+        self.num_robots, self.num_sectors = self.core.num_robots, self.core.num_sectors
+        self.max_held = int(self.config.max_held_per_sector)
+        self.anchors = sector_anchors(wh, self.max_held).nodes  # (λ, H) best first
+        own = wh.roadmap.sector.astype(np.int64)  # (num_nodes,) -1 outside the sectors
+        nearest = np.argmin(wh.distances.rows(wh.sectors.centre), axis=0)  # (num_nodes,)
+        self.node_sector = np.where(own >= 0, own, nearest).astype(np.int64)  # (num_nodes,)
+        scenario = self.core.scenario_config
+        self.count_scale = float(
+            scenario.tasks * self.config.frame_s / (scenario.arrival_window_s * self.num_sectors)
+        )
+        self.matcher = RealTaskMatcher()
+        self._target = np.zeros(self.num_sectors, dtype=np.int64)  # (λ,)
+        self.action_space = spaces.MultiDiscrete(
+            np.full(self.num_sectors, self.max_held + 1, dtype=np.int64)
+        )
+        self._episode_s = self.config.max_steps() * self.config.frame_s  # the clock's 1
+        self.observation_space = self._observation_space()  # type: ignore[assignment]
+
+    # ------------------------------------------------------------------ limits
+    def max_episode_steps(self) -> int:
+        """The episode limit of the config (the scenario's default when none was given)."""
+        return self.config.max_steps()
+
+    def set_max_episode_steps(self, steps: int) -> None:
+        """Sets the episode limit in the config (``ScenarioTimeLimit`` calls it)."""
+        self.config = replace(self.config, max_episode_steps=int(steps))  # validated again
+        self._episode_s = self.config.max_steps() * self.config.frame_s
+        self.observation_space = self._observation_space()  # type: ignore[assignment]
+
+    def _observation_space(self) -> spaces.Dict:
+        lam = self.num_sectors
+        most = float(self.core.scenario_config.tasks / self.count_scale)
+
+        def box(high: float, shape: tuple[int, ...]) -> spaces.Box:
+            return spaces.Box(0.0, high, shape=shape, dtype=np.float32)
+
+        return spaces.Dict(
+            {
+                "history": box(most, (lam, HISTORY_FRAMES)),
+                "waiting": box(most, (lam,)),
+                "idle": box(1.0, (lam,)),
+                "held": box(1.0, (lam,)),
+                "busy": box(1.0, (lam,)),
+                "target": box(1.0, (lam,)),
+                "clock": box(1.0, (1,)),
+            }
+        )
+
+    # ------------------------------------------------------------------ episodes
+    @property
+    def warehouse(self) -> Warehouse:
+        return self.core.warehouse
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        if seed is None and self._default_seed is not None:
+            seed, self._default_seed = self._default_seed, None
+        super().reset(seed=seed)
+        scenario_seed = int(self.np_random.integers(0, 2**31 - 1))
+        run = 0
+        if options:
+            unknown = set(options) - {"scenario_seed", "run"}
+            if unknown:
+                raise ValueError(
+                    f"unknown reset options {sorted(unknown)}; known: scenario_seed, run"
+                )
+            scenario_seed = int(options.get("scenario_seed", scenario_seed))
+            run = int(options.get("run", 0))
+        self.core.new_episode(scenario_seed, run)
+        self.matcher.reset(self.core.warehouse, self.num_robots)
+        self._target = np.zeros(self.num_sectors, dtype=np.int64)
+        info = {"scenario_seed": scenario_seed, "time_s": 0.0, "tasks": len(self._sim().tasks)}
+        if self.render_mode == "human":
+            self.render()
+        return self._observe(), info
+
+    def _sim(self) -> Any:
+        return self.core._require_sim()
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        sim = self._sim()
+        self._target, invalid = self._decode(action)
+        publish = sim.tasks.publish_s
+        t0 = float(sim.now_s)
+        before = sim.open_task_ids()  # open at t0
+        first_new = int(np.searchsorted(publish, t0, side="right"))
+        for _ in range(self.config.decision_steps):
+            if sim.done:
+                break
+            view = sim.view()
+            real = self.matcher(view)
+            hold = self._fill_targets(view, real)
+            sim.step(real if len(hold) == 0 else Assignment.concat([real, hold]))
+        t1 = float(sim.now_s)
+        new = np.arange(first_new, int(np.searchsorted(publish, t1, side="right")))
+        ids = np.concatenate([before, new])
+        picked = sim.task_pickup_s[ids]
+        end = np.where(np.isnan(picked), t1, np.minimum(picked, t1))
+        wait_s = float(np.maximum(0.0, end - np.maximum(publish[ids], t0)).sum())
+        reward = -wait_s / (self.num_robots * self.config.frame_s)
+        terminated = bool(sim.done)
+        held = (sim.robot_state == PREPOSITIONING) & (sim.robot_sector >= 0)
+        info: dict[str, Any] = {
+            "time_s": t1,
+            "delivered": sim.delivered,
+            "open_tasks": int(sim.open_task_ids().size),
+            "held": int(held.sum()),
+            "wait_s": wait_s,
+            "invalid_actions": invalid,
+        }
+        if terminated:
+            info["metrics"] = self.metrics().to_dict()
+        if self.render_mode == "human":
+            self.render()
+        return self._observe(), float(reward), terminated, False, info
+
+    def metrics(self) -> EpisodeMetrics:
+        """The metrics of the episode so far (DESIGN 3.5)."""
+        return self.core.metrics()
+
+    # ------------------------------------------------------------------ actions
+    def _decode(self, action: Any) -> tuple[np.ndarray, int]:
+        act = np.asarray(action)
+        if act.shape != (self.num_sectors,):
+            raise ValueError(
+                f"action must have shape ({self.num_sectors},), one target per sector; got "
+                f"shape {act.shape}"
+            )
+        integral = np.issubdtype(act.dtype, np.integer) or (
+            np.issubdtype(act.dtype, np.floating)
+            and bool(np.all(np.isfinite(act)) and np.all(act == np.round(act)))
+        )
+        if not integral:
+            raise ValueError(f"action must hold integer targets; got dtype {act.dtype}")
+        act = act.astype(np.int64)
+        target = np.clip(act, 0, self.max_held)  # (λ,)
+        return target, int(np.count_nonzero(target != act))
+
+    def _fill_targets(self, view: AllocationView, real: Assignment) -> Assignment:
+        """Sends idle robots to the free anchors of sectors short of their target and takes
+        robots off sectors over it (module docstring). Empty when every target is met."""
+        state, sector = view.robot_state, view.robot_sector
+        taken = np.zeros(self.num_robots, dtype=bool)  # (R,) given a real task now
+        taken[real.robot] = True
+        held = (state == PREPOSITIONING) & (sector >= 0) & ~taken  # (R,)
+        if not self._target.any() and not held.any():
+            return Assignment.empty()
+        h = self.max_held
+        target_node = view.robot_target_node
+        # Rank of each held robot's node among its sector's anchors (h: not an anchor).
+        rank = np.full(self.num_robots, h, dtype=np.int64)  # (R,)
+        held_ids = np.flatnonzero(held)
+        hits = self.anchors[sector[held_ids]] == target_node[held_ids][:, None]  # (held, H)
+        rank[held_ids] = np.where(hits.any(axis=1), hits.argmax(axis=1), h)
+        slot_node: list[int] = []
+        slot_sector: list[int] = []
+        excess: list[int] = []
+        for s in range(self.num_sectors):
+            mine = held_ids[sector[held_ids] == s]
+            want = int(self._target[s])
+            if mine.size > want:  # the robots at the last anchors go first
+                order = np.lexsort((mine, rank[mine]))
+                excess.extend(mine[order][want:].tolist())
+            elif mine.size < want:
+                occupied = set(rank[mine].tolist())
+                free = [j for j in range(h) if j not in occupied]
+                for j in free[: want - mine.size]:
+                    slot_node.append(int(self.anchors[s, j]))
+                    slot_sector.append(s)
+        idle = np.flatnonzero((state == IDLE) & ~taken)
+        pool = np.concatenate([idle, np.asarray(excess, dtype=np.int64)])
+        sent_r = np.zeros(0, dtype=np.int64)
+        sent_k = np.zeros(0, dtype=np.int64)
+        if pool.size and slot_node:
+            node, ready = view.robot_positions(pool)
+            cost = view.warehouse.distances.matrix(node, np.asarray(slot_node))
+            cost += np.maximum(0.0, ready - view.now_s)[:, None] * view.speed_mps
+            cost = np.where(np.isfinite(cost), cost, BIG)
+            rows, cols = linear_sum_assignment(cost)
+            ok = cost[rows, cols] < BIG / 2
+            sent_r, sent_k = pool[rows[ok]], cols[ok]
+        released = np.setdiff1d(np.asarray(excess, dtype=np.int64), sent_r)
+        if sent_r.size == 0 and released.size == 0:
+            return Assignment.empty()
+        return Assignment.concat(
+            [
+                Assignment.nodes(
+                    sent_r,
+                    np.asarray(slot_node, dtype=np.int64)[sent_k],
+                    np.inf,
+                    np.asarray(slot_sector, dtype=np.int64)[sent_k],
+                ),
+                Assignment.releases(released),
+            ]
+        )
+
+    # ------------------------------------------------------------------ observations
+    def _observe(self) -> dict[str, np.ndarray]:
+        sim = self._sim()
+        lam, r = self.num_sectors, float(self.num_robots)
+        node, _ = sim.robot_positions()
+        state, task = sim.robot_state, sim.robot_task
+        at = self.node_sector[node]  # (R,) sector each robot is in or next free in
+        fetching = (state == TO_PICKUP) & (task >= 0)
+        busy_sector = np.where(fetching, sim.tasks.sector[np.maximum(task, 0)], at)
+        busy = (state == TO_PICKUP) | (state == LOADED)
+        held = (state == PREPOSITIONING) & (sim.robot_sector >= 0)
+        open_ids = sim.open_task_ids()
+        most = float(self.core.scenario_config.tasks / self.count_scale)
+        history = sim.published_history(HISTORY_FRAMES).T / self.count_scale  # (λ, 12)
+        waiting = np.bincount(sim.tasks.sector[open_ids], minlength=lam) / self.count_scale
+        clock = sim.now_s / self._episode_s
+
+        def share(mask: np.ndarray, where: np.ndarray) -> np.ndarray:
+            return (np.bincount(where[mask], minlength=lam) / r).astype(np.float32)
+
+        return {
+            "history": np.minimum(history, most).astype(np.float32),
+            "waiting": np.minimum(waiting, most).astype(np.float32),
+            "idle": share(state == IDLE, at),
+            "held": share(held, sim.robot_sector),
+            "busy": share(busy, busy_sector),
+            "target": (self._target / self.max_held).astype(np.float32),
+            "clock": np.array([min(1.0, clock)], dtype=np.float32),
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        return self.core.render(self.render_mode)
+
+    def close(self) -> None:
+        self.core.close_viewer()
