@@ -75,6 +75,12 @@ def simulate_cell(
     }
 
 
+def flow_fields(flow: str) -> dict[str, Any]:
+    """The key fields of a cell's task flow: ``{"flow": flow}``, or none for ``"poisson"``, the
+    flow of every cell stored before the wave flow existed (a cell without it is a Poisson one)."""
+    return {} if flow == "poisson" else {"flow": flow}
+
+
 def cell_digest(cell: dict[str, Any]) -> str:
     """A short hash of the cell's whole configuration: its files' names carry it, so cells of
     different sweeps (scales, budgets) in one output folder never share a file."""
@@ -100,15 +106,16 @@ def _scenario(cell: dict[str, Any]) -> Any:
 
     warehouse = _warehouse(cell["map"])
     run = cell.get("run", 0)
+    flow = cell.get("flow", "poisson")  # no flow field: a cell from before the wave flow
     if cell.get("scenario", "preset") == "preset":
         load = cell.get("load", DEFAULT_LOAD)
         return preset_scenario(
-            cell["map"], seed=cell["seed"], run=run, load=load, warehouse=warehouse
+            cell["map"], seed=cell["seed"], run=run, load=load, warehouse=warehouse, flow=flow
         )
     days = float(cell["scenario"].removeprefix("lifelong-").removesuffix("d"))
     load = cell.get("load", "saturated")
     return lifelong_scenario(
-        cell["map"], days, seed=cell["seed"], run=run, load=load, warehouse=warehouse
+        cell["map"], days, seed=cell["seed"], run=run, load=load, warehouse=warehouse, flow=flow
     )
 
 
@@ -121,7 +128,9 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
 
     _threads()
     ensure_predictor(cell["predictor"])
-    dataset = load_dataset(cell["dataset"], days=cell["days"], seed=cell["seed"])
+    dataset = load_dataset(
+        cell["dataset"], days=cell["days"], seed=cell["seed"], flow=cell.get("flow", "poisson")
+    )
     model = predictors.make(cell["predictor"])
     folder = out / "checkpoints" / "table2" / f"{_slug(cell['predictor'])}-{cell_digest(cell)}"
     config = TrainConfig(

@@ -38,10 +38,10 @@ from benchmarks.quickstart import (
 )
 from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS, MAP_FILE_WINDOW_H, run_policy
 from warehouse_env.datasets import save_csv, save_npz
+from warehouse_env.flowprofiles import FLOWS, PROFILES, generate_dataset
 from warehouse_env.layouts import DEFAULT_LOAD, LOADS, PRESETS, check_load
 from warehouse_env.roadmap import RoadmapError
 from warehouse_env.simulator import SimConfig
-from warehouse_env.taskflow import PROFILES, generate_dataset
 from warehouse_env.warehouse import Warehouse
 
 
@@ -148,6 +148,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         horizon=args.horizon,
         history_days=args.history_days,
         train_epochs=args.train_epochs,
+        flow=args.flow,
     )
     if args.json:
         _print_json(result)
@@ -159,7 +160,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------- taskflow
 def cmd_taskflow(args: argparse.Namespace) -> int:
     start = time.perf_counter()
-    dataset = generate_dataset(args.profile, days=args.days, seed=args.seed)
+    dataset = generate_dataset(args.profile, days=args.days, seed=args.seed, flow=args.flow)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".csv":
@@ -169,6 +170,7 @@ def cmd_taskflow(args: argparse.Namespace) -> int:
     counts = dataset.counts
     summary = {
         "profile": args.profile,
+        "flow": args.flow,
         "seed": args.seed,
         "days": args.days,
         "frames": dataset.num_frames,
@@ -263,6 +265,17 @@ def _add_load_arg(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_flow_arg(parser: argparse.ArgumentParser) -> None:
+    """``--flow``: the task flow behind scenarios and synthetic profiles."""
+    parser.add_argument(
+        "--flow",
+        choices=FLOWS,
+        default="wave",
+        help="task flow: wave (the default: orders released by the WMS in paced waves) or "
+        "poisson (the legacy non-homogeneous Poisson flow, to reproduce earlier results)",
+    )
+
+
 def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     """The ``warehouse-bench`` parser.
 
@@ -350,6 +363,7 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
         help="hours over which the tasks are published (overrides --load)",
     )
     _add_load_arg(simulate)
+    add_flow_arg(simulate)
     simulate.add_argument(
         "--option",
         action="append",
@@ -430,6 +444,7 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     flow.add_argument("--profile", choices=sorted(PROFILES), required=True)
     flow.add_argument("--days", type=float, default=60.0)
     flow.add_argument("--seed", type=int, default=0)
+    add_flow_arg(flow)
     flow.add_argument("--out", required=True, metavar="FILE.npz")
     flow.add_argument("--json", action="store_true", help="print one JSON object")
     flow.set_defaults(func=cmd_taskflow)

@@ -154,6 +154,12 @@ def add_predict_parser(subparsers: Any) -> None:
         "--days", type=float, metavar="D", help="days to generate for a profile (default 60)"
     )
     p.add_argument("--seed", type=int, default=0, metavar="S", help="data and training seed")
+    p.add_argument(
+        "--flow",
+        choices=("wave", "poisson"),
+        default="wave",
+        help="task flow of a synthetic profile: wave (default) or poisson (legacy)",
+    )
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--patience", type=int, default=5, help="early-stopping patience (epochs)")
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda[:N]")
@@ -266,7 +272,9 @@ def run_predict(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     interval_s = getattr(args, "interval_s", None)
-    dataset = load_dataset(args.dataset, days=args.days, seed=args.seed, interval_s=interval_s)
+    dataset = load_dataset(
+        args.dataset, days=args.days, seed=args.seed, interval_s=interval_s, flow=args.flow
+    )
     log = sys.stderr if args.json else sys.stdout
     progress = (not args.json) and sys.stderr.isatty()
     print(
@@ -288,6 +296,7 @@ def run_predict(args: argparse.Namespace) -> int:
         "sectors": dataset.num_sectors,
         "interval_s": dataset.interval_s,
         "days": args.days,
+        "flow": args.flow,
         "seed": args.seed,
         "epochs": args.epochs,
         "max_windows": args.max_windows,

@@ -28,6 +28,7 @@ import allocators
 from warehouse_env.layouts import DEFAULT_LOAD
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.simulator import SimConfig
+from warehouse_env.taskflow import WaveFlowModel
 from warehouse_env.warehouse import Warehouse
 
 MAP_FILE_ROBOTS = 20
@@ -72,6 +73,7 @@ def run_policy(
     history_days: float = 7.0,
     train_epochs: int = 2,
     options: dict[str, Any] | None = None,
+    flow: str = "wave",
 ) -> dict[str, Any]:
     """Runs one policy on one scenario and returns the metrics and settings as a dict.
 
@@ -90,7 +92,7 @@ def run_policy(
             tasks=tasks or MAP_FILE_TASKS,
             arrival_window_s=window_s or MAP_FILE_WINDOW_H * 3600.0,
         )
-        scenario = build_scenario(warehouse, config, seed=seed, run=run)
+        scenario = build_scenario(warehouse, config, seed=seed, run=run, flow=flow)  # type: ignore[arg-type]
     else:
         assert preset_name is not None
         scenario = preset_scenario(
@@ -103,6 +105,7 @@ def run_policy(
             load=load,
             warehouse=warehouse,
             progress=progress,
+            flow=flow,  # type: ignore[arg-type]
         )
     out = run_on_scenario(
         scenario,
@@ -145,6 +148,7 @@ def run_on_scenario(
         "map": scenario.warehouse.name,
         "seed": scenario.seed,
         "run": scenario.run,
+        "flow": "wave" if isinstance(scenario.flow, WaveFlowModel) else "poisson",
         "robots": scenario.config.robots,
         "tasks": scenario.config.tasks,
         "arrival_window_s": scenario.config.arrival_window_s,

@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.ablation import plan_table6, render_table6
+from benchmarks.cells import flow_fields
 from benchmarks.headroom import HEADROOM_LOADS, plot_table5, render_table5
 from benchmarks.render import (
     POLICY_NOTE,
@@ -56,6 +57,7 @@ from benchmarks.render import (
 from benchmarks.store import ResultsStore, cell_key
 from benchmarks.sweep import run_cells
 from warehouse_env.layouts import DEFAULT_LOAD, LOADS, check_load
+from warehouse_env.scenario import check_flow
 
 __all__ = [
     "SCALES",
@@ -103,6 +105,9 @@ class Scale:
         train_loss: The loss the hybrid-km predictor is trained with: ``"mae"`` (the paper's;
             it fits the median, which for sparse counts is below the mean) or ``"mse"`` (the
             mean, which Hybrid-KM's expected saving reads).
+        flow: The task flow of every scenario and synthetic data set: ``"wave"`` (the default)
+            or ``"poisson"`` (the legacy flow; its cells keep the keys they had before the wave
+            flow, so older results stores stay valid for it).
     """
 
     name: str
@@ -122,6 +127,7 @@ class Scale:
     loads: tuple[str, ...] = HEADROOM_LOADS
     first_seed: int = 0
     train_loss: str = "mae"
+    flow: str = "wave"
 
     @property
     def seeds(self) -> range:
@@ -135,6 +141,7 @@ class Scale:
             check_load(load)
         if self.train_loss not in ("mae", "mse"):
             raise ValueError(f"Scale.train_loss must be 'mae' or 'mse', got {self.train_loss!r}")
+        check_flow(self.flow)
         if self.first_seed < 0:
             raise ValueError(f"Scale.first_seed must be >= 0, got {self.first_seed}")
         for name in ("dataset_days", "history_days", "lifelong_days"):
@@ -181,11 +188,12 @@ def _is_learned(name: str) -> bool:
     return isinstance(predictors.make(name), NeuralPredictor)
 
 
-def default_predictors() -> list[str]:
-    """Table II's rows: the reference baselines, each backbone plain and embedded, TDTGCN."""
+def default_predictors(flow: str = "wave") -> list[str]:
+    """Table II's rows: the reference baselines (with ``flow-oracle`` on the wave flow, the only
+    one whose generator it can read), each backbone plain and embedded, TDTGCN."""
     from predictors.registry import EMBEDDED, available
 
-    names = list(REFERENCE_PREDICTORS)
+    names = [n for n in REFERENCE_PREDICTORS if n != "flow-oracle" or flow == "wave"]
     for backbone in BACKBONES:
         if backbone in available():
             names.append(backbone)
@@ -231,6 +239,7 @@ def _train_cell(
         "history_days": scale.history_days,
         # Only a non-default loss enters the key, so the stores of MAE runs stay valid.
         **({"loss": scale.train_loss} if scale.train_loss != "mae" else {}),
+        **flow_fields(scale.flow),
     }
 
 
@@ -390,6 +399,12 @@ def add_tables_parser(sub: Any) -> None:
         help="loss of the hybrid-km predictor trained on each scenario's past (default mae, the "
         "paper's; mse fits the mean that Hybrid-KM's expected saving reads)",
     )
+    parser.add_argument(
+        "--flow",
+        choices=("wave", "poisson"),
+        help="task flow of every scenario and synthetic data set: wave (the default: orders "
+        "released by the WMS in paced waves) or poisson (the legacy flow of earlier results)",
+    )
     parser.add_argument("--lifelong-days", type=float, help="override Table IV's days")
     parser.add_argument("--dataset-days", type=float, help="override Table II's data set days")
     parser.add_argument("--epochs", type=int, help="override Table II's training epochs")
@@ -420,6 +435,7 @@ def _scale_of(args: argparse.Namespace) -> Scale:
         ("load", "load"),
         ("first_seed", "first_seed"),
         ("train_loss", "train_loss"),
+        ("flow", "flow"),
     ):
         if getattr(args, name) is not None:
             changes[field_name] = getattr(args, name)
@@ -458,6 +474,8 @@ def run_tables(args: argparse.Namespace) -> int:
     def sweep(cells: Sequence[dict[str, Any]], desc: str) -> None:
         if not cells:
             return
+        for cell in cells:  # every scenario and data set of this run follows --flow
+            cell.update(flow_fields(scale.flow))
         report = run_cells(
             cells,
             store,
@@ -475,7 +493,7 @@ def run_tables(args: argparse.Namespace) -> int:
         )
 
     if "2" in tables:
-        names = args.predictors or default_predictors()
+        names = args.predictors or default_predictors(scale.flow)
         cells2 = plan_table2(scale, names)
         sweep(cells2, "table II")
         rows2 = rows_of(store, cells2)

@@ -78,6 +78,7 @@ def load_dataset(
     days: float | None = None,
     seed: int = 0,
     interval_s: float | None = None,
+    flow: str = "wave",
 ) -> TaskFlowDataset:
     """Load a synthetic profile or an external ``.npz`` / ``.csv`` file.
 
@@ -86,6 +87,7 @@ def load_dataset(
         days: For a profile, the number of days to generate (the profile's default, 60, when
             None). Not accepted for files.
         seed: For a profile, the generator's seed.
+        flow: For a profile, the task flow: ``"wave"`` (default) or ``"poisson"`` (legacy).
         interval_s: The frame length in seconds, stated (``--interval-s``): a file's timestamps
             must lie on its grid, an ``.npz`` must agree with it (or lack ``interval_s``), a
             profile must have it. None: the file's own (a CSV's inferred).
@@ -97,12 +99,12 @@ def load_dataset(
         ValueError: The source is unknown, the file is malformed (the message of
             :mod:`warehouse_env.datasets` names the key or line), or ``days`` is given for a file.
     """
-    from warehouse_env.taskflow import PROFILES
+    from warehouse_env.flowprofiles import PROFILES
 
     text = os.fspath(source)
     given: dict[str, Any] = {} if interval_s is None else {"interval_s": interval_s}
     if text in PROFILES:
-        kw: dict[str, Any] = {"seed": seed, **given}
+        kw: dict[str, Any] = {"seed": seed, "flow": flow, **given}
         if days is not None:
             kw["days"] = days
         return load(text, **kw)

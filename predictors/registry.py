@@ -1,7 +1,9 @@
 """The predictor registry: ``make(name, **config)``, ``available()``, ``register``, ``load``.
 
 Built in: the statistical baselines ``zero``, ``last-value``, ``historical-average``,
-``seasonal-naive``, and the learned ``stgcn``, ``graph-wavenet`` and ``tdtgcn`` (imported
+``seasonal-naive``, the privileged reference ``flow-oracle`` (the waves in progress of a
+synthetic data set's generator, :mod:`predictors.flow_oracle`), and the learned ``stgcn``,
+``graph-wavenet`` and ``tdtgcn`` (imported
 lazily, on first ``make``, from ``predictors.stgcn`` / ``predictors.graph_wavenet`` /
 ``predictors.tdtgcn``), the paper's other Table II backbones ``ddstgcn``, ``stsgcn`` and
 ``d2stgnn`` (``predictors.ddstgcn`` / ``.stsgcn`` / ``.d2stgnn``, also lazy), plus a ``+embed``
@@ -107,6 +109,12 @@ def _baseline(cls_name: str) -> Factory:
     return factory
 
 
+def _flow_oracle(**config: Any) -> Predictor:
+    from predictors.flow_oracle import FlowOracle
+
+    return FlowOracle(**config)
+
+
 def _stgcn(**config: Any) -> Predictor:
     from predictors.neural import NeuralPredictor
     from predictors.stgcn import STGCN, STGCNConfig  # lazy: the model package
@@ -182,6 +190,7 @@ register("zero", _baseline("ZeroPredictor"))
 register("last-value", _baseline("LastValue"))
 register("historical-average", _baseline("HistoricalAverage"))
 register("seasonal-naive", _baseline("SeasonalNaive"))
+register("flow-oracle", _flow_oracle)
 register("stgcn", _stgcn)
 register("graph-wavenet", _graph_wavenet)
 register("stgcn+embed", _stgcn_embed)

@@ -13,7 +13,7 @@ this type.
 from __future__ import annotations
 
 import datetime as _dt
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -144,6 +144,10 @@ class TaskFlowDataset:
             # (num_sectors, num_sectors)
         extra_features: Optional further per-frame sector features, finite.
             # (num_frames, num_sectors, F_extra)
+        source: The generator realisation behind a synthetic data set
+            (:class:`warehouse_env.taskflow.FlowSource`), or None. Privileged: only reference
+            forecasters such as ``flow-oracle`` read it; files never store it, and slices keep it
+            aligned with their frames.
     """
 
     name: str
@@ -152,6 +156,7 @@ class TaskFlowDataset:
     start_time: np.datetime64 = DEFAULT_START
     adjacency: np.ndarray | None = None  # (num_sectors, num_sectors) float32
     extra_features: np.ndarray | None = None  # (num_frames, num_sectors, F_extra) float32
+    source: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):
@@ -327,4 +332,5 @@ class TaskFlowDataset:
             start_time=self.start_time + np.timedelta64(round(offset), "s"),
             adjacency=self.adjacency,
             extra_features=extra,
+            source=None if self.source is None else self.source.shifted(start),
         )

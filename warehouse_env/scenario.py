@@ -1,12 +1,19 @@
 """Scenarios: a warehouse, one episode's task set and robot starts, and the flow behind them.
 
-A scenario draws a :class:`~warehouse_env.taskflow.TaskFlowModel` for the warehouse's sectors
-(merchants clustered around the sector centroids), then the episode's ``tasks`` real tasks over
+A scenario draws a task-flow model for the warehouse's sectors (merchants clustered around the
+sector centroids): by default the wave-released flow (:class:`~warehouse_env.taskflow.
+WaveFlowModel`, ``flow="wave"``), or the legacy Poisson one (:class:`~warehouse_env.poissonflow.
+TaskFlowModel`, ``flow="poisson"``). Then the episode's ``tasks`` real tasks over
 ``arrival_window_s`` seconds starting at ``start_day`` / ``start_hour`` of the model's calendar:
 
-* the (frame, sector) of each task is drawn in proportion to the model's intensity over the window
-  (given the total, the arrivals of a Poisson process are independent draws from its normalised
-  intensity), its publish time uniformly within the frame;
+* **wave flow**: the tasks the waves, bursts and noise release over the window, realised at the
+  scale (``flow_scale``) whose expectation is 15 % above ``tasks`` (raised by 30 % until the
+  realisation holds enough), then ``tasks`` of them kept uniformly at random (``flow_keep`` is
+  the share kept): the publish times are the paced release times, so the episode keeps the
+  waves' persistence;
+* **Poisson flow**: the (frame, sector) of each task is drawn in proportion to the model's
+  intensity over the window (given the total, the arrivals of a Poisson process are independent
+  draws from its normalised intensity), its publish time uniformly within the frame;
 * the pickup node uniformly among the sector's storage nodes;
 * the drop-off station with probability ``station_locality * w_k / sum(w) + (1 - locality) / K``,
   ``w_k = exp(-d(centre, station_k) / median distance)``: orders of a zone mostly go to the
@@ -14,6 +21,7 @@ A scenario draws a :class:`~warehouse_env.taskflow.TaskFlowModel` for the wareho
 
 The same model, at the same scale (tasks per frame), yields the **history** of the days before the
 episode (:meth:`Scenario.history`): what a predictor may be trained on, never the episode itself.
+For the wave flow it is the same realisation's earlier days, thinned to the same ``flow_keep``.
 
 Seeds: one integer ``seed`` feeds ``numpy.random.SeedSequence``; the flow model, the episode's
 tasks, the history and the robot starts come from its children with spawn keys ``(0,)``,
@@ -25,17 +33,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.layouts import DEFAULT_LOAD, Preset, check_load, preset
+from warehouse_env.poissonflow import TaskFlowConfig, TaskFlowModel
 from warehouse_env.simulator import SimConfig, Simulator
-from warehouse_env.taskflow import TaskFlowConfig, TaskFlowModel
+from warehouse_env.taskflow import WaveFlowConfig, WaveFlowModel
 from warehouse_env.types import NodeRole, TaskSet
 from warehouse_env.warehouse import Warehouse
 
 DAY_S = 86400.0
+FLOWS: tuple[str, ...] = ("wave", "poisson")
+FlowName = Literal["wave", "poisson"]
+_WAVE_MARGIN = 1.15  # expected realised tasks over the tasks kept
+_WAVE_RETRY = 1.3  # scale-up when a realisation holds too few tasks
 
 
 @dataclass(frozen=True)
@@ -101,8 +115,9 @@ class Scenario:
         config: How the episode was drawn.
         seed: The scenario seed.
         run: The run index (robot starts only).
-        flow: The task-flow model behind the tasks.
-        flow_scale: Multiplier from the model's intensity to this episode's tasks per frame.
+        flow: The task-flow model behind the tasks (wave or Poisson).
+        flow_scale: Multiplier from the model's intensity to this episode's tasks per frame
+            (for the wave flow, the scale it was realised at, before ``flow_keep``).
         tasks: The episode's real tasks.
         robot_start: Start node of each robot. # (robots,) int64
     """
@@ -111,10 +126,11 @@ class Scenario:
     config: ScenarioConfig
     seed: int
     run: int
-    flow: TaskFlowModel
+    flow: TaskFlowModel | WaveFlowModel
     flow_scale: float
     tasks: TaskSet
     robot_start: np.ndarray
+    flow_keep: float = 1.0
 
     def simulator(self, config: SimConfig | None = None) -> Simulator:
         """A fresh simulator of this episode."""
@@ -136,7 +152,11 @@ class Scenario:
                 f"lie before the episode (start_day={self.config.start_day}); asked for {days}"
             )
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(2,)))
-        counts = self.flow.sample_counts(start, frames, rng, scale=self.flow_scale)
+        if isinstance(self.flow, WaveFlowModel):
+            released = self.flow.sample_counts(start, frames, scale=self.flow_scale)
+            counts = rng.binomial(released, self.flow_keep)
+        else:
+            counts = self.flow.sample_counts(start, frames, rng, scale=self.flow_scale)
         start_time = np.datetime64(self.flow.config.start, "s") + np.timedelta64(
             round(start * self.config.frame_s), "s"
         )
@@ -168,31 +188,55 @@ class Scenario:
         return out
 
 
+def check_flow(flow: str) -> None:
+    """Raise a ValueError naming the valid task flows unless ``flow`` is one."""
+    if flow not in FLOWS:
+        raise ValueError(f"unknown task flow {flow!r}; valid: {', '.join(FLOWS)}")
+
+
 def build_scenario(
     warehouse: Warehouse,
     config: ScenarioConfig,
     seed: int = 0,
     run: int = 0,
-    flow_config: TaskFlowConfig | None = None,
+    flow_config: TaskFlowConfig | WaveFlowConfig | None = None,
+    flow: FlowName = "wave",
 ) -> Scenario:
-    """Draws a scenario (see the module docstring)."""
+    """Draws a scenario (see the module docstring).
+
+    Args:
+        flow_config: The flow's parameters; by default those of ``flow`` for the warehouse's
+            sectors. A ``WaveFlowConfig`` means the wave flow, a ``TaskFlowConfig`` the Poisson
+            one, whatever ``flow`` says.
+        flow: ``"wave"`` (the default) or ``"poisson"`` (the legacy flow).
+    """
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     if not isinstance(run, int | np.integer) or run < 0:
         raise ValueError(f"run must be a non-negative integer; got {run!r}")
+    check_flow(flow)
     sectors = warehouse.sectors
     lam = sectors.num_sectors
-    flow_config = flow_config or TaskFlowConfig(num_sectors=lam, frame_s=config.frame_s)
+    if flow_config is None:
+        flow_config = (
+            WaveFlowConfig.for_sectors(lam, frame_s=config.frame_s)
+            if flow == "wave"
+            else TaskFlowConfig(num_sectors=lam, frame_s=config.frame_s)
+        )
     if flow_config.num_sectors != lam:
         raise ValueError(
             f"the flow config has {flow_config.num_sectors} sectors; the warehouse has {lam}"
         )
-    flow = TaskFlowModel.from_seed(
-        flow_config, np.random.SeedSequence(seed, spawn_key=(0,)), sector_xy=sectors.centroid
-    )
-    tasks, scale = _draw_tasks(
-        warehouse, flow, config, np.random.SeedSequence(seed, spawn_key=(1,))
-    )
+    model_seed = np.random.SeedSequence(seed, spawn_key=(0,))
+    task_seed = np.random.SeedSequence(seed, spawn_key=(1,))
+    keep = 1.0
+    model: TaskFlowModel | WaveFlowModel
+    if isinstance(flow_config, WaveFlowConfig):
+        model = WaveFlowModel.from_seed(flow_config, model_seed, sector_xy=sectors.centroid)
+        tasks, scale, keep = _release_tasks(warehouse, model, config, task_seed)
+    else:
+        model = TaskFlowModel.from_seed(flow_config, model_seed, sector_xy=sectors.centroid)
+        tasks, scale = _draw_tasks(warehouse, model, config, task_seed)
     robot_start = _draw_starts(
         warehouse, config.robots, np.random.SeedSequence(seed, spawn_key=(3, run))
     )
@@ -201,10 +245,11 @@ def build_scenario(
         config=config,
         seed=int(seed),
         run=int(run),
-        flow=flow,
+        flow=model,
         flow_scale=scale,
         tasks=tasks,
         robot_start=robot_start,
+        flow_keep=keep,
     )
 
 
@@ -220,12 +265,14 @@ def preset_scenario(
     warehouse: Warehouse | None = None,
     cache_dir: str | Path | bool | None = None,
     progress: bool = False,
+    flow: FlowName = "wave",
 ) -> Scenario:
     """The scenario of a preset: its fleet and tasks at a calibrated load, unless overridden.
 
     Args:
         load: A name of :data:`~warehouse_env.layouts.LOADS` (``moderate`` by default); sets the
             arrival window (see :func:`load_window_s`) unless ``arrival_window_s`` is given.
+        flow: The task flow, ``"wave"`` (default) or ``"poisson"`` (legacy).
 
     Raises:
         ValueError: An unknown preset or load (the message lists the valid ones).
@@ -244,7 +291,7 @@ def preset_scenario(
             else load_window_s(spec, load, robots, tasks)
         ),
     )
-    return build_scenario(warehouse, config, seed=seed, run=run)
+    return build_scenario(warehouse, config, seed=seed, run=run, flow=flow)
 
 
 def load_window_s(spec: Preset, load: str, robots: int, tasks: int) -> float:
@@ -265,6 +312,7 @@ def lifelong_scenario(
     load: str = "saturated",
     warehouse: Warehouse | None = None,
     progress: bool = False,
+    flow: FlowName = "wave",
 ) -> Scenario:
     """A preset's fleet over ``days`` days of task flow from midnight (the paper's Table IV).
 
@@ -282,28 +330,37 @@ def lifelong_scenario(
     if not days > 0:
         raise ValueError(f"lifelong scenario needs days > 0; got {days}")
     base = preset_scenario(
-        name, seed=seed, run=run, load=load, warehouse=warehouse, progress=progress
+        name, seed=seed, run=run, load=load, warehouse=warehouse, progress=progress, flow=flow
     )
     reference = base.config
-    window = base.flow.intensity(reference.start_frame, reference.window_frames).sum(axis=1)
+    # The wave flow's reference is its regular flow: a burst (an anomaly) must not set the rate
+    # of a whole run. The Poisson flow's includes its bursts, as it always did (its results stay
+    # reproducible).
+    flow_model = base.flow
+
+    def regular(start: int, frames: int) -> np.ndarray:
+        if isinstance(flow_model, WaveFlowModel):
+            return flow_model.intensity(start, frames, bursts=False)
+        return flow_model.intensity(start, frames)
+
+    window = regular(reference.start_frame, reference.window_frames).sum(axis=1)
     config = replace(reference, arrival_window_s=days * DAY_S, start_day=start_day, start_hour=0.0)
-    flow = base.flow.intensity(config.start_frame, config.window_frames).sum(axis=1)  # (T,)
+    volume = base.flow.intensity(config.start_frame, config.window_frames).sum(axis=1)  # (T,)
     # The busiest hour of the week from the start day: a fixed reference, so the same hour gets
     # the same rate whatever ``days`` is.
     per_hour = max(1, round(3600.0 / config.frame_s))
-    week = base.flow.intensity(config.start_frame, 7 * 24 * per_hour).sum(axis=1)
+    week = regular(config.start_frame, 7 * 24 * per_hour).sum(axis=1)
     peak = float(week.reshape(7 * 24, per_hour).mean(axis=1).max())
     # Tasks per unit of intensity that put the busiest hour at the window's calibrated rate.
     per_intensity = reference.tasks / float(window.sum()) * float(window.mean()) / peak
-    config = replace(config, tasks=max(1, round(per_intensity * float(flow.sum()))))
-    return build_scenario(base.warehouse, config, seed=seed, run=run)
+    config = replace(config, tasks=max(1, round(per_intensity * float(volume.sum()))))
+    return build_scenario(base.warehouse, config, seed=seed, run=run, flow=flow)
 
 
 def _draw_tasks(
     warehouse: Warehouse, flow: TaskFlowModel, config: ScenarioConfig, seed: np.random.SeedSequence
 ) -> tuple[TaskSet, float]:
     rng = np.random.default_rng(seed)
-    roadmap = warehouse.roadmap
     lam = warehouse.sectors.num_sectors
     frames = config.window_frames
     intensity = flow.intensity(config.start_frame, frames)  # (frames, λ)
@@ -321,6 +378,54 @@ def _draw_tasks(
     publish = frame * config.frame_s + rng.uniform(0.0, 1.0, cells.size) * covered[frame]
     order = np.argsort(publish, kind="stable")
     publish, sector = publish[order], sector[order]
+    return _task_set(warehouse, config, publish, sector, rng), config.tasks / total
+
+
+def _release_tasks(
+    warehouse: Warehouse, flow: WaveFlowModel, config: ScenarioConfig, seed: np.random.SeedSequence
+) -> tuple[TaskSet, float, float]:
+    """The wave flow's releases over the window, ``config.tasks`` of them kept (module docstring).
+
+    Returns:
+        The task set, the scale the flow was realised at and the share of its tasks kept.
+    """
+    rng = np.random.default_rng(seed)
+    frames = config.window_frames
+    covered = np.minimum(
+        config.frame_s, config.arrival_window_s - np.arange(frames) * config.frame_s
+    )
+    expected = float((flow.intensity(config.start_frame, frames).sum(axis=1) * covered).sum())
+    expected /= config.frame_s
+    if not expected > 0:
+        raise ValueError("the task-flow intensity is zero over the whole arrival window")
+    scale = _WAVE_MARGIN * config.tasks / expected
+    origin = config.start_frame * config.frame_s
+    for _ in range(20):
+        events = flow.events(config.start_frame, frames, scale)
+        inside = np.flatnonzero(events.time_s < origin + config.arrival_window_s)
+        if inside.size >= config.tasks:
+            break
+        scale *= _WAVE_RETRY
+    else:  # pragma: no cover - needs a flow that keeps releasing nothing
+        raise ValueError(f"the task flow releases fewer than {config.tasks} tasks in the window")
+    chosen = inside[np.sort(rng.choice(inside.size, size=config.tasks, replace=False))]
+    publish = events.time_s[chosen] - origin
+    sector = events.sector[chosen]
+    tasks = _task_set(warehouse, config, publish, sector, rng)
+    return tasks, scale, config.tasks / inside.size
+
+
+def _task_set(
+    warehouse: Warehouse,
+    config: ScenarioConfig,
+    publish: np.ndarray,
+    sector: np.ndarray,
+    rng: np.random.Generator,
+) -> TaskSet:
+    """Tasks published at ``publish`` in ``sector`` (time order), with their pickup node and
+    drop-off station drawn from ``rng``. # publish, sector: (tasks,)"""
+    roadmap = warehouse.roadmap
+    lam = warehouse.sectors.num_sectors
     # Pickup: uniform among the sector's storage nodes.
     storage = roadmap.storage_nodes
     by_sector = storage[np.argsort(roadmap.sector[storage], kind="stable")]
@@ -351,7 +456,7 @@ def _draw_tasks(
         start_frame=config.start_frame,
         frame_s=config.frame_s,
     )
-    return tasks, config.tasks / total
+    return tasks
 
 
 def _draw_starts(warehouse: Warehouse, robots: int, seed: np.random.SeedSequence) -> np.ndarray:

@@ -1,78 +1,79 @@
-"""Synthetic warehouse task flow: merchants, shifts, order waves, bursts and noise.
+"""The default task flow: merchants' orders released by the WMS in paced waves.
 
-The paper traces the task flow of a robotic warehouse to the **orders of several merchants** plus
-some anomalous orders. This module generates such a flow per sector and frame (30 s by default)
-as a non-homogeneous Poisson process whose intensity is the sum of three parts:
+A warehouse management system (WMS) does not publish each order as it arrives: it aggregates the
+orders of a merchant into **waves** and releases each wave's tasks **paced** over minutes. So the
+near future resembles the recent past (a wave in progress keeps releasing at its pace) and the
+far future does not (the next wave's size and sector mix are new). The paper's Table II implies
+exactly this: about 1.7-2 tasks per sector-frame, yet WMAPE about 0.20 three frames ahead, far
+below what any model reaches on Poisson counts. The model, per merchant ``j = 1..M``:
 
-* **Merchants** ``j = 1..M``. Each has a share ``s_j`` of the regular volume (Dirichlet), a sector
-  affinity ``a_j`` (a distribution over sectors: spatially clustered around a home sector when
-  sector coordinates are given, else a Dirichlet draw) and a temporal profile
-  ``g_j(t) = day_j(hour) * week_j(weekday) * wave_j(t)`` normalised to mean 1 over a week:
+* **Orders** arrive with the merchant's daily and weekly shape ``g_j(t)`` (shifts, night floor,
+  weekday weights, merchant jitter) and its sector affinity ``a_j`` (clustered around a home
+  sector on a map), exactly the calendar of the legacy generator
+  (:class:`~warehouse_env.poissonflow.TaskFlowModel`, whose ``order_profile`` this model reads);
+  a share ``s_j`` of the regular volume is the merchant's.
+* **Waves**: the WMS releases the merchant's orders every ``P_j`` (drawn per merchant from
+  ``wave_period_min`` and rounded so a day holds a whole number of waves) at a fixed phase: the
+  wave schedule is a calendar, known in advance. The wave starting at ``t`` holds the orders
+  accumulated over ``[t - P_j, t)``: ``n ~ Poisson(E · G)`` with ``E = base_j · P_j · g_j(t -
+  P_j/2)`` and a gamma factor ``G`` (shape ``wave_size_shape``, mean 1) for the lumpiness of
+  real order books.
+* **Sector mix**: a wave's tasks go to sectors by ``Multinomial(n, p)``, ``p ~ Dirichlet(c · N ·
+  a_j)`` with ``c = wave_concentration``: on average the merchant's affinity, but each wave
+  concentrates on its own few sectors (a small ``c``), which is what a calendar average misses.
+* **Paced release**: a wave lasts ``D = P_j · U(wave_duration)``; the ``m`` tasks of a sector are
+  released at ``t + (i + u) D / m``, ``i = 0..m-1`` with one random offset ``u`` per sector. The
+  counts per frame are within one of ``m · frame_s / D``: under-dispersed, not Poisson.
+* **Bursts** (anomalous large orders): those of the legacy generator (per calendar day, on one or
+  two sectors, ``burst_frames`` long, about ``burst_size`` tasks), each released paced as a
+  wave of its own.
+* **Background noise**: a share ``noise_share`` of the regular volume, Poisson per sector-frame,
+  uniform within the frame.
 
-  - ``day_j``: the factory's **shifts** (smooth boxes in hours of the day with edges of
-    ``shift_edge_h``), each weighted per merchant, over a low ``night_level`` floor;
-  - ``week_j``: the **weekday weights** (weekend lower), jittered per merchant;
-  - ``wave_j``: short **order waves** of period 10-40 min (drawn per merchant from
-    ``wave_period_min`` and rounded so a day holds a whole number of waves), a von Mises pulse
-    ``exp(κ (cos φ - 1))`` of sharpness ``κ = wave_sharpness`` mixed with a flat part by
-    ``wave_depth``. Waves model batch releases of orders by a merchant's system.
+``mean_rate`` is the expected tasks per sector-frame over a week, bursts included. Everything is
+a pure function of the seed: the calendar comes from the seed's child ``(0,)`` (the legacy
+model's), the wave phases from ``(1,)`` and the realisation of calendar day ``d`` (its waves'
+sizes, mixes, durations and offsets, the day's burst sizes and noise) from ``(2, d)``, so the
+tasks of a frame are the same whichever range they are asked in. The flow starts at frame 0: no
+wave from before it spills in.
 
-  Merchant jitter (``merchant_jitter``, a log-normal σ) makes each merchant's shift and weekday
-  weights its own.
-* **Background noise**: a constant share ``noise_share`` of the regular volume, spread evenly
-  over sectors and time.
-* **Bursts**: anomalous large orders. Per calendar day a Poisson number of bursts (mean
-  ``bursts_per_day`` times that weekday's relative weight); each burst belongs to a merchant,
-  lands on one or two sectors drawn from its affinity, starts at a time drawn from the factory's
-  daily activity, lasts ``burst_frames`` frames and carries a gamma-distributed (shape 2) total of
-  mean ``burst_size`` tasks spread evenly over its frames.
+A **flow oracle** (:meth:`WaveFlowModel.oracle_forecast`) knows the waves (and bursts) that have
+started before the forecast time, so the exact remaining releases of each, and the wave
+calendar; of a wave yet to start it knows only the expected size and the merchant's affinity,
+and of noise and bursts yet to start only their mean rate. It is the reference of what is
+predictable (the ``flow-oracle`` predictor).
 
-``mean_rate`` is the expected number of tasks per sector-frame over a whole week, bursts
-included: the regular part is scaled to ``mean_rate`` minus the expected burst rate. Counts are
-Poisson draws of the intensity, or gamma-Poisson (negative binomial, ``Var = μ + μ²/k`` with
-``k = dispersion``) when ``dispersion`` is finite. Most sector-frames hold 0 tasks.
-
-Everything is a pure function of the seed: the merchants' parameters come from one child of the
-seed's ``SeedSequence`` and the bursts of calendar day ``d`` from the child with spawn key
-``(..., 1, d)``, so ``intensity`` over any frame range is deterministic and the same frame has the
-same value whichever range it is asked in. No global RNG is used.
-
-Three profiles, ``synthetic-tg``, ``synthetic-ja`` and ``synthetic-bb``, are **synthetic stand-ins**
-for the paper's private factory data sets TG, JA and BB (2 months at 30 s, 172,800 frames). They
-imitate the described structure (sparsity, daily and weekly periods, waves, bursts); they are not
-the real data and numbers measured on them are not comparable with the paper's tables.
+Three profiles, ``synthetic-tg``, ``synthetic-ja`` and ``synthetic-bb`` (:mod:`.flowprofiles`),
+are **synthetic stand-ins** for the paper's private factory data sets TG, JA and BB (2 months at
+30 s, 172,800 frames), calibrated to the statistics the paper's Table II implies. They are not
+the real data, and numbers measured on them are not comparable with the paper's tables.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy.special import expit, i0e
 
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.poissonflow import FRAME_S, TaskFlowConfig, TaskFlowModel
 
 __all__ = [
     "FRAME_S",
-    "PROFILES",
-    "TaskFlowConfig",
-    "TaskFlowModel",
-    "generate_dataset",
-    "profile",
+    "FlowEvents",
+    "FlowSource",
+    "Releases",
+    "WaveFlowConfig",
+    "WaveFlowModel",
 ]
 
-FRAME_S: float = 30.0
 _DAY_S = 86_400.0
-_WEEK_S = 7 * _DAY_S
-_MONDAY_EPOCH_S = 4 * _DAY_S  # 1970-01-05 was a Monday
-_BURST_SPLIT_TWO = 0.4  # probability that a burst covers two sectors instead of one
+_DURATION_QUANTILES = 16  # points of the wave-duration law the oracle's expectation averages
 
 
 def _bad(name: str, value: Any, want: str) -> ValueError:
-    return ValueError(f"TaskFlowConfig.{name} must be {want}, got {value!r}")
+    return ValueError(f"WaveFlowConfig.{name} must be {want}, got {value!r}")
 
 
 def _is_real(value: Any) -> bool:
@@ -80,580 +81,480 @@ def _is_real(value: Any) -> bool:
 
 
 @dataclass(frozen=True)
-class TaskFlowConfig:
-    """Parameters of the task-flow generator (see the module docstring for the model).
+class WaveFlowConfig:
+    """Parameters of the wave-released task flow (see the module docstring for the model).
 
     Attributes:
-        num_sectors: Number of sectors ``N`` (> 0).
-        frame_s: Frame length in seconds (> 0).
-        num_merchants: Number of merchants ``M`` (> 0).
-        mean_rate: Expected tasks per sector-frame over a whole week, bursts included (> 0).
-        shifts: Shifts as ``(start_h, end_h)`` hours of the day; ``end_h`` may exceed 24 for a
-            shift past midnight (``0 <= start_h < end_h <= start_h + 24``).
-        shift_weights: Relative level of each shift (>= 0, not all 0), or None for all 1.
-        shift_edge_h: Smoothness of shift start and end in hours (> 0).
-        night_level: Relative intensity outside every shift (>= 0).
-        weekday_weights: Seven relative weights, Monday first (>= 0, not all 0).
-        merchant_jitter: Log-normal σ of per-merchant shift and weekday weights (>= 0).
-        wave_period_min: ``(low, high)`` range of order-wave periods in minutes.
-        wave_sharpness: Von Mises concentration κ of the wave pulse (>= 0).
-        wave_depth: Share of the wave pulse in the merchant's rate, in ``[0, 1]``.
-        bursts_per_day: Mean number of bursts per day (>= 0).
-        burst_size: Mean tasks per burst (>= 0).
-        burst_frames: ``(low, high)`` burst duration in frames (1 <= low <= high, <= one day).
-        noise_share: Share of the regular volume that is uniform background noise, ``[0, 1]``.
-        dispersion: Gamma shape ``k`` of the gamma-Poisson mixture (> 0); ``inf`` = Poisson.
-        affinity_concentration: Dirichlet α of merchant sector affinity without a map (> 0);
-            smaller = more concentrated.
-        affinity_length_m: Length scale (m) of affinity decay from a merchant's home sector when
-            sector coordinates are given (> 0).
-        affinity_jitter: Log-normal σ of the spatial affinity (>= 0).
-        start: Time of frame 0, ISO 8601 (default a Monday, midnight UTC).
+        calendar: The merchants' order calendar and bursts: shifts, weekday weights, jitter,
+            sector affinity, burst rate, size and length, ``num_sectors``, ``frame_s``,
+            ``num_merchants``, ``mean_rate``, ``start`` (a legacy config; its ``wave_*``,
+            ``noise_share`` and ``dispersion`` fields are not used here).
+        wave_period_min: ``(low, high)`` minutes between a merchant's waves (0 < low <= high
+            <= 1440); each merchant's is drawn uniformly and rounded to divide a day.
+        wave_duration: ``(low, high)`` share of the period a wave's release lasts
+            (0 < low <= high <= 1).
+        wave_size_shape: Gamma shape of a wave's size factor (> 0); ``inf``: Poisson sizes.
+        wave_concentration: Dirichlet concentration ``c`` of a wave's sector mix around the
+            merchant's affinity (> 0); smaller means fewer sectors per wave.
+        noise_share: Share of the regular volume that is Poisson background noise, ``[0, 1)``.
     """
 
-    num_sectors: int
-    frame_s: float = FRAME_S
-    num_merchants: int = 6
-    mean_rate: float = 0.5
-    shifts: tuple[tuple[float, float], ...] = ((8.0, 16.0), (16.0, 24.0))
-    shift_weights: tuple[float, ...] | None = None
-    shift_edge_h: float = 0.5
-    night_level: float = 0.05
-    weekday_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 0.5, 0.25)
-    merchant_jitter: float = 0.3
-    wave_period_min: tuple[float, float] = (10.0, 40.0)
-    wave_sharpness: float = 2.0
-    wave_depth: float = 0.6
-    bursts_per_day: float = 2.0
-    burst_size: float = 40.0
-    burst_frames: tuple[int, int] = (4, 20)
+    calendar: TaskFlowConfig
+    wave_period_min: tuple[float, float] = (10.0, 30.0)
+    wave_duration: tuple[float, float] = (0.7, 1.0)
+    wave_size_shape: float = 4.0
+    wave_concentration: float = 0.3
     noise_share: float = 0.05
-    dispersion: float = math.inf
-    affinity_concentration: float = 0.5
-    affinity_length_m: float = 15.0
-    affinity_jitter: float = 0.5
-    start: str = "2026-01-05T00:00:00"
 
     def __post_init__(self) -> None:
-        def positive_int(name: str) -> None:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise _bad(name, value, "a positive integer")
+        if not isinstance(self.calendar, TaskFlowConfig):
+            raise _bad("calendar", self.calendar, "a TaskFlowConfig")
+        for name, high in (("wave_period_min", 1440.0), ("wave_duration", 1.0)):
+            pair = getattr(self, name)
+            ok = isinstance(pair, (tuple, list)) and len(pair) == 2
+            ok = ok and all(_is_real(x) and math.isfinite(x) for x in pair)
+            if not ok or not 0 < pair[0] <= pair[1] <= high:
+                raise _bad(name, pair, f"(low, high) with 0 < low <= high <= {high:g}")
+            object.__setattr__(self, name, (float(pair[0]), float(pair[1])))
+        shape = self.wave_size_shape
+        if not (_is_real(shape) and not math.isnan(shape) and shape > 0):
+            raise _bad("wave_size_shape", shape, "a number > 0 (inf for Poisson sizes)")
+        conc = self.wave_concentration
+        if not (_is_real(conc) and math.isfinite(conc) and conc > 0):
+            raise _bad("wave_concentration", conc, "a finite number > 0")
+        noise = self.noise_share
+        if not (_is_real(noise) and math.isfinite(noise) and 0 <= noise < 1):
+            raise _bad("noise_share", noise, "a finite number in [0, 1)")
 
-        def real(
-            name: str,
-            low: float,
-            high: float = math.inf,
-            *,
-            strict_low: bool = False,
-            allow_inf: bool = False,
-        ) -> None:
-            value = getattr(self, name)
-            ok = _is_real(value) and not math.isnan(value)
-            ok = ok and (value > low if strict_low else value >= low) and value <= high
-            ok = ok and (allow_inf or math.isfinite(value))
-            if not ok:
-                lo = f"> {low}" if strict_low else f">= {low}"
-                want = f"a finite number {lo}" + (f" and <= {high}" if math.isfinite(high) else "")
-                raise _bad(name, value, want)
+    @classmethod
+    def for_sectors(
+        cls, num_sectors: int, frame_s: float = FRAME_S, **overrides: Any
+    ) -> WaveFlowConfig:
+        """The default wave flow over ``num_sectors`` sectors (what a scenario uses)."""
+        return cls(calendar=TaskFlowConfig(num_sectors=num_sectors, frame_s=frame_s), **overrides)
 
-        positive_int("num_sectors")
-        positive_int("num_merchants")
-        real("frame_s", 0.0, strict_low=True)
-        real("mean_rate", 0.0, strict_low=True)
-        real("shift_edge_h", 0.0, strict_low=True)
-        real("night_level", 0.0)
-        real("merchant_jitter", 0.0)
-        real("wave_sharpness", 0.0)
-        real("wave_depth", 0.0, 1.0)
-        real("bursts_per_day", 0.0)
-        real("burst_size", 0.0)
-        real("noise_share", 0.0, 1.0)
-        real("dispersion", 0.0, strict_low=True, allow_inf=True)
-        real("affinity_concentration", 0.0, strict_low=True)
-        real("affinity_length_m", 0.0, strict_low=True)
-        real("affinity_jitter", 0.0)
+    @property
+    def num_sectors(self) -> int:
+        return self.calendar.num_sectors
 
-        shifts = self._tuple("shifts", self.shifts)
-        if not shifts:
-            raise _bad("shifts", self.shifts, "a non-empty sequence of (start_h, end_h)")
-        parsed = []
-        for shift in shifts:
-            pair = self._tuple("shifts", shift)
-            if len(pair) != 2 or not all(_is_real(x) and math.isfinite(x) for x in pair):
-                raise _bad("shifts", self.shifts, "(start_h, end_h) pairs of finite numbers")
-            lo, hi = float(pair[0]), float(pair[1])
-            if not (0.0 <= lo < 24.0 and lo < hi <= lo + 24.0):
-                raise _bad(
-                    "shifts",
-                    self.shifts,
-                    "pairs with 0 <= start_h < 24 and start_h < end_h <= start_h + 24",
-                )
-            parsed.append((lo, hi))
-        object.__setattr__(self, "shifts", tuple(parsed))
+    @property
+    def frame_s(self) -> float:
+        return float(self.calendar.frame_s)
 
-        if self.shift_weights is not None:
-            weights = self._weights("shift_weights", self.shift_weights, len(parsed))
-            object.__setattr__(self, "shift_weights", weights)
-        object.__setattr__(
-            self, "weekday_weights", self._weights("weekday_weights", self.weekday_weights, 7)
-        )
-
-        period = self._tuple("wave_period_min", self.wave_period_min)
-        if (
-            len(period) != 2
-            or not all(_is_real(x) and math.isfinite(x) for x in period)
-            or not 0 < period[0] <= period[1] <= 1440
-        ):
-            raise _bad(
-                "wave_period_min",
-                self.wave_period_min,
-                "(low, high) minutes with 0 < low <= high <= 1440",
-            )
-        object.__setattr__(self, "wave_period_min", (float(period[0]), float(period[1])))
-
-        frames = self._tuple("burst_frames", self.burst_frames)
-        day_frames = _DAY_S / float(self.frame_s)
-        if (
-            len(frames) != 2
-            or not all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in frames)
-            or not 1 <= frames[0] <= frames[1] <= day_frames
-        ):
-            raise _bad(
-                "burst_frames",
-                self.burst_frames,
-                f"(low, high) integers with 1 <= low <= high <= {day_frames:g} (one day)",
-            )
-        object.__setattr__(self, "burst_frames", (int(frames[0]), int(frames[1])))
-
-        if not isinstance(self.start, str):
-            raise _bad("start", self.start, "an ISO 8601 string")
-        try:
-            np.datetime64(self.start, "s")
-        except ValueError:
-            raise _bad("start", self.start, "an ISO 8601 date-time") from None
-        if self.burst_rate >= self.mean_rate:
-            raise _bad(
-                "burst_size",
-                self.burst_size,
-                f"small enough that bursts ({self.bursts_per_day} per day x {self.burst_size} "
-                f"tasks = {self.burst_rate:.4g} per sector-frame) stay below mean_rate "
-                f"{self.mean_rate}",
-            )
-
-    @staticmethod
-    def _tuple(name: str, value: Any) -> tuple[Any, ...]:
-        if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-            raise _bad(name, value, "a sequence")
-        return tuple(value)
-
-    def _weights(self, name: str, value: Any, length: int) -> tuple[float, ...]:
-        items = self._tuple(name, value)
-        if (
-            len(items) != length
-            or not all(_is_real(x) and math.isfinite(x) and x >= 0 for x in items)
-            or not any(x > 0 for x in items)
-        ):
-            raise _bad(name, value, f"{length} finite numbers >= 0, not all 0")
-        return tuple(float(x) for x in items)
+    @property
+    def mean_rate(self) -> float:
+        return float(self.calendar.mean_rate)
 
     @property
     def frames_per_day(self) -> float:
-        """Frames per day (``86400 / frame_s``)."""
-        return _DAY_S / self.frame_s
+        return self.calendar.frames_per_day
 
     @property
-    def burst_rate(self) -> float:
-        """Expected burst tasks per sector-frame over a week."""
-        return self.bursts_per_day * self.burst_size / (self.frames_per_day * self.num_sectors)
+    def start(self) -> str:
+        return self.calendar.start
 
-    @property
-    def start_epoch_s(self) -> int:
-        """Time of frame 0 in seconds since the Unix epoch."""
-        return int(np.datetime64(self.start, "s").astype(np.int64))
+
+@dataclass(frozen=True)
+class FlowEvents:
+    """Released tasks of a frame range, in time order.
+
+    Attributes:
+        time_s: Release time, seconds after frame 0. # (E,)
+        sector: Sector of each task. # (E,)
+        origin_s: Start of the task's wave or burst; NaN for background noise. # (E,)
+    """
+
+    time_s: np.ndarray  # (E,) float64
+    sector: np.ndarray  # (E,) int64
+    origin_s: np.ndarray  # (E,) float64
+
+    def counts(
+        self, start_frame: int, num_frames: int, num_sectors: int, frame_s: float
+    ) -> np.ndarray:
+        """Tasks per frame and sector. # (num_frames, num_sectors) int64"""
+        frame = np.floor(self.time_s / frame_s).astype(np.int64) - start_frame
+        keep = (frame >= 0) & (frame < num_frames)
+        flat = np.bincount(
+            frame[keep] * num_sectors + self.sector[keep], minlength=num_frames * num_sectors
+        )
+        return flat.reshape(num_frames, num_sectors)
+
+
+@dataclass(frozen=True)
+class Releases:
+    """The paced releases of one day's waves and bursts: one row per (wave or burst, sector).
+
+    The ``count`` tasks of a row are released at ``start_s + (i + offset) * duration_s /
+    count``, ``i = 0..count-1``.
+
+    Attributes:
+        start_s: Start of the wave or burst, seconds after frame 0. # (P,)
+        duration_s: How long its release lasts. # (P,)
+        sector: The sector. # (P,)
+        count: Tasks released to the sector. # (P,)
+        offset: Phase of the release within each slot, ``[0, 1)``. # (P,)
+        wave: Index of the wave (or burst, after the waves) within the day. # (P,)
+        burst: Whether the row is a burst's. # (P,)
+    """
+
+    start_s: np.ndarray  # (P,) float64
+    duration_s: np.ndarray  # (P,) float64
+    sector: np.ndarray  # (P,) int64
+    count: np.ndarray  # (P,) int64
+    offset: np.ndarray  # (P,) float64
+    wave: np.ndarray  # (P,) int64
+    burst: np.ndarray  # (P,) bool
 
 
 @dataclass(frozen=True, eq=False)
-class TaskFlowModel:
-    """One realisation of the merchants' parameters, drawn from a seed.
-
-    Build it with :meth:`from_seed`. Arrays are per merchant ``j`` (``M`` rows).
+class WaveFlowModel:
+    """One realisation of the wave flow's parameters, drawn from a seed (:meth:`from_seed`).
 
     Attributes:
         config: The generator's parameters.
-        share: Share of the regular volume per merchant, sums to 1. # (M,)
-        affinity: Sector distribution per merchant, rows sum to 1. # (M, num_sectors)
-        shift_weight: Per-merchant weight of each shift. # (M, num_shifts)
-        weekday_weight: Per-merchant weekday weight, Monday first. # (M, 7)
-        wave_period_s: Order-wave period in seconds; a day holds a whole number. # (M,)
-        wave_phase: Order-wave phase in radians. # (M,)
-        norm: Mean over a week of the unnormalised temporal profile. # (M,)
-        entropy: Entropy of the seed's SeedSequence (for the per-day burst seeds).
+        orders: The merchants' calendar, affinity and bursts (the legacy model of the seed).
+        wave_period_s: Seconds between a merchant's waves; divides a day. # (M,)
+        wave_phase_s: Start of a merchant's first wave after midnight, ``[0, period)``. # (M,)
+        entropy: Entropy of the seed's SeedSequence (for the per-day realisations).
         spawn_key: Spawn key of the seed's SeedSequence.
     """
 
-    config: TaskFlowConfig
-    share: np.ndarray  # (M,)
-    affinity: np.ndarray  # (M, num_sectors)
-    shift_weight: np.ndarray  # (M, num_shifts)
-    weekday_weight: np.ndarray  # (M, 7)
+    config: WaveFlowConfig
+    orders: TaskFlowModel
     wave_period_s: np.ndarray  # (M,)
-    wave_phase: np.ndarray  # (M,)
-    norm: np.ndarray = field(repr=False)  # (M,)
-    entropy: int | Sequence[int] = field(repr=False, default=0)
+    wave_phase_s: np.ndarray  # (M,)
+    entropy: int | tuple[int, ...] = field(repr=False, default=0)
     spawn_key: tuple[int, ...] = field(repr=False, default=())
 
     @classmethod
     def from_seed(
         cls,
-        config: TaskFlowConfig,
+        config: WaveFlowConfig,
         seed: int | np.random.SeedSequence,
         sector_xy: np.ndarray | None = None,
-    ) -> TaskFlowModel:
-        """Draw the merchants' parameters from ``seed``.
+    ) -> WaveFlowModel:
+        """Draw the merchants and their wave calendar from ``seed``.
 
         Args:
             config: Generator parameters.
             seed: An integer or a ``SeedSequence``; the model is a pure function of it.
-            sector_xy: Optional sector centre coordinates in metres, ``(num_sectors, 2)``. When
-                given, each merchant's affinity is clustered around a random home sector,
-                ``exp(-distance / affinity_length_m)`` times log-normal jitter; otherwise it is
-                ``Dirichlet(affinity_concentration)``.
-
-        Returns:
-            The model.
+            sector_xy: Optional sector centres in metres, ``(num_sectors, 2)``: the merchants'
+                affinity is then clustered around a home sector (see the legacy model).
         """
-        if not isinstance(config, TaskFlowConfig):
-            raise ValueError(f"config must be a TaskFlowConfig, got {type(config).__name__}")
-        if isinstance(seed, np.random.SeedSequence):
-            seq = seed
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0:
-            seq = np.random.SeedSequence(int(seed))
-        else:
-            raise ValueError(f"seed must be a non-negative int or a SeedSequence, got {seed!r}")
-        entropy = seq.entropy if seq.entropy is not None else 0
-        spawn_key = tuple(int(k) for k in seq.spawn_key)
-        rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(*spawn_key, 0)))
-        M, N, K = config.num_merchants, config.num_sectors, len(config.shifts)
-
-        share = rng.dirichlet(np.full(M, 2.0))
-        if sector_xy is None:
-            affinity = rng.dirichlet(np.full(N, config.affinity_concentration), size=M)
-        else:
-            xy = np.asarray(sector_xy, dtype=np.float64)
-            if xy.shape != (N, 2) or not np.all(np.isfinite(xy)):
-                raise ValueError(
-                    f"sector_xy has shape {xy.shape}; expected ({N}, 2) finite coordinates "
-                    f"for {N} sectors"
-                )
-            home = rng.integers(0, N, size=M)
-            dist = np.linalg.norm(xy[home][:, None, :] - xy[None, :, :], axis=2)  # (M, N)
-            jitter = rng.lognormal(0.0, config.affinity_jitter, size=(M, N))
-            affinity = np.exp(-dist / config.affinity_length_m) * jitter
-        affinity = affinity + 1e-9  # keep every sector reachable for burst draws
-        affinity = affinity / affinity.sum(axis=1, keepdims=True)
-
-        base_shift = np.ones(K) if config.shift_weights is None else np.array(config.shift_weights)
-        sigma = config.merchant_jitter
-        shift_weight = base_shift[None, :] * rng.lognormal(0.0, sigma, size=(M, K))
-        weekday_weight = np.array(config.weekday_weights)[None, :] * rng.lognormal(
-            0.0, sigma / 2, size=(M, 7)
+        if not isinstance(config, WaveFlowConfig):
+            raise ValueError(f"config must be a WaveFlowConfig, got {type(config).__name__}")
+        seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        entropy, key = seq.entropy, tuple(seq.spawn_key)
+        calendar = replace(config.calendar, wave_depth=0.0, noise_share=0.0)
+        orders = TaskFlowModel.from_seed(
+            calendar, np.random.SeedSequence(entropy, spawn_key=(*key, 0)), sector_xy=sector_xy
         )
+        rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(*key, 1)))
         lo, hi = config.wave_period_min
-        period_min = rng.uniform(lo, hi, size=M)
-        waves_per_day = np.maximum(np.round(1440.0 / period_min), 1.0)
-        wave_period_s = _DAY_S / waves_per_day
-        wave_phase = rng.uniform(0.0, 2 * np.pi, size=M)
+        per_day = np.maximum(np.round(1440.0 / rng.uniform(lo, hi, calendar.num_merchants)), 1)
+        period = _DAY_S / per_day
+        phase = rng.uniform(0.0, 1.0, calendar.num_merchants) * period
+        return cls(config, orders, period, phase, entropy, key)  # type: ignore[arg-type]
 
-        model = cls(
-            config=config,
-            share=share,
-            affinity=affinity,
-            shift_weight=shift_weight,
-            weekday_weight=weekday_weight,
-            wave_period_s=wave_period_s,
-            wave_phase=wave_phase,
-            norm=np.ones(M),
-            entropy=entropy,
-            spawn_key=spawn_key,
+    # ------------------------------------------------------------------------- volumes
+    @property
+    def num_sectors(self) -> int:
+        return self.config.num_sectors
+
+    @property
+    def frame_s(self) -> float:
+        return self.config.frame_s
+
+    @property
+    def regular_rate(self) -> float:
+        """Regular (non-burst) tasks per frame over all sectors, weekly mean."""
+        cal = self.config.calendar
+        return (cal.mean_rate - cal.burst_rate) * cal.num_sectors
+
+    @property
+    def noise_rate(self) -> float:
+        """Background tasks per sector-frame."""
+        return self.regular_rate * self.config.noise_share / self.num_sectors
+
+    def _day_start_s(self, day: int) -> float:
+        """Seconds after frame 0 of the midnight that starts calendar day ``day``."""
+        start = self.config.calendar.start_epoch_s
+        return (start // int(_DAY_S) + day) * _DAY_S - start
+
+    def _day_of_frame(self, frame: int) -> int:
+        start = self.config.calendar.start_epoch_s
+        t = start + frame * self.frame_s
+        return int(t // _DAY_S - start // int(_DAY_S))
+
+    def waves(self, day: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The wave calendar of day ``day``: who releases when, and how much is expected.
+
+        Returns:
+            ``(start_s, merchant, expected)``: start in seconds after frame 0, the merchant, and
+            the expected size at scale 1. # (W,) each, by merchant then time
+        """
+        day_start = self._day_start_s(day)
+        merchant = np.repeat(
+            np.arange(self.wave_period_s.size), np.round(_DAY_S / self.wave_period_s).astype(int)
         )
-        # Normalise each merchant's profile to mean 1 over a week (1-minute grid, midpoints); the
-        # profile is week-periodic because every wave period divides a day.
-        grid = np.arange(0.5, 7 * 1440, 1.0) * 60.0  # seconds since Monday 00:00
-        profiles = model._profiles(grid)
-        object.__setattr__(model, "norm", profiles.mean(axis=0))
-        return model
+        first = np.concatenate([[0], np.cumsum(np.bincount(merchant))[:-1]])
+        k = np.arange(merchant.size) - first[merchant]
+        period = self.wave_period_s[merchant]
+        start = day_start + self.wave_phase_s[merchant] + k * period
+        g = self.orders.order_profile(start - period / 2)[np.arange(merchant.size), merchant]
+        base = self.regular_rate * (1.0 - self.config.noise_share) / self.frame_s  # per second
+        expected = base * self.orders.share[merchant] * period * g
+        return start, merchant, expected
 
-    # ------------------------------------------------------------------------------ temporal
+    # ------------------------------------------------------------------------- realisation
+    def day_releases(self, day: int, scale: float = 1.0) -> Releases:
+        """The paced releases of the waves and bursts of calendar day ``day`` (the orders)."""
+        return self._day_draws(day, scale)[0]
 
-    def _shift_boxes(self, hours: np.ndarray) -> np.ndarray:
-        """Smooth indicator of each shift at ``hours`` (in [0, 24)). # (T, K)"""
-        edge = self.config.shift_edge_h
-        out = np.zeros((hours.size, len(self.config.shifts)))
-        for k, (lo, hi) in enumerate(self.config.shifts):
-            for wrap in (-24.0, 0.0, 24.0):
-                h = hours + wrap
-                out[:, k] += expit((h - lo) / edge) * expit((hi - h) / edge)
+    def _day_draws(self, day: int, scale: float) -> tuple[Releases, np.random.Generator]:
+        """Day ``day``'s waves and bursts, and its generator positioned for the noise draws."""
+        cfg = self.config
+        key = (*self.spawn_key, 2, day)
+        rng = np.random.default_rng(np.random.SeedSequence(self.entropy, spawn_key=key))
+        N = self.num_sectors
+        start, merchant, expected = self.waves(day)
+        W = start.size
+        shape = cfg.wave_size_shape
+        factor = rng.gamma(shape, 1.0 / shape, W) if math.isfinite(shape) else np.ones(W)
+        size = rng.poisson(scale * expected * factor)
+        alpha = cfg.wave_concentration * N * self.orders.affinity[merchant]  # (W, N)
+        mix = rng.gamma(np.maximum(alpha, 1e-6))
+        mix /= np.maximum(mix.sum(axis=1, keepdims=True), 1e-300)
+        per_sector = rng.multinomial(size, mix)  # (W, N)
+        lo, hi = cfg.wave_duration
+        duration = self.wave_period_s[merchant] * rng.uniform(lo, hi, W)
+        offset = rng.uniform(0.0, 1.0, (W, N))
+        starts = [np.repeat(start, N)]
+        durations = [np.repeat(duration, N)]
+        counts = [per_sector.ravel()]
+        offsets = [offset.ravel()]
+        sectors = [np.tile(np.arange(N), W)]
+        waves = [np.repeat(np.arange(W), N)]
+        for b, (first, length, burst_sectors, per_frame) in enumerate(self.orders.bursts(day)):
+            n = rng.poisson(scale * per_frame * length)
+            starts.append(np.full(n.size, first * self.frame_s))
+            durations.append(np.full(n.size, length * self.frame_s))
+            counts.append(n)
+            offsets.append(rng.uniform(0.0, 1.0, n.size))
+            sectors.append(burst_sectors)
+            waves.append(np.full(n.size, W + b))
+        wave = np.concatenate(waves)
+        releases = Releases(
+            start_s=np.concatenate(starts),
+            duration_s=np.concatenate(durations),
+            sector=np.concatenate(sectors).astype(np.int64),
+            count=np.concatenate(counts).astype(np.int64),
+            offset=np.concatenate(offsets),
+            wave=wave,
+            burst=wave >= W,
+        )
+        return releases, rng
+
+    def _day_events(self, day: int, scale: float) -> FlowEvents:
+        """Every task released by the waves, bursts and noise of calendar day ``day``."""
+        N = self.num_sectors
+        rel, rng = self._day_draws(day, scale)
+        m = rel.count
+        pair = np.repeat(np.arange(m.size), m)
+        i = np.arange(pair.size) - np.repeat(np.cumsum(m) - m, m)
+        t0, dur = rel.start_s[pair], rel.duration_s[pair]
+        wave_time = t0 + (i + rel.offset[pair]) * dur / m[pair]
+        wave_sector = rel.sector[pair]
+        # Background noise over the frames that start in this day.
+        day_start = self._day_start_s(day)
+        f0 = math.ceil(day_start / self.frame_s)
+        f1 = math.ceil((day_start + _DAY_S) / self.frame_s)
+        noise = rng.poisson(scale * self.noise_rate, (max(f1 - f0, 0), N))
+        cell = np.repeat(np.arange(noise.size), noise.ravel())
+        frame, noise_sector = np.divmod(cell, N)
+        noise_time = (f0 + frame + rng.uniform(0.0, 1.0, cell.size)) * self.frame_s
+        return FlowEvents(
+            time_s=np.concatenate([wave_time, noise_time]),
+            sector=np.concatenate([wave_sector, noise_sector]).astype(np.int64),
+            origin_s=np.concatenate([t0, np.full(cell.size, np.nan)]),
+        )
+
+    def events(self, start_frame: int, num_frames: int, scale: float = 1.0) -> FlowEvents:
+        """Tasks released in frames ``start_frame .. start_frame + num_frames - 1``, in time order.
+
+        A pure function of the model, the frame and ``scale`` (a multiplier of every expected
+        volume: waves, bursts and noise).
+        """
+        _check_range(start_frame, num_frames)
+        if not (_is_real(scale) and math.isfinite(scale) and scale >= 0):
+            raise ValueError(f"scale must be a finite number >= 0, got {scale!r}")
+        empty = np.zeros(0)
+        if num_frames == 0:
+            return FlowEvents(empty, empty.astype(np.int64), empty)
+        first_day = max(self._day_of_frame(start_frame) - 1, 0)  # waves of the day before spill
+        last_day = self._day_of_frame(start_frame + num_frames - 1)
+        parts = [self._day_events(d, float(scale)) for d in range(first_day, last_day + 1)]
+        time = np.concatenate([p.time_s for p in parts])
+        lo, hi = start_frame * self.frame_s, (start_frame + num_frames) * self.frame_s
+        keep = np.flatnonzero((time >= lo) & (time < hi))
+        keep = keep[np.argsort(time[keep], kind="stable")]
+        return FlowEvents(
+            time_s=time[keep],
+            sector=np.concatenate([p.sector for p in parts])[keep],
+            origin_s=np.concatenate([p.origin_s for p in parts])[keep],
+        )
+
+    def sample_counts(self, start_frame: int, num_frames: int, scale: float = 1.0) -> np.ndarray:
+        """Tasks released per frame and sector. # (num_frames, num_sectors) int64"""
+        events = self.events(start_frame, num_frames, scale)
+        return events.counts(start_frame, num_frames, self.num_sectors, self.frame_s)
+
+    # ------------------------------------------------------------------------- expectations
+    def _expected_by_start(self, lo: int, hi: int, depth: int) -> np.ndarray:
+        """Expected releases (scale 1) at frame ``a + d`` of the waves that start in frame ``a``,
+        for ``a`` in ``[lo, hi)`` and ``d < depth``. # (hi - lo, depth, N)"""
+        N, fs = self.num_sectors, self.frame_s
+        out = np.zeros((hi - lo, depth, N))
+        first_day = max(self._day_of_frame(lo) - 1, 0)
+        q = (np.arange(_DURATION_QUANTILES) + 0.5) / _DURATION_QUANTILES
+        d_lo, d_hi = self.config.wave_duration
+        share = d_lo + (d_hi - d_lo) * q  # (Q,) duration as a share of the period
+        for day in range(first_day, self._day_of_frame(max(hi - 1, lo)) + 1):
+            start, merchant, expected = self.waves(day)
+            a = np.floor(start / fs).astype(np.int64)
+            keep = (a >= lo) & (a < hi)
+            start, merchant, expected, a = start[keep], merchant[keep], expected[keep], a[keep]
+            if not a.size:
+                continue
+            dur = self.wave_period_s[merchant][:, None] * share[None, :]  # (W, Q)
+            for d in range(depth):
+                f0 = (a + d) * fs
+                end = np.minimum((f0 + fs)[:, None], start[:, None] + dur)
+                overlap = np.clip(end - np.maximum(f0, start)[:, None], 0.0, None)
+                frac = (overlap / dur).mean(axis=1)  # (W,)
+                weight = (expected * frac)[:, None] * self.orders.affinity[merchant]  # (W, N)
+                np.add.at(out[:, d], a - lo, weight)
         return out
 
-    def _profiles(self, week_s: np.ndarray) -> np.ndarray:
-        """Unnormalised temporal profile of each merchant. # (T, M)
+    def intensity(self, start_frame: int, num_frames: int, bursts: bool = True) -> np.ndarray:
+        """Expected tasks per frame and sector at scale 1 (waves, bursts, noise). # (T, N)
 
-        Args:
-            week_s: Seconds since the most recent Monday 00:00 (UTC), in ``[0, 604800)``.
+        The bursts are those of the calendar (their timing is part of the model); ``bursts=False``
+        leaves them out: the regular flow alone.
         """
-        cfg = self.config
-        hours = np.mod(week_s, _DAY_S) / 3600.0
-        weekday = (week_s // _DAY_S).astype(np.int64) % 7
-        boxes = self._shift_boxes(hours)  # (T, K)
-        day = np.full((week_s.size, self.share.size), cfg.night_level)  # (T, M)
-        for k in range(boxes.shape[1]):  # elementwise (no BLAS), so identical for any range
-            day += boxes[:, k, None] * self.shift_weight[None, :, k]
-        week = self.weekday_weight.T[weekday]  # (T, M)
-        pulse_norm = i0e(cfg.wave_sharpness)  # mean of exp(κ(cos φ - 1)) over a period
-        phase = 2 * np.pi * (np.mod(week_s[:, None], self.wave_period_s) / self.wave_period_s)
-        pulse = np.exp(cfg.wave_sharpness * (np.cos(phase + self.wave_phase) - 1.0)) / pulse_norm
-        wave = (1.0 - cfg.wave_depth) + cfg.wave_depth * pulse
-        return day * week * wave
-
-    def _week_seconds(self, frames: np.ndarray) -> np.ndarray:
-        """Seconds since Monday 00:00 of each frame's midpoint. # (T,)"""
-        cfg = self.config
-        offset = float((cfg.start_epoch_s - _MONDAY_EPOCH_S) % int(_WEEK_S))
-        return np.mod(offset + (frames + 0.5) * cfg.frame_s, _WEEK_S)
-
-    # ------------------------------------------------------------------------------ bursts
-
-    def _day_rng(self, day: int) -> np.random.Generator:
-        key = (*self.spawn_key, 1, day)
-        return np.random.default_rng(np.random.SeedSequence(self.entropy, spawn_key=key))
-
-    def bursts(self, day: int) -> list[tuple[int, int, np.ndarray, np.ndarray]]:
-        """The bursts of calendar day ``day`` (0 = the calendar day of frame 0).
-
-        Returns:
-            A list of ``(first_frame, num_frames, sectors, tasks_per_frame)``: the burst adds
-            ``tasks_per_frame[i]`` expected tasks to sector ``sectors[i]`` in frames
-            ``first_frame .. first_frame + num_frames - 1`` (frame indices relative to frame 0;
-            may be negative for bursts before frame 0).
-        """
-        cfg = self.config
-        rng = self._day_rng(day)
-        day_start_s = (cfg.start_epoch_s // int(_DAY_S) + day) * _DAY_S - cfg.start_epoch_s
-        weekday = int((cfg.start_epoch_s // int(_DAY_S) + day + 3) % 7)
-        weights = np.array(cfg.weekday_weights)
-        count = rng.poisson(cfg.bursts_per_day * weights[weekday] / weights.mean())
-        out: list[tuple[int, int, np.ndarray, np.ndarray]] = []
-        if count == 0 or cfg.burst_size == 0:
-            return out
-        minutes = np.arange(1440) + 0.5
-        levels = np.ones(len(cfg.shifts)) if cfg.shift_weights is None else cfg.shift_weights
-        activity = cfg.night_level + self._shift_boxes(minutes / 60.0) @ np.asarray(levels)
-        cdf = np.cumsum(activity) / activity.sum()
-        lo, hi = cfg.burst_frames
-        for _ in range(count):
-            minute = int(np.searchsorted(cdf, rng.uniform(), side="right"))
-            t0 = day_start_s + (min(minute, 1439) + rng.uniform()) * 60.0
-            first = math.ceil(t0 / cfg.frame_s)
-            length = int(rng.integers(lo, hi + 1))
-            merchant = int(rng.choice(cfg.num_merchants, p=self.share))
-            width = 2 if (cfg.num_sectors > 1 and rng.uniform() < _BURST_SPLIT_TWO) else 1
-            sectors = rng.choice(
-                cfg.num_sectors, size=width, replace=False, p=self.affinity[merchant]
-            )
-            split = np.array([1.0]) if width == 1 else np.array([u := rng.uniform(0.3, 0.7), 1 - u])
-            total = cfg.burst_size * rng.gamma(2.0, 0.5)
-            out.append((first, length, sectors.astype(np.int64), total * split / length))
-        return out
-
-    # ------------------------------------------------------------------------------ public
-
-    def _check_range(self, start_frame: int, num_frames: int) -> None:
-        for name, value in (("start_frame", start_frame), ("num_frames", num_frames)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-
-    def intensity(self, start_frame: int, num_frames: int) -> np.ndarray:
-        """Expected tasks per frame and sector, bursts included.
-
-        A pure function of the model and the frame: the same frame has the same value whichever
-        range it is asked in.
-
-        Args:
-            start_frame: First frame (0 = ``config.start``), ``>= 0``.
-            num_frames: Number of frames, ``>= 0``.
-
-        Returns:
-            ``(num_frames, num_sectors)`` float64, finite and ``>= 0``.
-        """
-        self._check_range(start_frame, num_frames)
-        cfg = self.config
-        N = cfg.num_sectors
-        frames = np.arange(start_frame, start_frame + num_frames, dtype=np.float64)
-        g = self._profiles(self._week_seconds(frames)) / self.norm  # (T, M), weekly mean 1
-        base = (cfg.mean_rate - cfg.burst_rate) * N  # regular tasks per frame, all sectors
-        merchant_w = base * (1.0 - cfg.noise_share) * self.share  # (M,)
-        lam = np.full((num_frames, N), base * cfg.noise_share / N)
-        for j in range(cfg.num_merchants):  # elementwise, so identical for any range
-            lam += (g[:, j] * merchant_w[j])[:, None] * self.affinity[j][None, :]
-        if num_frames == 0 or cfg.bursts_per_day == 0:
+        _check_range(start_frame, num_frames)
+        N = self.num_sectors
+        lam = np.full((num_frames, N), self.noise_rate)
+        if num_frames == 0:
             return lam
-
+        longest = math.ceil(float(self.wave_period_s.max()) / self.frame_s) + 1
+        lo = max(start_frame - longest, 0)
+        by_start = self._expected_by_start(lo, start_frame + num_frames, longest + 1)
+        for d in range(longest + 1):
+            # waves starting at a contribute by_start[a - lo, d] to frame a + d
+            src = by_start[:, d]
+            frames = np.arange(lo, start_frame + num_frames) + d - start_frame
+            ok = (frames >= 0) & (frames < num_frames)
+            lam[frames[ok]] += src[ok]
         stop = start_frame + num_frames
-        first_day = self._day_of_frame(start_frame) - 1  # bursts of the day before may spill
-        last_day = self._day_of_frame(stop - 1)
-        for day in range(max(first_day, 0), last_day + 1):
-            for first, length, sectors, per_frame in self.bursts(day):
+        first_day = max(self._day_of_frame(start_frame) - 1, 0)
+        for day in range(first_day, self._day_of_frame(stop - 1) + 1 if bursts else first_day):
+            for first, length, sectors, per_frame in self.orders.bursts(day):
                 a, b = max(first, start_frame), min(first + length, stop)
                 if a < b:
                     lam[a - start_frame : b - start_frame, sectors] += per_frame[None, :]
         return lam
 
-    def _day_of_frame(self, frame: int) -> int:
-        cfg = self.config
-        t = cfg.start_epoch_s + frame * cfg.frame_s
-        return int(t // _DAY_S - cfg.start_epoch_s // int(_DAY_S))
+    # ------------------------------------------------------------------------- oracle
+    def oracle_forecast(
+        self, origins: np.ndarray, horizon: int, scale: float = 1.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The flow oracle's forecasts made at frames ``origins`` (see the module docstring).
 
-    def sample_counts(
-        self,
-        start_frame: int,
-        num_frames: int,
-        rng: np.random.Generator,
-        scale: float = 1.0,
-    ) -> np.ndarray:
-        """Draw task counts per frame and sector.
+        The forecast made at frame ``t0`` covers frames ``t0 .. t0 + horizon - 1``: the exact
+        remaining releases of the waves and bursts that started before ``t0``'s start, plus
+        the expected releases of the calendar's waves starting later, the noise rate and the
+        mean burst rate. What a wave starting at or after ``t0`` will hold changes nothing in it.
 
         Args:
-            start_frame: First frame, ``>= 0``.
-            num_frames: Number of frames, ``>= 0``.
-            rng: The generator to draw from (never the global one).
-            scale: Multiplier of the intensity (``>= 0``), e.g. to load a map more or less.
+            origins: Forecast frames (model frames, ``>= 0``). # (W,)
+            horizon: Frames forecast (``>= 1``).
+            scale: The volume multiplier the flow was realised at.
 
         Returns:
-            ``(num_frames, num_sectors)`` int64 counts ``~ Poisson(scale * intensity)``, or
-            gamma-Poisson with shape ``config.dispersion`` when it is finite.
+            ``mean`` and ``std`` (the Poisson-like spread of what is not yet known, floored at
+            1e-3). # (W, horizon, N) each
         """
-        if not isinstance(rng, np.random.Generator):
-            raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        if not (_is_real(scale) and math.isfinite(scale) and scale >= 0):
-            raise ValueError(f"scale must be a finite number >= 0, got {scale!r}")
-        lam = self.intensity(start_frame, num_frames) * scale
-        k = self.config.dispersion
-        if math.isfinite(k):
-            lam = lam * rng.gamma(k, 1.0 / k, size=lam.shape)
-        return rng.poisson(lam).astype(np.int64)
+        origins = np.asarray(origins, dtype=np.int64).ravel()
+        if origins.size and origins.min() < 0:
+            raise ValueError(f"forecast frames must be >= 0, got {int(origins.min())}")
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        N, H = self.num_sectors, int(horizon)
+        mean = np.zeros((origins.size, H, N))
+        std = np.zeros_like(mean)
+        order = np.argsort(origins, kind="stable")
+        chunk_frames = 4096
+        i = 0
+        while i < order.size:
+            lo = int(origins[order[i]])
+            j = int(np.searchsorted(origins[order], lo + chunk_frames, side="left"))
+            sel = order[i:j]
+            m, s = self._oracle_chunk(origins[sel] - lo, lo, lo + chunk_frames + H, H, scale)
+            mean[sel], std[sel] = m, s
+            i = j
+        return mean, np.maximum(std, 1e-3)
+
+    def _oracle_chunk(
+        self, rel: np.ndarray, lo: int, hi: int, H: int, scale: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        N, fs = self.num_sectors, self.frame_s
+        T = hi - lo
+        events = self.events(lo, T, scale)
+        waved = ~np.isnan(events.origin_s)
+        f = np.floor(events.time_s[waved] / fs).astype(np.int64) - lo
+        a = np.floor(events.origin_s[waved] / fs).astype(np.int64) - lo
+        sector = events.sector[waved]
+        released = np.bincount(f * N + sector, minlength=T * N).reshape(T, N).astype(np.float64)
+        d = f - a
+        late = (a >= 0) & (d < H)  # started inside the chunk, at most H - 1 frames before
+        late_by_start = np.bincount(
+            (a[late] * H + d[late]) * N + sector[late], minlength=T * H * N
+        ).reshape(T, H, N)
+        expected_by_start = scale * self._expected_by_start(lo, hi, H)  # (T, H, N)
+        cal = self.config.calendar
+        weight = self.orders.share @ self.orders.affinity * N  # (N,) mean sector weight
+        prior = scale * (self.noise_rate + cal.burst_rate * weight)  # (N,)
+        W = rel.size
+        mean = np.zeros((W, H, N))
+        unknown = np.zeros((W, H, N))
+        for k in range(H):
+            frame = rel + k
+            known = released[frame]
+            pending = np.zeros((W, N))
+            for dd in range(k + 1):
+                known = known - late_by_start[frame - dd, dd]
+                pending += expected_by_start[frame - dd, dd]
+            unknown[:, k] = pending + prior
+            mean[:, k] = known + unknown[:, k]
+        return mean, np.sqrt(unknown)
 
 
-# ---------------------------------------------------------------------------------- profiles
-
-PROFILES: dict[str, TaskFlowConfig] = {
-    # Synthetic stand-in for TG (the paper's industrial site): a large two-shift factory with
-    # many merchants, 20-40 min waves, mild over-dispersion and moderate bursts.
-    # Measured (seed 0, 14 days): zero share 0.688, mean 0.501 tasks per sector-frame.
-    "synthetic-tg": TaskFlowConfig(
-        num_sectors=24,
-        num_merchants=10,
-        mean_rate=0.5,
-        shifts=((6.0, 14.0), (14.0, 22.0)),
-        shift_weights=(1.0, 0.8),
-        night_level=0.04,
-        weekday_weights=(1.0, 1.0, 1.05, 1.0, 0.95, 0.45, 0.2),
-        wave_period_min=(20.0, 40.0),
-        wave_sharpness=2.0,
-        wave_depth=0.6,
-        bursts_per_day=3.0,
-        burst_size=80.0,
-        burst_frames=(6, 30),
-        noise_share=0.05,
-        dispersion=3.0,
-        affinity_concentration=0.6,
-    ),
-    # Synthetic stand-in for JA: a mid-size day-shift site with a lunch break, few merchants,
-    # sharp short waves (10-25 min), strong over-dispersion, light and rare bursts.
-    # Measured (seed 0, 14 days): zero share 0.832, mean 0.299 tasks per sector-frame.
-    "synthetic-ja": TaskFlowConfig(
-        num_sectors=12,
-        num_merchants=5,
-        mean_rate=0.3,
-        shifts=((7.0, 12.0), (13.0, 19.0)),
-        shift_weights=(1.0, 0.9),
-        night_level=0.02,
-        weekday_weights=(1.0, 1.0, 1.0, 1.0, 1.1, 0.35, 0.1),
-        wave_period_min=(10.0, 25.0),
-        wave_sharpness=4.0,
-        wave_depth=0.8,
-        bursts_per_day=1.5,
-        burst_size=30.0,
-        burst_frames=(4, 16),
-        noise_share=0.03,
-        dispersion=2.0,
-        affinity_concentration=0.5,
-    ),
-    # Synthetic stand-in for BB: a small, busy round-the-clock site (three shifts, the night one
-    # lighter) with a handful of merchants, slow waves (30-40 min) and frequent large bursts.
-    # Measured (seed 0, 14 days): zero share 0.529, mean 0.754 tasks per sector-frame.
-    "synthetic-bb": TaskFlowConfig(
-        num_sectors=6,
-        num_merchants=4,
-        mean_rate=0.75,
-        shifts=((6.0, 14.0), (14.0, 22.0), (22.0, 30.0)),
-        shift_weights=(1.0, 0.9, 0.25),
-        night_level=0.05,
-        weekday_weights=(1.0, 1.0, 1.0, 1.0, 1.0, 0.6, 0.3),
-        wave_period_min=(30.0, 40.0),
-        wave_sharpness=1.5,
-        wave_depth=0.5,
-        bursts_per_day=6.0,
-        burst_size=60.0,
-        burst_frames=(4, 20),
-        noise_share=0.08,
-        dispersion=math.inf,
-        affinity_concentration=0.7,
-    ),
-}
+def _check_range(start_frame: int, num_frames: int) -> None:
+    for name, value in (("start_frame", start_frame), ("num_frames", num_frames)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
 
 
-def profile(name: str) -> TaskFlowConfig:
-    """The configuration of a synthetic profile.
+@dataclass(frozen=True)
+class FlowSource:
+    """The realisation behind a generated data set: frame ``i`` of the data set is frame
+    ``first_frame + i`` of ``model`` realised at ``scale``. Privileged (``flow-oracle``)."""
 
-    Raises:
-        ValueError: Unknown name; the message lists the known ones.
-    """
-    try:
-        return PROFILES[name]
-    except (KeyError, TypeError):
-        raise ValueError(
-            f"unknown task-flow profile {name!r}; known: {', '.join(sorted(PROFILES))}"
-        ) from None
+    model: WaveFlowModel
+    scale: float = 1.0
+    first_frame: int = 0
 
-
-def generate_dataset(name: str, days: float = 60.0, seed: int = 0) -> TaskFlowDataset:
-    """Generate a synthetic stand-in for one of the paper's private factory data sets.
-
-    ``synthetic-tg``, ``synthetic-ja`` and ``synthetic-bb`` imitate TG, JA and BB (2 months at
-    30 s = 172,800 frames by default); they are synthetic, not the real data.
-
-    Args:
-        name: Profile name (see :data:`PROFILES`).
-        days: Length in days (> 0); ``round(days * frames_per_day)`` frames.
-        seed: Seed of everything (merchant parameters, bursts and count draws).
-
-    Returns:
-        A data set named ``name``, starting at the profile's ``start``, without adjacency.
-    """
-    config = profile(name)
-    if not (_is_real(days) and math.isfinite(days) and days > 0):
-        raise ValueError(f"days must be a positive finite number, got {days!r}")
-    num_frames = round(days * config.frames_per_day)
-    if num_frames < 1:
-        raise ValueError(f"days={days!r} gives no frame of {config.frame_s} s")
-    seq = np.random.SeedSequence(seed)
-    model_seq, sample_seq = seq.spawn(2)
-    model = TaskFlowModel.from_seed(config, model_seq)
-    counts = model.sample_counts(0, num_frames, np.random.default_rng(sample_seq))
-    return TaskFlowDataset(
-        name=name,
-        counts=counts.astype(np.float32),
-        interval_s=config.frame_s,
-        start_time=np.datetime64(config.start, "s"),
-    )
+    def shifted(self, frames: int) -> FlowSource:
+        """The source of a slice that starts ``frames`` frames later."""
+        return replace(self, first_frame=self.first_frame + int(frames))

@@ -16,7 +16,7 @@ from tests.predictors.test_ddstgcn import SMALL_OPTIONS as DDSTGCN_SMALL
 from tests.predictors.test_stsgcn import SMALL_FIELDS as STSGCN_SMALL
 from tests.predictors.test_train import FAST, TinyModel, overfit_loss_drop  # registers "tiny"
 from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.taskflow import generate_dataset
+from warehouse_env.flowprofiles import generate_dataset
 from warehouse_env.types import Forecast
 
 torch.set_num_threads(1)

@@ -13,7 +13,7 @@ import torch
 import predictors
 from predictors.neural import NeuralPredictor
 from tests.predictors.test_interface import _random
-from warehouse_env.taskflow import generate_dataset
+from warehouse_env.flowprofiles import generate_dataset
 
 torch.set_num_threads(1)
 

@@ -16,7 +16,8 @@ def test_presets__classic_km_err_lies_between_30_and_40_percent_when_saturated(n
     assert m.tasks_delivered == m.tasks_total
     assert 0.30 <= m.err <= 0.40, f"{name}: ERR {m.err:.3f}"
     assert 1.0 < m.mpt_min < 15.0, f"{name}: MPT {m.mpt_min:.2f} min"
-    assert m.utilisation > 0.92
+    # Wave flow, seeds 0-4: 94.3 ± 2.1 / 93.5 ± 2.1 / 94.6 ± 2.0 % (README, benchmarks.calibration).
+    assert m.utilisation > 0.90
 
 
 @pytest.mark.parametrize("name", ["small", "middle", "large"])

@@ -16,7 +16,8 @@ def small() -> Warehouse:
 
 
 def test_lifelong_scenario__busiest_hour_carries_the_calibrated_rate(small: Warehouse) -> None:
-    scenario = lifelong_scenario("small", 1.0, seed=0, warehouse=small)
+    # The Poisson flow: its busiest hour of the week is in the first day at seed 0.
+    scenario = lifelong_scenario("small", 1.0, seed=0, warehouse=small, flow="poisson")
     spec = preset("small")
     assert scenario.config.start_hour == 0.0 and scenario.config.arrival_window_s == 86400.0
     publish = scenario.tasks.publish_s
@@ -27,9 +28,30 @@ def test_lifelong_scenario__busiest_hour_carries_the_calibrated_rate(small: Ware
     # Daily period: the night is far quieter than the busiest hour.
     assert per_hour[2:5].mean() < 0.25 * per_hour.max()
     # Same flow model as the preset scenario of that seed (so the same history generator).
-    base = preset_scenario("small", seed=0, warehouse=small)
+    base = preset_scenario("small", seed=0, warehouse=small, flow="poisson")
     np.testing.assert_array_equal(scenario.flow.intensity(0, 100), base.flow.intensity(0, 100))
     assert scenario.history(1.0).num_frames == 2880
+
+
+def test_lifelong_scenario__wave_flow_puts_the_weeks_busiest_regular_hour_at_the_rate(
+    small: Warehouse,
+) -> None:
+    scenario = lifelong_scenario("small", 1.0, seed=1, warehouse=small)
+    calibrated = preset("small").tasks / 4.5  # tasks per hour of the saturated window
+    flow, config = scenario.flow, scenario.config
+    volume = flow.intensity(config.start_frame, config.window_frames).sum()
+    week = flow.intensity(config.start_frame, 7 * 2880, bursts=False).sum(axis=1)  # type: ignore[call-arg]
+    peak_hour = week.reshape(7 * 24, 120).sum(axis=1).max()
+    # Bursts are anomalies: the regular flow's busiest hour of the week sets the rate.
+    assert config.tasks / volume * peak_hour == pytest.approx(calibrated, rel=0.01)
+    # The realised hours follow the day's expected shape up to the waves' lumpiness.
+    day = flow.intensity(config.start_frame, 2880).sum(axis=1).reshape(24, 120).sum(axis=1)
+    expected = config.tasks / volume * day
+    publish = scenario.tasks.publish_s
+    per_hour = np.bincount((publish // 3600).astype(int), minlength=24)
+    busy = expected > 0.5 * expected.max()
+    assert np.all(np.abs(per_hour[busy] - expected[busy]) < 0.3 * expected[busy])
+    assert per_hour[2:5].mean() < 0.25 * per_hour.max()
 
 
 def test_lifelong_scenario__same_seed_same_tasks_and_rejects_bad_days(small: Warehouse) -> None:
