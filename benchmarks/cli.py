@@ -4,9 +4,10 @@ Subcommands (each has ``--help``):
 
 * ``quickstart``: the main job. Trains a predictor on a scenario's past, runs the allocation
   policies on the small preset and prints their metrics side by side, writing
-  ``results/quickstart/`` (metrics.json and PNG plots).
+  ``results/quickstart/`` (metrics.json, PNG plots and replay.html).
 * ``map-info``: nodes, edges, sectors, stations, storage of a preset or a map file.
-* ``simulate``: one policy on one scenario; the metrics.
+* ``simulate``: one policy on one scenario; the metrics (``--record FILE``: its recording).
+* ``replay``: one self-contained HTML page that plays recordings side by side.
 * ``taskflow``: a synthetic task-flow data set, written as ``.npz`` (or long ``.csv``).
 * ``predict``: train and evaluate task-flow predictors on a data set.
 * ``render``: a GIF of an episode in the environment.
@@ -149,6 +150,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         history_days=args.history_days,
         train_epochs=args.train_epochs,
         flow=args.flow,
+        record=args.record,
     )
     if args.json:
         _print_json(result)
@@ -394,6 +396,9 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
         type=int,
         help="ppo:MODEL policies only: cut the episode after this many steps",
     )
+    simulate.add_argument(
+        "--record", metavar="FILE", help="write the episode's recording (for 'replay') to FILE"
+    )
     simulate.add_argument("--json", action="store_true", help="print one JSON object")
     simulate.set_defaults(func=cmd_simulate)
 
@@ -409,6 +414,9 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
 
     add_tables_parser(sub)
     add_leaderboard_parser(sub)
+    from benchmarks.replay import add_replay_parser
+
+    add_replay_parser(sub)
 
     render = sub.add_parser(
         "render",

@@ -6,7 +6,9 @@ fits the chosen predictor on ``--history-days`` of the scenario's past (never th
 runs greedy, classic-km, null-km (the control: the same matcher with no forecast), hybrid-km
 (with that predictor), oracle-km and clairvoyant-km (the bounds) on the scenario, prints their
 metrics side by side with a short reading, and writes ``metrics.json``, ``metrics.png``,
-``map.png`` and ``forecast.png`` under ``--out``.
+``map.png`` and ``forecast.png`` under ``--out``, with the recordings of the classic-km and
+hybrid-km episodes (``classic-km.rec``, ``hybrid-km.rec``) and ``replay.html``, a page that plays
+them side by side (``warehouse-bench replay``).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ QUICKSTART_POLICIES = (
     "clairvoyant-km",
 )
 QUICKSTART_PREDICTOR = "tdtgcn"
+REPLAYED = ("classic-km", "hybrid-km")  # recorded (<policy>.rec) and played in replay.html
 
 
 def _progress_wanted(args: argparse.Namespace) -> bool:
@@ -206,6 +209,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             predictor=source if policy == "hybrid-km" else None,
             horizon=args.horizon,
             history_days=args.history_days,
+            record=out_dir / f"{policy}.rec" if policy in REPLAYED else None,
         )
         if policy == "hybrid-km":
             row["policy_label"] = label
@@ -215,6 +219,16 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     (out_dir / "metrics.json").write_text(json.dumps(rows, indent=2))
     plot_policy_bars(rows, out_dir / "metrics.png")
     plot_maps([args.preset], out_dir / "map.png")
+    replayed = [p for p in REPLAYED if p in args.policies]
+    if replayed:
+        from benchmarks.replay import build_replay_page
+
+        page = build_replay_page(
+            [out_dir / f"{p}.rec" for p in replayed],
+            out_dir / "replay.html",
+            labels=[next(r["policy_label"] for r in rows if r["policy"] == p) for p in replayed],
+        )
+        print(f"  replay of {' and '.join(replayed)}: {page}", file=sys.stderr)
     if args.json:
         payload = {"preset": args.preset, "seed": args.seed, "load": args.load, "results": rows}
         print(json.dumps(payload, indent=2))

@@ -74,8 +74,11 @@ def run_policy(
     train_epochs: int = 2,
     options: dict[str, Any] | None = None,
     flow: str = "wave",
+    record: str | Path | None = None,
 ) -> dict[str, Any]:
     """Runs one policy on one scenario and returns the metrics and settings as a dict.
+
+    ``record``: write the episode's recording (:mod:`warehouse_env.recording`) to this file.
 
     ``hybrid-km`` takes a ``predictor``: a registered name (fitted first on ``history_days`` of
     the scenario's own past, never the evaluated episode; learned models train for
@@ -118,6 +121,7 @@ def run_policy(
         history_days=history_days,
         train_epochs=train_epochs,
         options=options,
+        record=record,
     )
     out["load"] = None if map_file or window_h is not None else load
     out["wall_s"] = time.perf_counter() - start
@@ -136,6 +140,7 @@ def run_on_scenario(
     history_days: float = 7.0,
     train_epochs: int = 2,
     options: dict[str, Any] | None = None,
+    record: str | Path | None = None,
 ) -> dict[str, Any]:
     """Runs one policy on a built scenario (a preset's, a map file's or a lifelong one).
 
@@ -154,6 +159,8 @@ def run_on_scenario(
         "arrival_window_s": scenario.config.arrival_window_s,
     }
     if policy.startswith("ppo:"):
+        if record is not None:
+            raise ValueError("--record does not apply to ppo: policies (they run in the env)")
         return {
             **identity,
             **_run_ppo(policy[4:], scenario, sim_config or SimConfig(), max_steps),
@@ -172,7 +179,10 @@ def run_on_scenario(
         )
     else:
         allocator = allocators.make(policy, **(options or {}))
-    result = scenario.simulator(sim_config).run(allocator, progress=progress)
+    if record is None:
+        result = scenario.simulator(sim_config).run(allocator, progress=progress)
+    else:
+        result = _run_and_record(scenario, allocator, sim_config, progress, identity, record)
     if "forecaster" in extra:
         wrapper = extra.pop("forecaster")
         extra["forecast_lookups"] = wrapper.lookups
@@ -185,6 +195,24 @@ def run_on_scenario(
         "truncated": bool(result.truncated),
         "sim_wall_s": result.wall_s,
     }
+
+
+def _run_and_record(
+    scenario: Scenario,
+    allocator: Any,
+    sim_config: SimConfig | None,
+    progress: bool,
+    identity: dict[str, Any],
+    record: str | Path,
+) -> Any:
+    """Runs the episode recorded (bit for bit the plain run) and writes the recording."""
+    from warehouse_env.recording import run_recorded, save_recording
+
+    result, recording = run_recorded(
+        scenario.simulator(sim_config), allocator, progress=progress, meta=dict(identity)
+    )
+    save_recording(recording, record)
+    return result
 
 
 def episode_counts(scenario: Scenario, tail_s: float = EPISODE_TAIL_S) -> np.ndarray:
