@@ -25,10 +25,19 @@ Outputs:
   model: ``{model: {"skipped": reason}}``) and nothing else (the table then goes to stderr);
   without it, the table.
 * ``--out`` (default ``results/predict/``): ``metrics.json`` (the metrics of the fitted models;
-  per model the parameter count, seconds per epoch, epochs, best epoch and description, or
+  per model the parameter count, seconds per epoch, epochs, best epoch, whether early stopping
+  or the time budget ended training and the description, or
   ``{"skipped": reason}``; and the run's settings), rewritten after each model, ``flow.png``
   (predicted against true flow at the first horizon for the busiest sectors of the test part)
   and ``checkpoints/<model>/`` (``last.pt``, ``best.pt``) for the learned models.
+
+**Training budget**, the same for every learned model so that a default run is a like-for-like,
+trained comparison: Adam at the paper's learning rate (5e-4) and weight decay (1e-4), at most
+``--epochs`` 20, early stopping after ``--patience`` 5 epochs without a better validation loss
+(the best epoch's weights are kept), and at most ``--time-budget-s`` 600 s of training wall time
+per model (no epoch starts after it). A default run on ``synthetic-tg`` thus takes at most about
+10 minutes per learned model; the epochs each reached, and whether early stopping or the budget
+ended it, are printed and saved.
 
 Interrupted learned runs resume from ``checkpoints/<model>/last.pt`` with ``--resume``.
 
@@ -69,6 +78,7 @@ __all__ = [
     "with_embedded",
 ]
 
+DEFAULT_TIME_BUDGET_S = 600.0  # per learned model: a default run is a like-for-like comparison
 DEFAULT_MODELS = ("zero", "last-value", "historical-average", "seasonal-naive", "stgcn")
 
 
@@ -162,6 +172,15 @@ def add_predict_parser(subparsers: Any) -> None:
     )
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--patience", type=int, default=5, help="early-stopping patience (epochs)")
+    p.add_argument(
+        "--time-budget-s",
+        type=_seconds,
+        default=DEFAULT_TIME_BUDGET_S,
+        metavar="SECONDS",
+        help="wall seconds of training per learned model: no epoch starts after it, so every "
+        f"model gets the same time (default {DEFAULT_TIME_BUDGET_S:g}: with --epochs 20 and "
+        "--patience 5, each model trains until it stops improving, 20 epochs or 10 minutes)",
+    )
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda[:N]")
     p.add_argument("--threads", type=int, metavar="T", help="torch CPU threads (default: torch's)")
     p.add_argument("--resume", action="store_true", help="resume learned models from last.pt")
@@ -325,6 +344,7 @@ def run_predict(args: argparse.Namespace) -> int:
             epochs=args.epochs,
             batch_size=args.batch_size,
             patience=args.patience,
+            time_budget_s=args.time_budget_s,
             max_windows=args.max_windows,
             max_val_windows=args.max_windows,
             seed=args.seed,
@@ -359,14 +379,18 @@ def run_predict(args: argparse.Namespace) -> int:
             "seconds_per_epoch": report.mean_epoch_seconds,
             "epochs": report.epochs,
             "best_epoch": report.best_epoch,
+            "stopped_early": report.stopped_early,
+            "out_of_time": report.out_of_time,
             "fit_seconds": fit_s,
             "test_windows": len(frames),
             "description": description,
         }
         print(
             f"{name}: {report.num_parameters:,} parameters, {report.epochs} epochs "
-            f"({report.mean_epoch_seconds:.2f} s/epoch, best {report.best_epoch}), "
-            f"fit {fit_s:.1f} s, {len(frames)} test windows",
+            f"({report.mean_epoch_seconds:.2f} s/epoch, best {report.best_epoch}"
+            + (", early-stopped" if report.stopped_early else "")
+            + (", time budget reached" if report.out_of_time else "")
+            + f"), fit {fit_s:.1f} s, {len(frames)} test windows",
             file=log,
         )
         if description:

@@ -109,6 +109,7 @@ class FitReport:
         seconds_per_epoch: Wall time of each epoch run in this call.
         num_parameters: Trainable parameters (0 for statistical predictors).
         stopped_early: Whether early stopping ended training.
+        out_of_time: Whether the time budget (``TrainConfig.time_budget_s``) ended training.
         resumed_from: Epoch resumed from (``None`` when not resumed).
         fit_seconds: Wall time of the whole ``fit`` call.
     """
@@ -121,6 +122,7 @@ class FitReport:
     seconds_per_epoch: tuple[float, ...] = ()
     num_parameters: int = 0
     stopped_early: bool = False
+    out_of_time: bool = False
     resumed_from: int | None = None
     fit_seconds: float = 0.0
 

@@ -294,6 +294,7 @@ class NeuralPredictor(Predictor):
             seconds_per_epoch=result.seconds_per_epoch,
             num_parameters=num_parameters(model),
             stopped_early=result.stopped_early,
+            out_of_time=result.out_of_time,
             resumed_from=result.resumed_from,
             fit_seconds=time.perf_counter() - start,
         )

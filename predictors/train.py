@@ -3,7 +3,10 @@
 The paper's settings (§V-B) are the defaults: Adam with learning rate 5e-4 and weight decay 1e-4
 (dropout 0.3 is a field of each model's config). Gradients are clipped by norm; training stops
 early when the validation loss has not improved for ``patience`` epochs, and the weights of the
-best validation epoch are kept.
+best validation epoch are kept. ``time_budget_s`` bounds the wall time of training as well: no
+epoch starts once the epochs run so far took that long (so every model of a comparison gets the
+same time; the epochs it reached are in the report, and those, unlike the wall time, are
+reproducible: the same seed and epoch count give the same weights).
 
 Reproducibility: ``torch.manual_seed(seed)`` before the model is built, a seeded
 ``torch.Generator`` for the DataLoader's shuffling, and ``torch.use_deterministic_algorithms``
@@ -15,8 +18,8 @@ run's identity: predictor name, config, scaler, data-set signature and a hash of
 ``best.pt``, a predictor checkpoint loadable with ``predictors.load``. ``resume=True`` continues
 from ``last.pt`` and ends with the same weights as an uninterrupted run; a ``last.pt`` of another
 run (other data, model, config or signature) is refused with a message naming the file and what
-differs. ``epochs``, ``patience``, ``device``, ``progress``, ``mc_samples`` and
-``checkpoint_dir`` may change between the interrupted and the resumed run.
+differs. ``epochs``, ``patience``, ``time_budget_s``, ``device``, ``progress``, ``mc_samples``
+and ``checkpoint_dir`` may change between the interrupted and the resumed run.
 
 Model outputs: a model returns either the ``(batch, H, N)`` tensor of scaled counts or a
 :class:`ModelOutput` (or a dict with the same keys): ``mean`` (that tensor), optional ``std``
@@ -59,7 +62,7 @@ __all__ = [
 
 # Fields that may differ between an interrupted run and its resumption.
 RESUMABLE_FIELDS = frozenset(
-    {"epochs", "patience", "device", "progress", "mc_samples", "checkpoint_dir"}
+    {"epochs", "patience", "time_budget_s", "device", "progress", "mc_samples", "checkpoint_dir"}
 )
 _DEVICE_PREFIXES = ("auto", "cpu", "cuda", "mps")
 
@@ -106,6 +109,8 @@ class TrainConfig:
         batch_size: Windows per batch.
         grad_clip: Max gradient norm (``None``: no clipping).
         patience: Epochs without validation improvement before stopping.
+        time_budget_s: Wall seconds of training after which no new epoch starts (``None``: no
+            bound); at least one epoch always runs.
         max_windows: Keep at most this many training windows, evenly spread (small CPU runs).
         max_val_windows: Keep at most this many validation windows, evenly spread.
         seed: Seed of initialisation, shuffling and dropout.
@@ -124,6 +129,7 @@ class TrainConfig:
     batch_size: int = 64
     grad_clip: float | None = 5.0
     patience: int = 5
+    time_budget_s: float | None = None
     max_windows: int | None = None
     max_val_windows: int | None = None
     seed: int = 0
@@ -154,6 +160,7 @@ class TrainConfig:
         positive("epochs", self.epochs)
         positive("batch_size", self.batch_size)
         positive("patience", self.patience)
+        positive("time_budget_s", self.time_budget_s, allow_none=True, integer=False)
         positive("grad_clip", self.grad_clip, allow_none=True, integer=False)
         positive("max_windows", self.max_windows, allow_none=True)
         positive("max_val_windows", self.max_val_windows, allow_none=True)
@@ -196,6 +203,7 @@ class TrainResult:
     seconds_per_epoch: tuple[float, ...]
     stopped_early: bool
     resumed_from: int | None
+    out_of_time: bool = False
     best_state: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
 
 
@@ -356,8 +364,16 @@ def train_model(
 
     show = config.progress if config.progress is not None else sys.stderr.isatty()
     seconds: list[float] = []
+    out_of_time = False
     with _deterministic():
         while epoch < config.epochs and not stopped:
+            if (
+                config.time_budget_s is not None
+                and seconds
+                and sum(seconds) >= config.time_budget_s
+            ):
+                out_of_time = True
+                break
             start = time.perf_counter()
             model.train()
             running, seen = 0.0, 0
@@ -447,5 +463,6 @@ def train_model(
         seconds_per_epoch=tuple(seconds),
         stopped_early=stopped,
         resumed_from=resumed_from,
+        out_of_time=out_of_time,
         best_state=best_state,
     )

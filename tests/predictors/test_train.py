@@ -187,3 +187,14 @@ def test_train_config__bad_values_are_refused() -> None:
     with pytest.raises(ValueError, match="unknown option"):
         predictors.make("tiny", epocs=3)
     assert TrainConfig().lr == 5e-4 and TrainConfig().weight_decay == 1e-4
+
+
+def test_train__time_budget_stops_before_the_next_epoch_and_says_so() -> None:
+    data = generate_dataset("synthetic-bb", days=2, seed=0)
+    model = predictors.make("stgcn")
+    report = model.fit(
+        data, TrainConfig(epochs=5, max_windows=64, max_val_windows=64, time_budget_s=1e-6)
+    )
+    assert report.epochs == 1 and report.out_of_time and not report.stopped_early
+    with pytest.raises(ValueError, match=r"TrainConfig\.time_budget_s must be"):
+        TrainConfig(time_budget_s=0.0)
