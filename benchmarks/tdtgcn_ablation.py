@@ -1,9 +1,11 @@
 """TDTGCN ablation: the full model and the model without each component, on one profile.
 
 ``python -m benchmarks.tdtgcn_ablation --profile synthetic-bb --days 10 --epochs 3
---max-windows 800 --seed 0`` trains every variant with the same data, windows and seed, prints
-MAE per horizon, parameter counts and seconds per epoch, then times one 29-sector forecast on
-CPU (20 calls, median). Keep ``--days`` at 10 or more so that the test part falls on weekdays.
+--max-windows 800 --seed 0 [--flow wave|poisson]`` trains every variant with the same data,
+windows and seed, prints MAE and WMAPE per horizon (with historical-average's WMAPE as the
+reference line and each variant's skill against it, ``1 - WMAPE / WMAPE_HA``, at horizon 3),
+parameter counts and seconds per epoch, then times one 29-sector forecast on CPU (20 calls,
+median). Keep ``--days`` at 10 or more so that the test part falls on weekdays.
 """
 
 from __future__ import annotations
@@ -47,13 +49,23 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--max-windows", type=int, default=800)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--flow", choices=("wave", "poisson"), default="wave")
     parser.add_argument("--out", default="results/tdtgcn/ablation.json")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    data = load_dataset(args.profile, days=args.days, seed=args.seed)
+    data = load_dataset(args.profile, days=args.days, seed=args.seed, flow=args.flow)
     variants: dict[str, dict[str, bool]] = {"full": {}}
     variants.update({f"no {flag[4:]}": {flag: False} for flag in ABLATION_FLAGS})
-    report: dict[str, object] = {}
+    report: dict[str, object] = {"settings": vars(args)}
+    baseline = predictors.make("historical-average")
+    baseline.fit(data)
+    _, y_true, y_pred = forecast_split(baseline, data, "test", max_windows=500)
+    ha = horizon_metrics(y_true, y_pred, (3, 5, 10, 15))
+    report["historical-average"] = {"metrics": {str(h): v for h, v in ha.items()}}
+    print(
+        f"{'historical-average':22s} WMAPE h3/15 {ha[3]['wmape']:.3f} / {ha[15]['wmape']:.3f}",
+        flush=True,
+    )
     for label, flags in variants.items():
         config = TrainConfig(
             epochs=args.epochs,
@@ -73,8 +85,10 @@ def main() -> None:
             "s_per_epoch": fit.mean_epoch_seconds,
         }
         maes = " / ".join(f"{metrics[h]['mae']:.3f}" for h in (3, 5, 10, 15))
+        skill = 1.0 - metrics[3]["wmape"] / ha[3]["wmape"]
         print(
-            f"{label:22s} MAE h3/5/10/15 {maes}  {fit.num_parameters:,} params  "
+            f"{label:22s} MAE h3/5/10/15 {maes}  WMAPE h3/15 {metrics[3]['wmape']:.3f} / "
+            f"{metrics[15]['wmape']:.3f}  skill h3 {skill:+.3f}  {fit.num_parameters:,} params  "
             f"{fit.mean_epoch_seconds:.1f} s/epoch",
             flush=True,
         )
