@@ -28,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.render import PRIVILEGED_PREDICTORS
 from benchmarks.report import Cell, mark_best, markdown_table
 from benchmarks.store import ResultsStore
 
@@ -94,6 +95,7 @@ def rank_policies(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, An
         where = config["map"] if scenario == "preset" else f"{config['map']} ({scenario})"
         if config.get("load"):
             where += f", {config['load']} load"
+        where += f", {config.get('flow', 'poisson')} flow"  # no flow field: a Poisson-era cell
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
         by_policy.setdefault((where, _label(config)), {})[pair] = row["metrics"]
     groups: dict[str, dict[str, list[dict[str, Any]]]] = {}
@@ -127,15 +129,16 @@ def _mean(values: list[float | None]) -> float:
 
 
 def rank_predictors(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
-    """Per data set and budget, the predictors by mean WMAPE then mean MAE over horizons."""
+    """Per data set, flow and budget, the predictors by mean WMAPE then mean MAE over horizons;
+    ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked."""
     ranked: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         config = row["config"]
         if config.get("kind") != "predict":
             continue
         budget = (
-            f"{config['dataset']} ({config['days']:g} days, {config['epochs']} epochs, "
-            f"{config.get('max_windows') or 'all'} windows)"
+            f"{config['dataset']} ({config.get('flow', 'poisson')} flow, {config['days']:g} "
+            f"days, {config['epochs']} epochs, {config.get('max_windows') or 'all'} windows)"
         )
         horizons = [k for k in row["metrics"] if k.startswith("h") and k[1:].isdigit()]
         horizons.sort(key=lambda k: int(k[1:]))
@@ -147,10 +150,11 @@ def rank_predictors(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, 
                 "mae": _mean([p.get("mae") for p in per.values()]),
                 "per_horizon": per,
                 "num_parameters": row["metrics"].get("num_parameters", 0),
+                "reference": config["predictor"] in PRIVILEGED_PREDICTORS,
             }
         )
     for entries in ranked.values():
-        entries.sort(key=lambda e: (e["wmape"], e["mae"], e["predictor"]))
+        entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
     return dict(sorted(ranked.items()))
 
 
@@ -200,13 +204,13 @@ def render_leaderboard(rows: Sequence[dict[str, Any]]) -> str:
         horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
         header = ["Rank", "Predictor", "mean WMAPE", "mean MAE"]
         header += [f"{h.upper()} MAE" for h in horizons] + ["Parameters"]
-        marks = mark_best([e["wmape"] for e in entries])
+        marks = mark_best([None if e["reference"] else e["wmape"] for e in entries])
         body = []
         for i, e in enumerate(entries):
             line: list[Cell | str] = [
-                str(i + 1),
+                "ref" if e["reference"] else str(i + 1),
                 e["predictor"],
-                Cell(f"{e['wmape']:.4f}", e["wmape"], marks[i]),
+                Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
                 f"{e['mae']:.4f}",
             ]
             line += [

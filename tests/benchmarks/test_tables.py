@@ -347,13 +347,15 @@ def test_leaderboard__orders_a_hand_made_results_file(
         *sim("D", (0.01,), 0.1),  # run on run 0 only: not ranked against the others
         pred("p1", (0.5, 0.7)),  # mean 0.60
         pred("p2", (0.4, 0.9)),  # mean 0.65
+        pred("flow-oracle", (0.1, 0.2)),  # reads the generator: a reference, not ranked
+        *sim("B", (0.50, 0.50), 7.0, flow="wave"),  # another task flow: its own group
     ]
     path = tmp_path / "results.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"cut": ')
     assert main(["leaderboard", "--results", str(tmp_path)]) == 0
     text = (tmp_path / "LEADERBOARD.md").read_text()
     assert text in capsys.readouterr().out  # printed too
-    both_runs = text.split("### small: scenarios 0 x runs 0-1")[1].split("###")[0]
+    both_runs = text.split("### small, poisson flow: scenarios 0 x runs 0-1")[1].split("###")[0]
     policy_rows = [
         line.split(" | ")[:2] for line in both_runs.splitlines() if line.startswith("| ")
     ]
@@ -367,8 +369,12 @@ def test_leaderboard__orders_a_hand_made_results_file(
     assert "| 2 | hybrid-km (p1, 7 days) h=10 | <u>4.50</u> | - | 25.00 |" in both_runs
     assert "| ref | oracle-km h=10 | *1.00* | *-* | 10.00 | 0.00 | 2 |" in both_runs
     assert "| 4 | C | 9.00 | - | 30.00 | 0.00 | 2 |" in both_runs
-    assert "### small: scenarios 0 x runs 0\n" in text and "| 1 | D | **0.10** |" in text
+    assert "### small, poisson flow: scenarios 0 x runs 0\n" in text
+    assert "| 1 | D | **0.10** |" in text
+    wave = text.split("### small, wave flow: scenarios 0 x runs 0-1")[1].split("###")[0]
+    assert "| 1 | B | **7.00** |" in wave and "| A |" not in wave
     assert "| 1 | p1 | **0.6000** |" in text and "| 2 | p2 | <u>0.6500</u> |" in text
+    assert "| ref | flow-oracle | *0.1500* |" in text
 
 
 def test_leaderboard__ranks_a_plugin_policy_run_through_tables(
@@ -632,3 +638,32 @@ def test_plan_table3__train_loss_mse_enters_the_training_key_checkpoint_and_row_
     assert null_keys == {cell_key(c) for c in sims_mae if c["policy"] == "null-km"}  # reused
     with pytest.raises(ValueError, match="train_loss must be 'mae' or 'mse', got 'l2'"):
         dataclasses.replace(smoke, train_loss="l2")
+
+
+def test_render_table2__skill_against_historical_average_rank_and_the_papers_wmape() -> None:
+    from benchmarks.render import render_table2
+
+    def row(name: str, wmape: float) -> dict:
+        metrics = {f"h{h}": {"mae": wmape, "rmse": wmape, "wmape": wmape} for h in (3, 5, 10, 15)}
+        return {"config": {"dataset": "synthetic-tg", "predictor": name}, "metrics": metrics}
+
+    header, body = render_table2(
+        [
+            row("historical-average", 0.5),
+            row("flow-oracle", 0.1),
+            row("tdtgcn", 0.4),
+            row("stgcn", 0.6),
+        ]
+    )
+    assert header[2:6] == ["H3 MAE", "H3 RMSE", "H3 WMAPE", "H3 skill"]
+    assert header[-3:] == ["rank", "paper H3 WMAPE", "paper H15 WMAPE"]
+    by_name = {r[1]: r for r in body}
+    assert by_name["tdtgcn"][5].text == "+0.200"  # 1 - 0.4 / 0.5
+    assert by_name["stgcn"][5].text == "-0.200"
+    assert by_name["historical-average"][5].text == "+0.000"
+    # Ranked by mean WMAPE; flow-oracle reads the generator and is not ranked.
+    assert [by_name[n][-3] for n in ("tdtgcn", "historical-average", "stgcn", "flow-oracle")] == [
+        "1", "2", "3", "-"
+    ]  # fmt: skip
+    assert by_name["tdtgcn"][-2:] == ["0.2036", "0.5644"]  # the paper's TG row of "ours"
+    assert by_name["stgcn"][-2:] == ["-", "-"]  # the paper's rows are the +embed variants
