@@ -10,7 +10,10 @@ with a ``kind``:
   past and save the checkpoint under ``checkpoints/``, so every horizon and run of that scenario
   reuses it.
 * ``simulate`` (Tables III, V, VI): one policy (with its ``options``) on one preset scenario,
-  load and run.
+  load and run. Its ``map`` is a preset (``small``, ``middle``, ``large``) or a map file: a
+  bundled map by name (``warehouse_small``, ``warehouse_large``) or a path to a ``.map``; a map
+  file's cell also carries its ``robots`` and ``tasks`` (:func:`map_fields`), and its scenario is
+  built at the load's calibrated window (:mod:`warehouse_env.mapscenario`).
 * ``lifelong`` (Table IV): one policy on a multi-day scenario of one preset.
 
 :func:`execute` runs any of them and returns ``(metrics, wall seconds)``; it only reads and
@@ -36,12 +39,46 @@ FLOW_FRAMES = 240  # forecast windows kept (evenly spread over the test part whe
 PLOT_HORIZON = 3
 
 
+def is_preset(name: str) -> bool:
+    """Whether a cell's ``map`` names a generated preset (else a map file)."""
+    from warehouse_env.layouts import PRESETS
+
+    return name in PRESETS
+
+
 @cache
 def _warehouse(name: str) -> Any:
-    """One warehouse per preset and process (workers run many cells of the same map)."""
+    """One warehouse per map and process (workers run many cells of the same map)."""
     from warehouse_env.warehouse import Warehouse
 
-    return Warehouse.from_preset(name)
+    return Warehouse.from_preset(name) if is_preset(name) else Warehouse.from_file(name)
+
+
+def map_fields(map_name: str) -> dict[str, Any]:
+    """The key fields a map adds to its cells: none for a preset (its cells keep the keys they
+    always had), the fleet and tasks of a map file (:func:`benchmarks.calibration.map_fleet`),
+    so a cell stored with other defaults is never taken for this one."""
+    if is_preset(map_name):
+        return {}
+    from benchmarks.calibration import map_fleet
+
+    robots, tasks = map_fleet(map_name, _warehouse(map_name))
+    return {"robots": robots, "tasks": tasks}
+
+
+def prepare_maps(cells: list[dict[str, Any]]) -> None:
+    """Calibrates, in this process, the load of every map file among ``cells`` (once per map,
+    fleet and flow: cached on disk), so workers read it instead of each measuring it. Needs the
+    cells' :func:`map_fields`."""
+    from benchmarks.calibration import map_calibration
+
+    wanted = {
+        (c["map"], c["robots"], c["tasks"], c.get("flow", "poisson"))
+        for c in cells
+        if "map" in c and "robots" in c and not is_preset(c["map"])
+    }
+    for name, robots, tasks, flow in sorted(wanted):
+        map_calibration(_warehouse(name), robots, tasks, flow)
 
 
 def _slug(text: str) -> str:
@@ -52,7 +89,7 @@ def checkpoint_path(out: Path, cell: dict[str, Any]) -> Path:
     """Where a ``train`` cell keeps its checkpoint."""
     load = f"-{cell['load']}" if cell.get("load") else ""
     name = (
-        f"{cell['map']}-{cell['scenario']}{load}-seed{cell['seed']}-{_slug(cell['predictor'])}"
+        f"{_slug(cell['map'])}-{cell['scenario']}{load}-seed{cell['seed']}-{_slug(cell['predictor'])}"
         f"-e{cell['epochs']}-w{cell['max_windows']}-d{cell['history_days']:g}"
         f"{'-' + cell['loss'] if cell.get('loss') else ''}.pt"
     )
@@ -107,6 +144,19 @@ def _scenario(cell: dict[str, Any]) -> Any:
     warehouse = _warehouse(cell["map"])
     run = cell.get("run", 0)
     flow = cell.get("flow", "poisson")  # no flow field: a cell from before the wave flow
+    if not is_preset(cell["map"]):
+        from benchmarks.calibration import map_load_scenario
+
+        if cell.get("scenario", "preset") != "preset":
+            raise ValueError(
+                f"{cell['scenario']} scenarios need a preset map (small, middle, large); "
+                f"got the map file {cell['map']!r}"
+            )
+        fleet = cell if "robots" in cell else map_fields(cell["map"])
+        load = cell.get("load", DEFAULT_LOAD)
+        return map_load_scenario(
+            warehouse, fleet["robots"], fleet["tasks"], load, seed=cell["seed"], run=run, flow=flow
+        )
     if cell.get("scenario", "preset") == "preset":
         load = cell.get("load", DEFAULT_LOAD)
         return preset_scenario(

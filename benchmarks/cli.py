@@ -37,7 +37,7 @@ from benchmarks.quickstart import (
     cmd_quickstart,
     print_table,
 )
-from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS, MAP_FILE_WINDOW_H, run_policy
+from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS, run_policy
 from warehouse_env.datasets import save_csv, save_npz
 from warehouse_env.flowprofiles import FLOWS, PROFILES, generate_dataset
 from warehouse_env.layouts import DEFAULT_LOAD, LOADS, PRESETS, check_load
@@ -345,8 +345,9 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
         description=(
             "Simulates one episode and prints its metrics (ERR, MPT, MTR, throughput, ...). "
             "Presets use their calibrated fleet, tasks and load unless overridden; map files "
-            f"default to {MAP_FILE_ROBOTS} robots and {MAP_FILE_TASKS} tasks over "
-            f"{MAP_FILE_WINDOW_H} h."
+            f"default to {MAP_FILE_ROBOTS} robots and {MAP_FILE_TASKS} tasks, published over "
+            "the --load's window calibrated for that map, fleet and task count (one classic-km "
+            "episode measures it the first time; it is cached) unless --window-h is given."
         ),
     )
     _add_map_args(simulate)

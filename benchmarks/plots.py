@@ -121,14 +121,17 @@ def plot_flow_samples(out: Path, cells: Sequence[dict[str, Any]], path: Path) ->
 
 
 def plot_maps(maps: Sequence[str], path: Path) -> None:
-    """Each preset's nodes coloured by sector (storage) or role, stations as red squares."""
+    """Each map's nodes (a preset or a map file) coloured by sector (storage) or role, stations
+    as red squares."""
+    from warehouse_env.layouts import PRESETS
     from warehouse_env.types import NodeRole
     from warehouse_env.warehouse import Warehouse
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(maps), figsize=(5.0 * len(maps), 4.6), squeeze=False)
     for ax, name in zip(axes[0], maps, strict=True):
-        roadmap = Warehouse.from_preset(name).roadmap
+        built = Warehouse.from_preset(name) if name in PRESETS else Warehouse.from_file(name)
+        roadmap = built.roadmap
         xy, role, sector = roadmap.xy, roadmap.role, roadmap.sector
         aisle = (role == int(NodeRole.AISLE)) | (role == int(NodeRole.HIGHWAY))
         station = role == int(NodeRole.STATION)

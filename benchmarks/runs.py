@@ -1,6 +1,7 @@
 """One policy on one scenario: what ``simulate``, ``quickstart`` and the tables' cells share.
 
-:func:`run_policy` builds the scenario (a preset at a load, or a map file) and calls
+:func:`run_policy` builds the scenario (a preset at a load, or a map file at the load's
+calibrated window, :mod:`warehouse_env.mapscenario`, unless a window is given) and calls
 :func:`run_on_scenario`, which builds the policy and simulates the episode:
 
 * ``greedy``, ``classic-km`` (with its options, e.g. ``rematch``, ``age_weight``): as registered;
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 import allocators
+from benchmarks.calibration import map_load_scenario
 from warehouse_env.layouts import DEFAULT_LOAD
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.simulator import SimConfig
@@ -33,7 +35,6 @@ from warehouse_env.warehouse import Warehouse
 
 MAP_FILE_ROBOTS = 20
 MAP_FILE_TASKS = 2000
-MAP_FILE_WINDOW_H = 4.0
 PRESCHEDULING = ("null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
 
@@ -80,6 +81,11 @@ def run_policy(
 
     ``record``: write the episode's recording (:mod:`warehouse_env.recording`) to this file.
 
+    A ``map_file`` (default :data:`MAP_FILE_ROBOTS` robots, :data:`MAP_FILE_TASKS` tasks) is
+    published over ``window_h`` when given, else over the calibrated window of ``load``
+    (:func:`benchmarks.calibration.map_load_scenario`: measured once per map, fleet and task
+    count, then cached).
+
     ``hybrid-km`` takes a ``predictor``: a registered name (fitted first on ``history_days`` of
     the scenario's own past, never the evaluated episode; learned models train for
     ``train_epochs``) or a checkpoint path. The other policies need none.
@@ -90,12 +96,20 @@ def run_policy(
         warehouse = warehouse or Warehouse.from_file(
             map_file, sectors=sectors, connectivity=connectivity, progress=progress
         )
-        config = ScenarioConfig(
-            robots=robots or MAP_FILE_ROBOTS,
-            tasks=tasks or MAP_FILE_TASKS,
-            arrival_window_s=window_s or MAP_FILE_WINDOW_H * 3600.0,
-        )
-        scenario = build_scenario(warehouse, config, seed=seed, run=run, flow=flow)  # type: ignore[arg-type]
+        robots, tasks = robots or MAP_FILE_ROBOTS, tasks or MAP_FILE_TASKS
+        if window_s is None:  # the load's calibrated window (benchmarks.calibration)
+            scenario = map_load_scenario(
+                warehouse,
+                robots,
+                tasks,
+                load,
+                seed=seed,
+                run=run,
+                flow=flow,  # type: ignore[arg-type]
+            )
+        else:
+            config = ScenarioConfig(robots=robots, tasks=tasks, arrival_window_s=window_s)
+            scenario = build_scenario(warehouse, config, seed=seed, run=run, flow=flow)  # type: ignore[arg-type]
     else:
         assert preset_name is not None
         scenario = preset_scenario(
@@ -123,7 +137,7 @@ def run_policy(
         options=options,
         record=record,
     )
-    out["load"] = None if map_file or window_h is not None else load
+    out["load"] = None if window_h is not None else load
     out["wall_s"] = time.perf_counter() - start
     return out
 

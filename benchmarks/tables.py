@@ -5,11 +5,13 @@
   statistical baselines as reference rows) on ``synthetic-tg``, ``synthetic-ja`` and
   ``synthetic-bb``; MAE, RMSE and WMAPE at horizons 3, 5, 10 and 15 on each test part.
 * **Table III** (large-scale validation, at ``--load``, moderate by default): maps small, middle
-  and large; classic-km (the paper's classic: idle robots, no re-matching, no age term) and
-  null-km (the control: Hybrid-KM's matcher with no forecast) against hybrid-km (its predictor
-  trained on the scenario's own past) at horizons 5, 10 and 15, with greedy and the bounds
-  oracle-km and clairvoyant-km as reference rows; ERR, ERR (pickup), MPT and MTR as the mean and
-  95 % interval over scenarios.
+  and large (``--maps`` may add competition maps, e.g. ``warehouse_large``: 100 robots at the
+  load's window calibrated for the map, :func:`benchmarks.calibration.map_fleet`); classic-km
+  (the paper's classic: idle robots, no re-matching, no age term) and null-km (the control:
+  Hybrid-KM's matcher with no forecast) against hybrid-km (its predictor trained on the
+  scenario's own past) at horizons 5, 10 and 15, with greedy and the bounds oracle-km and
+  clairvoyant-km as reference rows; ERR, ERR (pickup), MPT and MTR as the mean and 95 %
+  interval over scenarios.
 * **Table IV** (lifelong): days of task flow on one map (daily and weekly periods; the busiest
   hour at the saturated load) with greedy, classic-km, null-km, hybrid-km and the bounds.
 * **Table V** (headroom sweep, :mod:`benchmarks.headroom`): MPT and ERR (pickup) reduction
@@ -40,7 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.ablation import plan_table6, render_table6
-from benchmarks.cells import flow_fields
+from benchmarks.cells import flow_fields, map_fields, prepare_maps
 from benchmarks.headroom import HEADROOM_LOADS, plot_table5, render_table5
 from benchmarks.render import (
     POLICY_NOTE,
@@ -379,7 +381,15 @@ def add_tables_parser(sub: Any) -> None:
         metavar="NAME",
         help="extra policies for Tables III/IV: registered names, ppo:MODEL.zip, module:callable",
     )
-    parser.add_argument("--maps", nargs="+", choices=("small", "middle", "large"))
+    parser.add_argument(
+        "--maps",
+        nargs="+",
+        type=map_choice,
+        metavar="MAP",
+        help="maps of Tables III, V, VI (default small middle large): presets, and competition "
+        "maps by name (warehouse_small, warehouse_large) or a .map file, each with 100 robots "
+        "and its tables' task count at the load's calibrated window (benchmarks.calibration)",
+    )
     parser.add_argument(
         "--load", metavar="NAME", help=f"the load of Tables III and VI: {loads}; default moderate"
     )
@@ -414,6 +424,23 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run_tables)
+
+
+def map_choice(text: str) -> str:
+    """A ``--maps`` entry: a preset, a bundled map's name or an existing ``.map`` / ``.json``
+    file, as given; an argparse error listing the valid names otherwise."""
+    from warehouse_env.layouts import PRESETS
+    from warehouse_env.mapfile import bundled_maps
+
+    if text in PRESETS or text in bundled_maps():
+        return text
+    path = Path(text)
+    if path.suffix.lower() in (".map", ".json") and path.is_file():
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is neither a preset ({', '.join(PRESETS)}), a bundled map "
+        f"({', '.join(bundled_maps())}) nor an existing .map or .json file"
+    )
 
 
 def _scale_of(args: argparse.Namespace) -> Scale:
@@ -476,6 +503,9 @@ def run_tables(args: argparse.Namespace) -> int:
             return
         for cell in cells:  # every scenario and data set of this run follows --flow
             cell.update(flow_fields(scale.flow))
+            if "map" in cell:
+                cell.update(map_fields(cell["map"]))  # a map file's fleet; nothing for presets
+        prepare_maps(list(cells))  # map files' loads measured once, here, not in each worker
         report = run_cells(
             cells,
             store,

@@ -280,7 +280,7 @@ def test_envs__async_vector_env_steps() -> None:
 
 
 def test_envs__rllib_wraps_the_parallel_env() -> None:
-    pytest.importorskip("ray")
+    pytest.importorskip("ray.rllib")  # RLlib is optional (the rllib extra); Ray core is not
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
     env = ParallelPettingZooEnv(warehouse_env.parallel_env(**SMALL, max_episode_steps=5))
