@@ -354,7 +354,8 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     simulate.add_argument(
         "--policy",
         default="classic-km",
-        help=f"one of {allocators.available()}, or ppo:MODEL.zip (a trained PPO agent)",
+        help=f"one of {allocators.available()}, or a trained agent: ppo:MODEL.zip, "
+        "residual-ppo:MODEL.zip or maskable-ppo:MODEL.zip",
     )
     simulate.add_argument("--seed", type=int, default=0, help="scenario seed (tasks, flow)")
     simulate.add_argument("--run", type=int, default=0, help="run index (robot starts)")
@@ -395,7 +396,8 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     simulate.add_argument(
         "--max-steps",
         type=int,
-        help="ppo:MODEL policies only: cut the episode after this many steps",
+        help="trained agents (ppo:, residual-ppo:, maskable-ppo:) only: cut the episode after "
+        "this many steps",
     )
     simulate.add_argument(
         "--record", metavar="FILE", help="write the episode's recording (for 'replay') to FILE"

@@ -31,11 +31,13 @@ __all__ = ["POLICY_GROUP", "PREDICTOR_GROUP", "ensure_policy", "ensure_predictor
 POLICY_GROUP = "warehouse_bench.policies"
 PREDICTOR_GROUP = "warehouse_bench.predictors"
 _LOADED_GROUPS: set[str] = set()
+RL_PREFIXES = ("ppo:", "residual-ppo:", "maskable-ppo:")  # trained agents, played in the env
 
 
 def is_plugin_name(name: str) -> bool:
-    """Whether ``name`` is a ``module:callable`` reference (``ppo:FILE`` policies are not)."""
-    return ":" in name and not name.startswith("ppo:")
+    """Whether ``name`` is a ``module:callable`` reference (``ppo:FILE`` policies, and
+    ``residual-ppo:`` / ``maskable-ppo:`` ones, are not)."""
+    return ":" in name and not name.startswith(RL_PREFIXES)
 
 
 def load_callable(spec: str) -> Callable[..., Any]:
@@ -98,14 +100,14 @@ def ensure_policy(name: str) -> None:
     import allocators
 
     _load_entry_points(POLICY_GROUP, _register_policy)
-    if name.startswith("ppo:") or name in allocators.available():
+    if name.startswith(RL_PREFIXES) or name in allocators.available():
         return
     if is_plugin_name(name):
         _register_policy(name, load_callable(name))
         return
     raise ValueError(
         f"unknown policy {name!r}; available: {', '.join(allocators.available())}, "
-        "ppo:MODEL.zip, or module:callable"
+        "ppo:MODEL.zip, residual-ppo:MODEL.zip, maskable-ppo:MODEL.zip, or module:callable"
     )
 
 

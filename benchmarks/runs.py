@@ -10,7 +10,8 @@ calibrated window, :mod:`warehouse_env.mapscenario`, unless a window is given) a
   past, or a checkpoint), ``oracle-km`` (the true future counts per sector) and
   ``clairvoyant-km`` (the true future tasks, node by node, ``horizon`` frames ahead). Anchor nodes
   come from the past tasks' pickups (``Scenario.history_pickups``), never from the episode;
-* ``ppo:MODEL.zip``: a trained PPO agent played through the environment.
+* ``ppo:MODEL.zip``: a trained PPO agent played through the environment; likewise
+  ``residual-ppo:MODEL.zip`` and ``maskable-ppo:MODEL.zip`` (:mod:`benchmarks.rl_agents`).
 
 A hybrid-km forecaster is wrapped in :class:`~predictors.precomputed.PrecomputedForecaster`: the
 forecasts of all the episode's frames are made in one batched pass (each still from its own past
@@ -179,6 +180,13 @@ def run_on_scenario(
             **identity,
             **_run_ppo(policy[4:], scenario, sim_config or SimConfig(), max_steps),
         }
+    if policy.partition(":")[0] in ("residual-ppo", "maskable-ppo"):
+        from benchmarks.rl_agents import play_agent
+
+        if record is not None:
+            raise ValueError("--record does not apply to RL agents (they run in the env)")
+        interval = (sim_config or SimConfig()).decision_interval_s
+        return {**identity, **play_agent(policy, scenario, interval, max_steps)}
     extra: dict[str, Any] = {}
     if policy in PRESCHEDULING:
         allocator, extra = prescheduling_policy(
