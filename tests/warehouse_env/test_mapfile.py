@@ -399,3 +399,38 @@ def test_load_octile_map__missing_file_lists_the_bundled_maps() -> None:
 def test_warehouse_from_file__takes_a_bundled_map_name() -> None:
     warehouse = Warehouse.from_file("warehouse_small", sectors=4, cache_dir=False)
     assert warehouse.name == "warehouse_small" and warehouse.sectors.num_sectors == 4
+
+
+def test_bundled_maps__load_by_name_from_an_installed_wheel(tmp_path: Path) -> None:
+    """The maps are package data: a wheel built from this tree carries them, and its
+    ``warehouse_env`` (not the source tree's) finds ``warehouse_small`` by name."""
+    import os
+    import subprocess
+    import sys
+    import zipfile
+
+    root = Path(__file__).resolve().parents[2]
+    wheels = tmp_path / "wheels"
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+         str(root), "-w", str(wheels)],
+        check=True, cwd=tmp_path, capture_output=True,
+    )  # fmt: skip
+    (wheel,) = wheels.glob("warehouse_prescheduling-*.whl")
+    site = tmp_path / "site"
+    with zipfile.ZipFile(wheel) as archive:
+        archive.extractall(site)
+    probe = (
+        "import warehouse_env, warehouse_env.mapfile as m;"
+        "from warehouse_env.warehouse import Warehouse;"
+        "w = Warehouse.from_file('warehouse_small', sectors=4);"
+        "print(warehouse_env.__file__); print(m.resolve_map_path('warehouse_large'));"
+        "print(w.roadmap.num_nodes)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(site), "WAREHOUSE_ENV_CACHE": str(tmp_path / "cache")}
+    out = subprocess.run(
+        [sys.executable, "-c", probe], check=True, cwd=tmp_path, env=env,
+        capture_output=True, text=True,
+    ).stdout.split()  # fmt: skip
+    assert out[0].startswith(str(site)) and out[1].startswith(str(site))
+    assert out[1].endswith("warehouse_large.map") and int(out[2]) > 0
