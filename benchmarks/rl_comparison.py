@@ -9,9 +9,12 @@
 and prints, per policy on the map (every policy run on the same scenario seeds), the mean MPT,
 the **paired** reduction of MPT against null-km on the same scenario (mean and 95 % interval over
 the seeds: the same matcher without a forecast, so the difference is what the policy adds), its
-share of oracle-km's paired reduction, ERR (pickup) and MTR. ``--curves`` plots each training's
-``progress.csv`` (evaluation MPT against training wall time) into ``learning_curves.png`` and
-states its training time. The Markdown goes to ``OUT/rl_comparison.md``.
+share of oracle-km's paired reduction, ERR (pickup) and MTR. ``--constant-hold K ...`` adds the
+residual env played with the same action every frame, ``K`` robots held in every sector, on the
+same seeds: the static answer an agent must beat to show it uses what it sees. ``--curves``
+plots each training's ``progress.csv`` (evaluation MPT against training wall time, log scale)
+into ``learning_curves.png`` and states its training time. The Markdown goes to
+``OUT/rl_comparison.md``.
 """
 
 from __future__ import annotations
@@ -65,6 +68,34 @@ def comparison_rows(
     return records
 
 
+def constant_hold_rows(
+    rows: Sequence[dict[str, Any]], map_name: str, hold: int
+) -> list[dict[str, Any]]:
+    """The residual env on each null-km scenario of ``map_name`` with ``hold`` robots held in
+    every sector all episode, as rows like the store's (``policy``: ``constant hold K``)."""
+    import gymnasium as gym
+    import numpy as np
+
+    import warehouse_env  # noqa: F401  (registers the environments)
+    from benchmarks.rl import run_env_episode
+
+    out = []
+    for r in rows:
+        c = r["config"]
+        if c.get("kind") != "simulate" or c.get("map") != map_name or c["policy"] != "null-km":
+            continue
+        env = gym.make(f"warehouse_env/PreScheduleSectors-{map_name}-v0", load=c.get("load"))
+        action = np.full(int(np.prod(env.action_space.shape or (1,))), hold, dtype=np.int64)
+
+        def act(_obs: dict[str, np.ndarray], action: np.ndarray = action) -> np.ndarray:
+            return action
+
+        metrics = run_env_episode(env, act, int(c["seed"]), int(c["run"]))
+        config = {**c, "policy": f"constant hold {hold}"}
+        out.append({"config": config, "metrics": metrics})
+    return out
+
+
 def _fmt(stat: tuple[float, float] | None, digits: int = 2) -> str:
     if stat is None:
         return "-"
@@ -110,7 +141,8 @@ def plot_curves(curves: dict[str, list[dict[str, float]]], out: Path) -> None:
         points = [(r["wall_s"] / 60.0, r["mpt_min"]) for r in rows if "mpt_min" in r]
         if points:
             ax.plot(*zip(*points, strict=True), marker="o", label=name)
-    ax.set_xlabel("training wall time (min, one CPU thread)")
+    ax.set_yscale("log")
+    ax.set_xlabel("training wall time (min)")
     ax.set_ylabel("evaluation MPT (min)")
     ax.set_title("learning curves on held-out scenarios")
     ax.legend()
@@ -129,11 +161,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--curves", nargs="*", default=[], metavar="NAME=CSV", help="training progress.csv files"
     )
+    parser.add_argument(
+        "--constant-hold", type=int, nargs="*", default=[], metavar="K",
+        help="also play the residual env holding K robots in every sector, on the same seeds",
+    )  # fmt: skip
     parser.add_argument("--out", type=Path, help="where to write (default: --results)")
     args = parser.parse_args(argv)
     store = ResultsStore(args.results / "results.jsonl")
     store.load()
-    records = comparison_rows(store.rows(), args.map, args.horizon)
+    rows = store.rows()
+    for hold in args.constant_hold:
+        rows = [*rows, *constant_hold_rows(rows, args.map, hold)]
+    records = comparison_rows(rows, args.map, args.horizon)
     text = render(records, args.map)
     out = args.out or args.results
     out.mkdir(parents=True, exist_ok=True)
@@ -144,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
         last = curves[name][-1] if curves[name] else {}
         text += (
             f"\n{name}: trained {last.get('timesteps', 0):,.0f} steps in "
-            f"{last.get('wall_s', 0) / 60:.1f} min of wall time (one CPU thread)"
+            f"{last.get('wall_s', 0) / 60:.1f} min of wall time"
         )
     if curves:
         plot_curves(curves, out / "learning_curves.png")

@@ -47,5 +47,17 @@ def test_rl_comparison__cli_writes_markdown_and_learning_curves(tmp_path: Path) 
     assert main(["--results", str(tmp_path), "--curves", f"residual={curve}"]) == 0
     text = (tmp_path / "rl_comparison.md").read_text()
     assert "share of oracle-km's gain" in text and "| 50 % |" in text
-    assert "residual: trained 200 steps in 1.0 min" in text
+    assert "residual: trained 200 steps in 1.0 min of wall time" in text
     assert (tmp_path / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_rl_comparison__constant_hold_zero_plays_the_stored_null_km_episode() -> None:
+    from benchmarks.rl_comparison import constant_hold_rows
+    from benchmarks.runs import run_policy
+
+    null = run_policy("small", "null-km", 3)
+    config = {"kind": "simulate", "map": "small", "seed": 3, "run": 0, "load": "moderate"}
+    stored = [{"config": {**config, "policy": "null-km"}, "metrics": null}]
+    (held,) = constant_hold_rows(stored, "small", 0)
+    assert held["config"]["policy"] == "constant hold 0"
+    assert held["metrics"]["mpt_min"] == null["mpt_min"]  # the zero action is null-km
