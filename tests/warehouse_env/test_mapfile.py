@@ -403,7 +403,9 @@ def test_warehouse_from_file__takes_a_bundled_map_name() -> None:
 
 def test_bundled_maps__load_by_name_from_an_installed_wheel(tmp_path: Path) -> None:
     """The maps are package data: a wheel built from this tree carries them, and its
-    ``warehouse_env`` (not the source tree's) finds ``warehouse_small`` by name."""
+    ``warehouse_env`` (not the source tree's) finds ``warehouse_small`` by name. The wheel is
+    built with pip's build isolation (setuptools from the package index, as a fresh venv lacks
+    the ``wheel`` package)."""
     import os
     import subprocess
     import sys
@@ -412,7 +414,7 @@ def test_bundled_maps__load_by_name_from_an_installed_wheel(tmp_path: Path) -> N
     root = Path(__file__).resolve().parents[2]
     wheels = tmp_path / "wheels"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q",
          str(root), "-w", str(wheels)],
         check=True, cwd=tmp_path, capture_output=True,
     )  # fmt: skip
