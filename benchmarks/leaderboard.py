@@ -52,6 +52,9 @@ def _label(config: dict[str, Any]) -> str:
     rows of different checkpoints, and a policy run with other settings (an ablation variant,
     ``--option KEY=VALUE``), are different entries."""
     label = str(config["policy"])
+    kind, _, model = label.partition(":")
+    if model and kind.endswith("ppo"):  # a trained agent: name it by its folder and file
+        label = f"{kind}:{'/'.join(Path(model).parts[-2:])}"
     if label == "hybrid-km" and config.get("predictor"):
         budget = ""
         if config.get("checkpoint"):

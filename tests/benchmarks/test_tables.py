@@ -349,6 +349,7 @@ def test_leaderboard__orders_a_hand_made_results_file(
         pred("p2", (0.4, 0.9)),  # mean 0.65
         pred("flow-oracle", (0.1, 0.2)),  # reads the generator: a reference, not ranked
         *sim("B", (0.50, 0.50), 7.0, flow="wave"),  # another task flow: its own group
+        *sim("residual-ppo:/tmp/x/run3/best_model.zip", (0.5, 0.5), 6.0, flow="wave"),
     ]
     path = tmp_path / "results.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"cut": ')
@@ -372,7 +373,8 @@ def test_leaderboard__orders_a_hand_made_results_file(
     assert "### small, poisson flow: scenarios 0 x runs 0\n" in text
     assert "| 1 | D | **0.10** |" in text
     wave = text.split("### small, wave flow: scenarios 0 x runs 0-1")[1].split("###")[0]
-    assert "| 1 | B | **7.00** |" in wave and "| A |" not in wave
+    assert "| 1 | residual-ppo:run3/best_model.zip | **6.00** |" in wave  # folder and file
+    assert "| 2 | B | <u>7.00</u> |" in wave and "| A |" not in wave
     assert "| 1 | p1 | **0.6000** |" in text and "| 2 | p2 | <u>0.6500</u> |" in text
     assert "| ref | flow-oracle | *0.1500* |" in text
 
