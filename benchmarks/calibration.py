@@ -33,6 +33,7 @@ from warehouse_env.mapscenario import (
     map_scenario,
 )
 from warehouse_env.scenario import FlowName, Scenario, preset_scenario
+from warehouse_env.taskflow import FLOWS
 from warehouse_env.warehouse import Warehouse
 
 MEASURE_METHOD = "classic-km seed 0 run 0"
@@ -115,7 +116,7 @@ def main() -> None:
     parser.add_argument("--map", help="a map file or bundled map: its measured constant instead")
     parser.add_argument("--robots", type=int, help="--map: fleet (default: the tables' fleet)")
     parser.add_argument("--tasks", type=int, help="--map: tasks (default: the tables' count)")
-    parser.add_argument("--flow", choices=("wave", "poisson"), default="wave")
+    parser.add_argument("--flow", choices=FLOWS, default="wave")
     parser.add_argument(
         "--check", action="store_true", help="--map: run classic-km at every load's window"
     )

@@ -28,9 +28,11 @@ import re
 import time
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
+
+from warehouse_env.taskflow import FlowName, check_flow
 
 __all__ = ["FLOW_FRAMES", "FLOW_SECTORS", "checkpoint_path", "execute", "flow_sample_path"]
 
@@ -73,7 +75,7 @@ def prepare_maps(cells: list[dict[str, Any]]) -> None:
     from benchmarks.calibration import map_calibration
 
     wanted = {
-        (c["map"], c["robots"], c["tasks"], c.get("flow", "poisson"))
+        (c["map"], c["robots"], c["tasks"], cell_flow(c))
         for c in cells
         if "map" in c and "robots" in c and not is_preset(c["map"])
     }
@@ -114,8 +116,16 @@ def simulate_cell(
 
 def flow_fields(flow: str) -> dict[str, Any]:
     """The key fields of a cell's task flow: ``{"flow": flow}``, or none for ``"poisson"``, the
-    flow of every cell stored before the wave flow existed (a cell without it is a Poisson one)."""
+    flow of every cell stored before the wave flow existed (a cell without it is a Poisson one;
+    :func:`cell_flow` reads it back)."""
     return {} if flow == "poisson" else {"flow": flow}
+
+
+def cell_flow(config: dict[str, Any]) -> FlowName:
+    """The task flow of a cell's configuration: its ``flow`` field, else ``"poisson"``."""
+    flow = str(config.get("flow", "poisson"))
+    check_flow(flow)
+    return cast(FlowName, flow)
 
 
 def cell_digest(cell: dict[str, Any]) -> str:
@@ -143,7 +153,7 @@ def _scenario(cell: dict[str, Any]) -> Any:
 
     warehouse = _warehouse(cell["map"])
     run = cell.get("run", 0)
-    flow = cell.get("flow", "poisson")  # no flow field: a cell from before the wave flow
+    flow = cell_flow(cell)
     if not is_preset(cell["map"]):
         from benchmarks.calibration import map_load_scenario
 
@@ -179,7 +189,7 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
     _threads()
     ensure_predictor(cell["predictor"])
     dataset = load_dataset(
-        cell["dataset"], days=cell["days"], seed=cell["seed"], flow=cell.get("flow", "poisson")
+        cell["dataset"], days=cell["days"], seed=cell["seed"], flow=cell_flow(cell)
     )
     model = predictors.make(cell["predictor"])
     folder = out / "checkpoints" / "table2" / f"{_slug(cell['predictor'])}-{cell_digest(cell)}"

@@ -28,6 +28,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cells import cell_flow
 from benchmarks.render import PRIVILEGED_PREDICTORS
 from benchmarks.report import Cell, mark_best, markdown_table
 from benchmarks.store import ResultsStore
@@ -98,7 +99,7 @@ def rank_policies(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, An
         where = config["map"] if scenario == "preset" else f"{config['map']} ({scenario})"
         if config.get("load"):
             where += f", {config['load']} load"
-        where += f", {config.get('flow', 'poisson')} flow"  # no flow field: a Poisson-era cell
+        where += f", {cell_flow(config)} flow"
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
         by_policy.setdefault((where, _label(config)), {})[pair] = row["metrics"]
     groups: dict[str, dict[str, list[dict[str, Any]]]] = {}
@@ -140,7 +141,7 @@ def rank_predictors(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, 
         if config.get("kind") != "predict":
             continue
         budget = (
-            f"{config['dataset']} ({config.get('flow', 'poisson')} flow, {config['days']:g} "
+            f"{config['dataset']} ({cell_flow(config)} flow, {config['days']:g} "
             f"days, {config['epochs']} epochs, {config.get('max_windows') or 'all'} windows)"
         )
         horizons = [k for k in row["metrics"] if k.startswith("h") and k[1:].isdigit()]

@@ -68,6 +68,7 @@ from predictors.data import HORIZON, load_dataset
 from predictors.metrics import HORIZONS, format_table, horizon_metrics
 from predictors.neural import NeuralPredictor
 from predictors.train import TrainConfig
+from warehouse_env.taskflow import FLOWS
 
 __all__ = [
     "DEFAULT_MODELS",
@@ -166,7 +167,7 @@ def add_predict_parser(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="data and training seed")
     p.add_argument(
         "--flow",
-        choices=("wave", "poisson"),
+        choices=FLOWS,
         default="wave",
         help="task flow of a synthetic profile: wave (default) or poisson (legacy)",
     )

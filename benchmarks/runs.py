@@ -31,7 +31,7 @@ from benchmarks.calibration import map_load_scenario
 from warehouse_env.layouts import DEFAULT_LOAD
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.simulator import SimConfig
-from warehouse_env.taskflow import WaveFlowModel
+from warehouse_env.taskflow import FlowName, WaveFlowModel
 from warehouse_env.warehouse import Warehouse
 
 MAP_FILE_ROBOTS = 20
@@ -75,7 +75,7 @@ def run_policy(
     history_days: float = 7.0,
     train_epochs: int = 2,
     options: dict[str, Any] | None = None,
-    flow: str = "wave",
+    flow: FlowName = "wave",
     record: str | Path | None = None,
 ) -> dict[str, Any]:
     """Runs one policy on one scenario and returns the metrics and settings as a dict.
@@ -106,11 +106,11 @@ def run_policy(
                 load,
                 seed=seed,
                 run=run,
-                flow=flow,  # type: ignore[arg-type]
+                flow=flow,
             )
         else:
             config = ScenarioConfig(robots=robots, tasks=tasks, arrival_window_s=window_s)
-            scenario = build_scenario(warehouse, config, seed=seed, run=run, flow=flow)  # type: ignore[arg-type]
+            scenario = build_scenario(warehouse, config, seed=seed, run=run, flow=flow)
     else:
         assert preset_name is not None
         scenario = preset_scenario(
@@ -123,7 +123,7 @@ def run_policy(
             load=load,
             warehouse=warehouse,
             progress=progress,
-            flow=flow,  # type: ignore[arg-type]
+            flow=flow,
         )
     out = run_on_scenario(
         scenario,

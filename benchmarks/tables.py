@@ -59,7 +59,7 @@ from benchmarks.render import (
 from benchmarks.store import ResultsStore, cell_key
 from benchmarks.sweep import run_cells
 from warehouse_env.layouts import DEFAULT_LOAD, LOADS, check_load
-from warehouse_env.scenario import check_flow
+from warehouse_env.taskflow import FLOWS, check_flow
 
 __all__ = [
     "SCALES",
@@ -411,7 +411,7 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--flow",
-        choices=("wave", "poisson"),
+        choices=FLOWS,
         help="task flow of every scenario and synthetic data set: wave (the default: orders "
         "released by the WMS in paced waves) or poisson (the legacy flow of earlier results)",
     )

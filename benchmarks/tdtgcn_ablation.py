@@ -25,6 +25,7 @@ from predictors.metrics import horizon_metrics
 from predictors.tdtgcn.config import ABLATION_FLAGS
 from predictors.train import TrainConfig
 from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.taskflow import FLOWS
 
 
 def forecast_latency_ms(sectors: int = 29, calls: int = 20) -> float:
@@ -49,7 +50,7 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--max-windows", type=int, default=800)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--flow", choices=("wave", "poisson"), default="wave")
+    parser.add_argument("--flow", choices=FLOWS, default="wave")
     parser.add_argument("--out", default="results/tdtgcn/ablation.json")
     args = parser.parse_args()
     torch.set_num_threads(1)

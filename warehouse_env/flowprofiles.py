@@ -19,18 +19,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Literal
 
 import numpy as np
 
 from warehouse_env.flowdata import TaskFlowDataset
 from warehouse_env.poissonflow import POISSON_PROFILES, TaskFlowConfig, generate_poisson_dataset
-from warehouse_env.taskflow import FlowSource, WaveFlowConfig, WaveFlowModel
+from warehouse_env.taskflow import (
+    FLOWS,
+    FlowName,
+    FlowSource,
+    WaveFlowConfig,
+    WaveFlowModel,
+    check_flow,
+)
 
-__all__ = ["FLOWS", "PROFILES", "FlowKind", "generate_dataset", "profile"]
-
-FlowKind = Literal["wave", "poisson"]
-FLOWS: tuple[str, ...] = ("wave", "poisson")
+__all__ = ["FLOWS", "PROFILES", "generate_dataset", "profile"]
 
 
 def _scaled_calendar(name: str, mean_rate: float) -> TaskFlowConfig:
@@ -71,13 +74,13 @@ PROFILES: dict[str, WaveFlowConfig] = {
 }
 
 
-def profile(name: str, flow: FlowKind = "wave") -> WaveFlowConfig:
+def profile(name: str, flow: FlowName = "wave") -> WaveFlowConfig:
     """The wave-flow configuration of a profile (``flow="wave"``).
 
     Raises:
         ValueError: Unknown name or flow; the message lists the known ones.
     """
-    _check_flow(flow)
+    check_flow(flow)
     try:
         return PROFILES[name]
     except (KeyError, TypeError):
@@ -86,13 +89,8 @@ def profile(name: str, flow: FlowKind = "wave") -> WaveFlowConfig:
         ) from None
 
 
-def _check_flow(flow: str) -> None:
-    if flow not in FLOWS:
-        raise ValueError(f"unknown task flow {flow!r}; known: {', '.join(FLOWS)}")
-
-
 def generate_dataset(
-    name: str, days: float = 60.0, seed: int = 0, flow: FlowKind = "wave"
+    name: str, days: float = 60.0, seed: int = 0, flow: FlowName = "wave"
 ) -> TaskFlowDataset:
     """Generate a synthetic stand-in for one of the paper's private factory data sets.
 

@@ -60,8 +60,9 @@ import numpy as np
 
 from warehouse_env.distances import default_cache_dir
 from warehouse_env.layouts import LOADS, check_load
-from warehouse_env.scenario import FlowName, Scenario, ScenarioConfig, build_scenario, check_flow
+from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario
 from warehouse_env.simulator import SimConfig
+from warehouse_env.taskflow import FlowName, check_flow
 from warehouse_env.warehouse import Warehouse
 
 CALIBRATION_VERSION = 1

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
@@ -41,13 +40,11 @@ from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.layouts import DEFAULT_LOAD, Preset, check_load, preset
 from warehouse_env.poissonflow import TaskFlowConfig, TaskFlowModel
 from warehouse_env.simulator import SimConfig, Simulator
-from warehouse_env.taskflow import WaveFlowConfig, WaveFlowModel
+from warehouse_env.taskflow import FlowName, WaveFlowConfig, WaveFlowModel, check_flow
 from warehouse_env.types import NodeRole, TaskSet
 from warehouse_env.warehouse import Warehouse
 
 DAY_S = 86400.0
-FLOWS: tuple[str, ...] = ("wave", "poisson")
-FlowName = Literal["wave", "poisson"]
 _WAVE_MARGIN = 1.15  # expected realised tasks over the tasks kept
 _WAVE_RETRY = 1.3  # scale-up when a realisation holds too few tasks
 
@@ -186,12 +183,6 @@ class Scenario:
             if n and members.size:
                 out[members] += rng.multinomial(n, np.full(members.size, 1.0 / members.size))
         return out
-
-
-def check_flow(flow: str) -> None:
-    """Raise a ValueError naming the valid task flows unless ``flow`` is one."""
-    if flow not in FLOWS:
-        raise ValueError(f"unknown task flow {flow!r}; valid: {', '.join(FLOWS)}")
 
 
 def build_scenario(

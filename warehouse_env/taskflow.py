@@ -53,20 +53,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from warehouse_env.poissonflow import FRAME_S, TaskFlowConfig, TaskFlowModel
 
 __all__ = [
+    "FLOWS",
     "FRAME_S",
     "FlowEvents",
+    "FlowName",
     "FlowSource",
     "Releases",
     "WaveFlowConfig",
     "WaveFlowModel",
 ]
+
+FLOWS: tuple[str, ...] = ("wave", "poisson")
+"""The task flows: this module's (the default) and the legacy Poisson one (``--flow poisson``)."""
+FlowName = Literal["wave", "poisson"]
 
 _DAY_S = 86_400.0
 _DURATION_QUANTILES = 16  # points of the wave-duration law the oracle's expectation averages
@@ -538,6 +544,12 @@ class WaveFlowModel:
             unknown[:, k] = pending + prior
             mean[:, k] = known + unknown[:, k]
         return mean, np.sqrt(unknown)
+
+
+def check_flow(flow: str) -> None:
+    """Raise a ValueError naming the valid task flows unless ``flow`` is one."""
+    if flow not in FLOWS:
+        raise ValueError(f"unknown task flow {flow!r}; valid: {', '.join(FLOWS)}")
 
 
 def _check_range(start_frame: int, num_frames: int) -> None:

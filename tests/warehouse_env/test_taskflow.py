@@ -144,7 +144,7 @@ def test_taskflow__oracle_never_reads_a_wave_that_starts_after_the_forecast(
 def test_taskflow__unknown_profile_or_flow_is_refused_with_the_known_ones() -> None:
     with pytest.raises(ValueError, match=r"unknown task-flow profile 'tg'.*synthetic-bb"):
         profile("tg")
-    with pytest.raises(ValueError, match=r"unknown task flow 'gauss'; known: wave, poisson"):
+    with pytest.raises(ValueError, match=r"unknown task flow 'gauss'; valid: wave, poisson"):
         generate_dataset("synthetic-tg", days=1, flow="gauss")  # type: ignore[arg-type]
 
 
