@@ -77,7 +77,15 @@ def _bad(name: str, value: Any, want: str) -> ValueError:
     return ValueError(f"TaskFlowConfig.{name} must be {want}, got {value!r}")
 
 
-def _is_real(value: Any) -> bool:
+def check_range(start_frame: int, num_frames: int) -> None:
+    """Raise a ValueError unless ``start_frame`` and ``num_frames`` are integers ``>= 0``."""
+    for name, value in (("start_frame", start_frame), ("num_frames", num_frames)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
+
+
+def is_real(value: Any) -> bool:
+    """Whether ``value`` is a real number (int or float, numpy's too), not a bool."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
@@ -151,7 +159,7 @@ class TaskFlowConfig:
             allow_inf: bool = False,
         ) -> None:
             value = getattr(self, name)
-            ok = _is_real(value) and not math.isnan(value)
+            ok = is_real(value) and not math.isnan(value)
             ok = ok and (value > low if strict_low else value >= low) and value <= high
             ok = ok and (allow_inf or math.isfinite(value))
             if not ok:
@@ -182,7 +190,7 @@ class TaskFlowConfig:
         parsed = []
         for shift in shifts:
             pair = self._tuple("shifts", shift)
-            if len(pair) != 2 or not all(_is_real(x) and math.isfinite(x) for x in pair):
+            if len(pair) != 2 or not all(is_real(x) and math.isfinite(x) for x in pair):
                 raise _bad("shifts", self.shifts, "(start_h, end_h) pairs of finite numbers")
             lo, hi = float(pair[0]), float(pair[1])
             if not (0.0 <= lo < 24.0 and lo < hi <= lo + 24.0):
@@ -204,7 +212,7 @@ class TaskFlowConfig:
         period = self._tuple("wave_period_min", self.wave_period_min)
         if (
             len(period) != 2
-            or not all(_is_real(x) and math.isfinite(x) for x in period)
+            or not all(is_real(x) and math.isfinite(x) for x in period)
             or not 0 < period[0] <= period[1] <= 1440
         ):
             raise _bad(
@@ -253,7 +261,7 @@ class TaskFlowConfig:
         items = self._tuple(name, value)
         if (
             len(items) != length
-            or not all(_is_real(x) and math.isfinite(x) and x >= 0 for x in items)
+            or not all(is_real(x) and math.isfinite(x) and x >= 0 for x in items)
             or not any(x > 0 for x in items)
         ):
             raise _bad(name, value, f"{length} finite numbers >= 0, not all 0")
@@ -481,11 +489,6 @@ class TaskFlowModel:
 
     # ------------------------------------------------------------------------------ public
 
-    def _check_range(self, start_frame: int, num_frames: int) -> None:
-        for name, value in (("start_frame", start_frame), ("num_frames", num_frames)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-                raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
-
     def intensity(self, start_frame: int, num_frames: int) -> np.ndarray:
         """Expected tasks per frame and sector, bursts included.
 
@@ -499,7 +502,7 @@ class TaskFlowModel:
         Returns:
             ``(num_frames, num_sectors)`` float64, finite and ``>= 0``.
         """
-        self._check_range(start_frame, num_frames)
+        check_range(start_frame, num_frames)
         cfg = self.config
         N = cfg.num_sectors
         frames = np.arange(start_frame, start_frame + num_frames, dtype=np.float64)
@@ -509,20 +512,25 @@ class TaskFlowModel:
         lam = np.full((num_frames, N), base * cfg.noise_share / N)
         for j in range(cfg.num_merchants):  # elementwise, so identical for any range
             lam += (g[:, j] * merchant_w[j])[:, None] * self.affinity[j][None, :]
-        if num_frames == 0 or cfg.bursts_per_day == 0:
-            return lam
+        self.add_bursts(lam, start_frame)
+        return lam
 
+    def add_bursts(self, lam: np.ndarray, start_frame: int) -> None:
+        """Adds, in place, the expected tasks of the calendar's bursts to ``lam``, whose rows
+        are frames ``start_frame ..``. # lam: (T, num_sectors)"""
+        num_frames = lam.shape[0]
+        if num_frames == 0 or self.config.bursts_per_day == 0:
+            return
         stop = start_frame + num_frames
-        first_day = self._day_of_frame(start_frame) - 1  # bursts of the day before may spill
-        last_day = self._day_of_frame(stop - 1)
-        for day in range(max(first_day, 0), last_day + 1):
+        first_day = self.day_of_frame(start_frame) - 1  # bursts of the day before may spill
+        for day in range(max(first_day, 0), self.day_of_frame(stop - 1) + 1):
             for first, length, sectors, per_frame in self.bursts(day):
                 a, b = max(first, start_frame), min(first + length, stop)
                 if a < b:
                     lam[a - start_frame : b - start_frame, sectors] += per_frame[None, :]
-        return lam
 
-    def _day_of_frame(self, frame: int) -> int:
+    def day_of_frame(self, frame: int) -> int:
+        """The calendar day (0 = the day of frame 0) that frame ``frame`` starts in."""
         cfg = self.config
         t = cfg.start_epoch_s + frame * cfg.frame_s
         return int(t // _DAY_S - cfg.start_epoch_s // int(_DAY_S))
@@ -548,7 +556,7 @@ class TaskFlowModel:
         """
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        if not (_is_real(scale) and math.isfinite(scale) and scale >= 0):
+        if not (is_real(scale) and math.isfinite(scale) and scale >= 0):
             raise ValueError(f"scale must be a finite number >= 0, got {scale!r}")
         lam = self.intensity(start_frame, num_frames) * scale
         k = self.config.dispersion

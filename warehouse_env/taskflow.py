@@ -57,7 +57,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from warehouse_env.poissonflow import FRAME_S, TaskFlowConfig, TaskFlowModel
+from warehouse_env.poissonflow import FRAME_S, TaskFlowConfig, TaskFlowModel, check_range, is_real
 
 __all__ = [
     "FLOWS",
@@ -80,10 +80,6 @@ _DURATION_QUANTILES = 16  # points of the wave-duration law the oracle's expecta
 
 def _bad(name: str, value: Any, want: str) -> ValueError:
     return ValueError(f"WaveFlowConfig.{name} must be {want}, got {value!r}")
-
-
-def _is_real(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -118,18 +114,18 @@ class WaveFlowConfig:
         for name, high in (("wave_period_min", 1440.0), ("wave_duration", 1.0)):
             pair = getattr(self, name)
             ok = isinstance(pair, (tuple, list)) and len(pair) == 2
-            ok = ok and all(_is_real(x) and math.isfinite(x) for x in pair)
+            ok = ok and all(is_real(x) and math.isfinite(x) for x in pair)
             if not ok or not 0 < pair[0] <= pair[1] <= high:
                 raise _bad(name, pair, f"(low, high) with 0 < low <= high <= {high:g}")
             object.__setattr__(self, name, (float(pair[0]), float(pair[1])))
         shape = self.wave_size_shape
-        if not (_is_real(shape) and not math.isnan(shape) and shape > 0):
+        if not (is_real(shape) and not math.isnan(shape) and shape > 0):
             raise _bad("wave_size_shape", shape, "a number > 0 (inf for Poisson sizes)")
         conc = self.wave_concentration
-        if not (_is_real(conc) and math.isfinite(conc) and conc > 0):
+        if not (is_real(conc) and math.isfinite(conc) and conc > 0):
             raise _bad("wave_concentration", conc, "a finite number > 0")
         noise = self.noise_share
-        if not (_is_real(noise) and math.isfinite(noise) and 0 <= noise < 1):
+        if not (is_real(noise) and math.isfinite(noise) and 0 <= noise < 1):
             raise _bad("noise_share", noise, "a finite number in [0, 1)")
 
     @classmethod
@@ -287,11 +283,6 @@ class WaveFlowModel:
         start = self.config.calendar.start_epoch_s
         return (start // int(_DAY_S) + day) * _DAY_S - start
 
-    def _day_of_frame(self, frame: int) -> int:
-        start = self.config.calendar.start_epoch_s
-        t = start + frame * self.frame_s
-        return int(t // _DAY_S - start // int(_DAY_S))
-
     def waves(self, day: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The wave calendar of day ``day``: who releases when, and how much is expected.
 
@@ -391,14 +382,16 @@ class WaveFlowModel:
         A pure function of the model, the frame and ``scale`` (a multiplier of every expected
         volume: waves, bursts and noise).
         """
-        _check_range(start_frame, num_frames)
-        if not (_is_real(scale) and math.isfinite(scale) and scale >= 0):
+        check_range(start_frame, num_frames)
+        if not (is_real(scale) and math.isfinite(scale) and scale >= 0):
             raise ValueError(f"scale must be a finite number >= 0, got {scale!r}")
         empty = np.zeros(0)
         if num_frames == 0:
             return FlowEvents(empty, empty.astype(np.int64), empty)
-        first_day = max(self._day_of_frame(start_frame) - 1, 0)  # waves of the day before spill
-        last_day = self._day_of_frame(start_frame + num_frames - 1)
+        first_day = max(
+            self.orders.day_of_frame(start_frame) - 1, 0
+        )  # waves of the day before spill
+        last_day = self.orders.day_of_frame(start_frame + num_frames - 1)
         parts = [self._day_events(d, float(scale)) for d in range(first_day, last_day + 1)]
         time = np.concatenate([p.time_s for p in parts])
         lo, hi = start_frame * self.frame_s, (start_frame + num_frames) * self.frame_s
@@ -421,11 +414,11 @@ class WaveFlowModel:
         for ``a`` in ``[lo, hi)`` and ``d < depth``. # (hi - lo, depth, N)"""
         N, fs = self.num_sectors, self.frame_s
         out = np.zeros((hi - lo, depth, N))
-        first_day = max(self._day_of_frame(lo) - 1, 0)
+        first_day = max(self.orders.day_of_frame(lo) - 1, 0)
         q = (np.arange(_DURATION_QUANTILES) + 0.5) / _DURATION_QUANTILES
         d_lo, d_hi = self.config.wave_duration
         share = d_lo + (d_hi - d_lo) * q  # (Q,) duration as a share of the period
-        for day in range(first_day, self._day_of_frame(max(hi - 1, lo)) + 1):
+        for day in range(first_day, self.orders.day_of_frame(max(hi - 1, lo)) + 1):
             start, merchant, expected = self.waves(day)
             a = np.floor(start / fs).astype(np.int64)
             keep = (a >= lo) & (a < hi)
@@ -448,7 +441,7 @@ class WaveFlowModel:
         The bursts are those of the calendar (their timing is part of the model); ``bursts=False``
         leaves them out: the regular flow alone.
         """
-        _check_range(start_frame, num_frames)
+        check_range(start_frame, num_frames)
         N = self.num_sectors
         lam = np.full((num_frames, N), self.noise_rate)
         if num_frames == 0:
@@ -462,13 +455,8 @@ class WaveFlowModel:
             frames = np.arange(lo, start_frame + num_frames) + d - start_frame
             ok = (frames >= 0) & (frames < num_frames)
             lam[frames[ok]] += src[ok]
-        stop = start_frame + num_frames
-        first_day = max(self._day_of_frame(start_frame) - 1, 0)
-        for day in range(first_day, self._day_of_frame(stop - 1) + 1 if bursts else first_day):
-            for first, length, sectors, per_frame in self.orders.bursts(day):
-                a, b = max(first, start_frame), min(first + length, stop)
-                if a < b:
-                    lam[a - start_frame : b - start_frame, sectors] += per_frame[None, :]
+        if bursts:
+            self.orders.add_bursts(lam, start_frame)
         return lam
 
     # ------------------------------------------------------------------------- oracle
@@ -550,12 +538,6 @@ def check_flow(flow: str) -> None:
     """Raise a ValueError naming the valid task flows unless ``flow`` is one."""
     if flow not in FLOWS:
         raise ValueError(f"unknown task flow {flow!r}; valid: {', '.join(FLOWS)}")
-
-
-def _check_range(start_frame: int, num_frames: int) -> None:
-    for name, value in (("start_frame", start_frame), ("num_frames", num_frames)):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
 
 
 @dataclass(frozen=True)
