@@ -11,6 +11,9 @@
 * :meth:`TrainingMonitor.finish` evaluates once more at the end when the last evaluation is
   older than the last step, so the log always ends at the final model.
 
+:func:`learn_and_save` is the scripts' shared last half: ``learn`` under that monitor, the last
+model saved, a report and its one line.
+
 ``progress.csv`` columns: ``timesteps`` (environment steps so far), ``wall_s`` (seconds since
 training started, evaluations included), ``episodes`` (evaluation episodes in the row),
 ``mean_return`` (their mean undiscounted return), and the means of the simulator's episode
@@ -184,3 +187,53 @@ def _cell(value: float) -> str:
     if isinstance(value, float) and not value.is_integer():
         return f"{value:.6g}"
     return str(int(value)) if math.isfinite(value) else "nan"
+
+
+def learn_and_save(
+    model: Any,
+    kind: str,
+    eval_env: ReturnTracker,
+    settings: dict[str, Any],
+    args: Any,
+    what: str,
+) -> dict[str, Any]:
+    """Trains ``model`` under ``args.budget_minutes``, evaluating on ``args.eval_seeds`` every
+    ``args.eval_every`` steps, saves ``last_model.zip`` in ``args.out``, prints one line
+    (``what`` was trained, for how long, where it went) and returns the report.
+
+    ``args`` also gives ``timesteps`` and ``eval_max_steps``.
+    """
+    from benchmarks.rl_agents import agent_policy, save_agent
+
+    out = Path(args.out)
+    monitor = TrainingMonitor(
+        lambda m: evaluate(eval_env, agent_policy(kind, m), args.eval_seeds, args.eval_max_steps),
+        eval_every=args.eval_every,
+        budget_s=None if args.budget_minutes is None else args.budget_minutes * 60.0,
+        out=out,
+        settings=settings,
+    )
+    start = time.perf_counter()
+    model.learn(total_timesteps=args.timesteps, callback=monitor, progress_bar=False)
+    train_s = time.perf_counter() - start
+    steps = int(model.num_timesteps)
+    last = save_agent(model, out / "last_model.zip", settings)
+    final = monitor.finish() or monitor.rows[-1]
+    report = {
+        "kind": kind,
+        "timesteps": steps,
+        "train_s": train_s,
+        "steps_per_s": steps / max(train_s, 1e-9),
+        "out_of_budget": monitor.out_of_budget,
+        "best_model": str(monitor.best_path),
+        "last_model": str(last),
+        "progress": str(monitor.progress_path),
+        "final_eval": final,
+    }
+    print(
+        f"trained {what} for {steps} steps in {train_s:.0f} s ({report['steps_per_s']:.0f} "
+        f"steps/s{', budget spent' if monitor.out_of_budget else ''}); final eval MPT "
+        f"{final['mpt_min']:.3f} min, ERR {final['err']:.3f}; best model {monitor.best_path}, "
+        f"last {last}, log {monitor.progress_path}"
+    )
+    return report

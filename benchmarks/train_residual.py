@@ -22,18 +22,15 @@ beside each as ``.json``, and ``tensorboard/`` when tensorboard is installed.
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 from typing import Any
 
 from benchmarks.rl_agents import (
     FORECASTS,
-    agent_policy,
     describe_env,
     make_env,
-    save_agent,
 )
-from benchmarks.rl_training import ReturnTracker, TrainingMonitor, evaluate, tensorboard_dir
+from benchmarks.rl_training import ReturnTracker, learn_and_save, tensorboard_dir
 
 KIND = "residual-ppo"
 
@@ -96,41 +93,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         tensorboard_log=tensorboard_dir(out),
     )
 
-    # 3. Train under the budget, evaluating on the held-out seeds as it goes.
-    monitor = TrainingMonitor(
-        lambda m: evaluate(eval_env, agent_policy(KIND, m), args.eval_seeds, args.eval_max_steps),
-        eval_every=args.eval_every,
-        budget_s=None if args.budget_minutes is None else args.budget_minutes * 60.0,
-        out=out,
-        settings=settings,
-    )
-    start = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=monitor, progress_bar=False)
-    train_s = time.perf_counter() - start
-    steps = int(model.num_timesteps)
-
-    # 4. The last model, a final evaluation, and where everything went.
-    last = save_agent(model, out / "last_model.zip", settings)
-    final = monitor.finish() or monitor.rows[-1]
-    report = {
-        "kind": KIND,
-        "forecast": args.forecast,
-        "timesteps": steps,
-        "train_s": train_s,
-        "steps_per_s": steps / max(train_s, 1e-9),
-        "out_of_budget": monitor.out_of_budget,
-        "best_model": str(monitor.best_path),
-        "last_model": str(last),
-        "progress": str(monitor.progress_path),
-        "final_eval": final,
-    }
-    print(
-        f"trained {KIND} (forecast {args.forecast}) on {args.preset} for {steps} steps in "
-        f"{train_s:.0f} s ({report['steps_per_s']:.0f} steps/s"
-        f"{', budget spent' if monitor.out_of_budget else ''}); final eval MPT "
-        f"{final['mpt_min']:.3f} min, ERR {final['err']:.3f}; best model {monitor.best_path}, "
-        f"last {last}, log {monitor.progress_path}"
-    )
+    # 3-4. Train under the budget, evaluating on the held-out seeds as it goes; then the last
+    # model, a final evaluation, and where everything went (benchmarks.rl_training).
+    what = f"{KIND} (forecast {args.forecast}) on {args.preset}"
+    report = learn_and_save(model, KIND, eval_env, settings, args, what)
+    report["forecast"] = args.forecast
     return report
 
 
