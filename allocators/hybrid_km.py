@@ -75,7 +75,7 @@ from allocators.registry import register
 from allocators.slots import Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.matching import BIG, RealTaskWeights, real_task_costs
+from warehouse_env.matching import BIG, RealTaskWeights, decision_signature, real_task_costs
 from warehouse_env.placement import SectorAnchors, sector_anchors
 from warehouse_env.types import Forecast, RobotState
 from warehouse_env.warehouse import Warehouse
@@ -448,18 +448,9 @@ class HybridKMAllocator:
         slots = self.slots(view)
         self._has_slots = len(slots) > 0
         robots = self._candidates(view, new_round)
-        state = view.robot_state
         # Nothing new since the last matching (same round, same open tasks, same free robots):
         # it still stands, and robots only got closer to their targets.
-        signature = (
-            frame,
-            int(view.open_tasks.size),
-            int(view.open_tasks[-1]) if view.open_tasks.size else -1,
-            int(np.count_nonzero(view.open_robot < 0)),
-            int(np.count_nonzero(state == IDLE)),
-            int(robots.size),
-            int(np.count_nonzero(view.robot_sector >= 0)),
-        )
+        signature = decision_signature(view, frame, robots)
         unchanged = signature == self._signature
         self._signature = signature
         if robots.size == 0 or (unchanged and not new_round):

@@ -157,6 +157,23 @@ def real_task_costs(
     return cost, real_tasks
 
 
+def decision_signature(view: AllocationView, frame: int, robots: np.ndarray) -> tuple[int, ...]:
+    """What a matching decision depends on beyond robots moving closer to their targets: the
+    frame, the open tasks (count and newest), those unassigned, the idle robots, the candidates
+    and the robots serving a sector. The same signature twice in a frame means the last matching
+    still stands (null-km's and Hybrid-KM's skip)."""
+    state = view.robot_state
+    return (
+        frame,
+        int(view.open_tasks.size),
+        int(view.open_tasks[-1]) if view.open_tasks.size else -1,
+        int(np.count_nonzero(view.open_robot < 0)),
+        int(np.count_nonzero(state == int(RobotState.IDLE))),
+        int(robots.size),
+        int(np.count_nonzero(view.robot_sector >= 0)),
+    )
+
+
 class RealTaskMatcher:
     """``null-km``'s decision: Hybrid-KM's matcher over real tasks only (module docstring).
 
@@ -190,15 +207,7 @@ class RealTaskMatcher:
             robots = np.flatnonzero(state != LOADED)
         else:
             robots = np.flatnonzero((state == int(RobotState.IDLE)) | (state == PREPOSITIONING))
-        signature = (
-            frame,
-            int(view.open_tasks.size),
-            int(view.open_tasks[-1]) if view.open_tasks.size else -1,
-            int(np.count_nonzero(view.open_robot < 0)),
-            int(np.count_nonzero(state == int(RobotState.IDLE))),
-            int(robots.size),
-            int(np.count_nonzero(view.robot_sector >= 0)),
-        )
+        signature = decision_signature(view, frame, robots)
         unchanged = signature == self._signature
         self._signature = signature
         if robots.size == 0 or (unchanged and not new_round):
