@@ -135,6 +135,25 @@ class EnvConfig:
         return int(self.max_episode_steps or self.default_max_steps())
 
 
+def episode_of(np_random: np.random.Generator, options: dict[str, Any] | None) -> tuple[int, int]:
+    """The scenario seed and run of an env's ``reset``: drawn from the env's ``np_random``, or
+    ``options={"scenario_seed": S, "run": R}`` (the draw is made either way, so the env's random
+    stream does not depend on the options).
+
+    Raises:
+        ValueError: An option other than those two; the message lists them.
+    """
+    scenario_seed = int(np_random.integers(0, 2**31 - 1))
+    run = 0
+    if options:
+        unknown = set(options) - {"scenario_seed", "run"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: scenario_seed, run")
+        scenario_seed = int(options.get("scenario_seed", scenario_seed))
+        run = int(options.get("run", 0))
+    return scenario_seed, run
+
+
 class DecisionCore:
     """Simulator + observation/action/reward mapping, shared by the env adapters."""
 

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from warehouse_env.envs.core import DecisionCore, EnvConfig
+from warehouse_env.envs.core import DecisionCore, EnvConfig, episode_of
 from warehouse_env.warehouse import Warehouse
 
 
@@ -142,16 +142,7 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if seed is None and self._default_seed is not None:
             seed, self._default_seed = self._default_seed, None
         super().reset(seed=seed)
-        scenario_seed = int(self.np_random.integers(0, 2**31 - 1))
-        run = 0
-        if options:
-            unknown = set(options) - {"scenario_seed", "run"}
-            if unknown:
-                raise ValueError(
-                    f"unknown reset options {sorted(unknown)}; known: scenario_seed, run"
-                )
-            scenario_seed = int(options.get("scenario_seed", scenario_seed))
-            run = int(options.get("run", 0))
+        scenario_seed, run = episode_of(self.np_random, options)
         self.core.new_episode(scenario_seed, run)
         obs = self.core.observe()
         info = {

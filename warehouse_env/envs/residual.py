@@ -33,7 +33,7 @@ from gymnasium import spaces
 from scipy.optimize import linear_sum_assignment
 
 from warehouse_env.allocation import AllocationView, Assignment
-from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig
+from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig, episode_of
 from warehouse_env.layouts import DEFAULT_LOAD
 from warehouse_env.matching import BIG, RealTaskMatcher
 from warehouse_env.metrics import EpisodeMetrics
@@ -252,16 +252,7 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if seed is None and self._default_seed is not None:
             seed, self._default_seed = self._default_seed, None
         super().reset(seed=seed)
-        scenario_seed = int(self.np_random.integers(0, 2**31 - 1))
-        run = 0
-        if options:
-            unknown = set(options) - {"scenario_seed", "run"}
-            if unknown:
-                raise ValueError(
-                    f"unknown reset options {sorted(unknown)}; known: scenario_seed, run"
-                )
-            scenario_seed = int(options.get("scenario_seed", scenario_seed))
-            run = int(options.get("run", 0))
+        scenario_seed, run = episode_of(self.np_random, options)
         self.core.new_episode(scenario_seed, run)
         self.matcher.reset(self.core.warehouse, self.num_robots)
         self._target = np.zeros(self.num_sectors, dtype=np.int64)
