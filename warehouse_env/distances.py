@@ -23,7 +23,7 @@ import tempfile
 import warnings
 import zlib
 from collections import OrderedDict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,16 @@ def default_cache_dir() -> Path:
     root = os.environ.get("WAREHOUSE_ENV_CACHE")
     base = Path(root) if root else Path.home() / ".cache" / "warehouse_env"
     return base / "distances"
+
+
+def resolve_cache_dir(
+    cache_dir: str | Path | bool | None, default: Callable[[], Path] = default_cache_dir
+) -> Path | None:
+    """A ``cache_dir`` argument as a folder: a path as given, False for no disk cache (None),
+    None or True for ``default()``."""
+    if cache_dir is False:
+        return None
+    return Path(cache_dir) if isinstance(cache_dir, str | Path) else default()
 
 
 class DistanceTable:
@@ -114,13 +124,7 @@ class DistanceTable:
         if nbytes > max_dense_bytes:
             return cls(roadmap, targets, None, lazy_budget_bytes=max_dense_bytes)
         start = time.perf_counter()
-        directory = (
-            None
-            if cache_dir is False
-            else Path(cache_dir)
-            if isinstance(cache_dir, str | Path)
-            else default_cache_dir()
-        )
+        directory = resolve_cache_dir(cache_dir)
         key = cache_key(roadmap, targets)
         if directory is not None:
             cached = _load_cached(directory, key, (targets.size, roadmap.num_nodes))

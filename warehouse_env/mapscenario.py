@@ -58,7 +58,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warehouse_env.distances import default_cache_dir
+from warehouse_env.distances import default_cache_dir, resolve_cache_dir
 from warehouse_env.layouts import LOADS, check_load
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario
 from warehouse_env.simulator import SimConfig
@@ -232,13 +232,7 @@ def calibrate(
     """
     check_flow(flow)
     key = calibration_key(warehouse, robots, tasks, flow, method)
-    directory = (
-        None
-        if cache_dir is False
-        else Path(cache_dir)
-        if isinstance(cache_dir, str | Path)
-        else calibration_cache_dir()
-    )
+    directory = resolve_cache_dir(cache_dir, calibration_cache_dir)
     if directory is not None:
         cached = _load(directory, key)
         if cached is not None:
