@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -31,6 +32,25 @@ def _private_cache(
 ) -> None:
     """Keeps every test's distance cache out of the user's home directory."""
     monkeypatch.setenv("WAREHOUSE_ENV_CACHE", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+_BUNDLED: dict[str, Warehouse] = {}
+
+
+@pytest.fixture(scope="session")
+def bundled_warehouse() -> Callable[[str], Warehouse]:
+    """The warehouse of a bundled map by name, built once per test session.
+
+    Its distance table is kept in memory only (``warehouse_large``'s is 1.9 GB: built in about
+    40 s, never written to disk by the tests).
+    """
+
+    def get(name: str) -> Warehouse:
+        if name not in _BUNDLED:
+            _BUNDLED[name] = Warehouse.from_file(name, cache_dir=False)
+        return _BUNDLED[name]
+
+    return get
 
 
 def corridor_warehouse() -> Warehouse:
