@@ -1,39 +1,48 @@
-"""Shortest-path distance tables, built once per map with ``scipy.sparse.csgraph``.
+"""Shortest-path distance tables, built once per map.
 
 A :class:`DistanceTable` holds, for a fixed set of *target* nodes (storage nodes, stations, sector
-centres), the roadmap distance from **every** node to each target: one Dijkstra run per target on
-the reversed graph. The simulator and the allocators read it with array indexing; no shortest-path
-search happens on the hot path. A path itself is recovered, when needed, by walking down the
-distance field (each step goes to the neighbour ``v`` minimising ``length(u, v) + d(v, target)``).
+centres), the roadmap distance from **every** node to each target: one shortest-path search per
+target on the reversed graph (:mod:`warehouse_env.distance_rows`: BFS on a grid of one edge
+length, else Dijkstra). The simulator and the allocators read it with array indexing; no
+shortest-path search happens on the hot path. A path itself is recovered, when needed, by walking
+down the distance field (each step goes to the neighbour ``v`` minimising
+``length(u, v) + d(v, target)``).
 
-Tables are cached on disk keyed by the SHA-256 of the graph and the target list. Each cache entry
-is a ``.npy`` data file plus a ``.json`` metadata file holding the key, the shape and a CRC-32 of
-the data; a missing, truncated, corrupted or stale entry is detected, reported with a warning and
-rebuilt, never trusted. When a table would be larger than ``max_dense_bytes`` (e.g. the 500 x 140
-League-of-Robot-Runners map with its 25,000 storage cells), rows are computed on demand in batches
-and kept in a bounded memory cache instead.
+**Storage.** A table is kept whole in memory (*dense*) when it fits ``max_dense_bytes``: as
+float32 metres, or, when float32 would not fit but the graph allows it, as compact uint16 rows
+(:func:`~warehouse_env.distance_rows.compact_unit`: the 25,000 storage targets of the
+``warehouse_large`` map take 1.9 GB instead of 3.9 GB). Readers always get metres; the values
+are the same bit for bit in either form. A table too large even so is *lazy*: rows are computed
+on demand in batches and kept in a bounded memory cache.
+
+Dense tables are cached on disk (:mod:`warehouse_env.distance_cache`), keyed by the SHA-256 of
+the graph and the target list; a bad cache entry is reported with a warning and rebuilt.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import tempfile
-import warnings
-import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse.csgraph import dijkstra
 
+from warehouse_env.distance_cache import cache_key, cache_paths, load_cached, store_cached
+from warehouse_env.distance_rows import BATCH, compact_unit, compute_rows, decode
 from warehouse_env.roadmap import Roadmap
 
-TABLE_VERSION = 1
-DEFAULT_MAX_DENSE_BYTES = 1 << 30  # 1 GiB
-BATCH = 256
+__all__ = [
+    "DEFAULT_MAX_DENSE_BYTES",
+    "DistanceTable",
+    "cache_key",
+    "cache_paths",
+    "compute_rows",
+    "default_cache_dir",
+    "resolve_cache_dir",
+]
+
+DEFAULT_MAX_DENSE_BYTES = 2 << 30  # 2 GiB: warehouse_large's compact table (1.9 GB) is dense
 
 
 def default_cache_dir() -> Path:
@@ -67,6 +76,7 @@ class DistanceTable:
         data: np.ndarray | None,
         *,
         lazy_budget_bytes: int = DEFAULT_MAX_DENSE_BYTES,
+        unit: float | None = None,
     ) -> None:
         self.roadmap = roadmap
         self.targets = np.asarray(targets, dtype=np.int32)  # (num_targets,)
@@ -74,7 +84,12 @@ class DistanceTable:
         self.row_of = np.full(roadmap.num_nodes, -1, dtype=np.int64)  # (num_nodes,)
         self.row_of[self.targets] = np.arange(self.targets.size)
         self.row_of.setflags(write=False)
-        self._data = data  # (num_targets, num_nodes) float32, or None when lazy
+        # (num_targets, num_nodes): float32 metres, uint16 units of ``unit`` (compact), or None
+        # when lazy
+        self._data = data
+        self.unit = unit  # the metres of one compact unit; None for float32 (or lazy) tables
+        if data is not None and (data.dtype == np.uint16) != (unit is not None):
+            raise ValueError(f"a {data.dtype} table needs unit=None for float32, a unit for uint16")
         if data is not None:
             data.setflags(write=False)
         self._lazy: OrderedDict[int, np.ndarray] = OrderedDict()
@@ -103,7 +118,8 @@ class DistanceTable:
             roadmap: The roadmap.
             targets: Target node indices (duplicates are removed; order is ascending).
             cache_dir: Cache folder; None = :func:`default_cache_dir`, False = no disk cache.
-            max_dense_bytes: Above this size the table is computed lazily, row by row.
+            max_dense_bytes: The most memory a dense table may take: above it as float32 the
+                table is compact (when the graph allows it), above it even so it is lazy.
             progress: Show a progress bar while computing.
         """
         import time
@@ -120,23 +136,27 @@ class DistanceTable:
                 f"target nodes must lie in 0..{roadmap.num_nodes - 1}; "
                 f"got {targets[0]}..{targets[-1]}"
             )
-        nbytes = targets.size * roadmap.num_nodes * 4
-        if nbytes > max_dense_bytes:
-            return cls(roadmap, targets, None, lazy_budget_bytes=max_dense_bytes)
+        cells = targets.size * roadmap.num_nodes
+        unit = None
+        if cells * 4 > max_dense_bytes:
+            unit = compact_unit(roadmap)
+            if unit is None or cells * 2 > max_dense_bytes:
+                return cls(roadmap, targets, None, lazy_budget_bytes=max_dense_bytes)
+        dtype = "float32" if unit is None else "uint16"
         start = time.perf_counter()
         directory = resolve_cache_dir(cache_dir)
-        key = cache_key(roadmap, targets)
+        key = cache_key(roadmap, targets, dtype)
         if directory is not None:
-            cached = _load_cached(directory, key, (targets.size, roadmap.num_nodes))
+            cached = load_cached(directory, key, (targets.size, roadmap.num_nodes), dtype)
             if cached is not None:
-                table = cls(roadmap, targets, cached)
+                table = cls(roadmap, targets, cached, unit=unit)
                 table.built_from_cache = True
                 table.build_seconds = time.perf_counter() - start
                 return table
-        data = compute_rows(roadmap, targets, progress=progress)
+        data = compute_rows(roadmap, targets, progress=progress, compact=unit is not None)
         if directory is not None:
-            _store_cached(directory, key, data)
-        table = cls(roadmap, targets, data)
+            store_cached(directory, key, data)
+        table = cls(roadmap, targets, data, unit=unit)
         table.build_seconds = time.perf_counter() - start
         return table
 
@@ -212,7 +232,7 @@ class DistanceTable:
             return out
         rows = self._row_indices(target_nodes)
         if self._data is not None:
-            return self._data[rows]
+            return decode(self._data[rows], self.unit, np.float32)
         self._ensure_lazy(target_nodes)
         return np.stack([self._lazy_row(int(t)) for t in target_nodes.tolist()])
 
@@ -231,7 +251,7 @@ class DistanceTable:
                 out[~extra] = self.between(src[~extra], dst[~extra])
             return out
         if self._data is not None:
-            return self._data[self._row_indices(dst), src].astype(np.float64)
+            return decode(self._data[self._row_indices(dst), src], self.unit)
         self._row_indices(dst)  # a KeyError for non-targets, as in the dense branch
         out = np.empty(src.shape, dtype=np.float64)
         targets = np.unique(dst)
@@ -254,7 +274,7 @@ class DistanceTable:
         simulator's motion model (no checks; get ``rows`` from :meth:`dense_rows`).
         # (k, m) float32"""
         assert self._data is not None
-        return self._data[rows[:, None], from_nodes]
+        return decode(self._data[rows[:, None], from_nodes], self.unit, np.float32)
 
     def matrix(self, from_nodes: np.ndarray, to_nodes: np.ndarray) -> np.ndarray:
         """Distances from each of ``from_nodes`` to each of ``to_nodes``.
@@ -270,9 +290,10 @@ class DistanceTable:
             return self.rows(to_nodes)[:, from_nodes].T.astype(np.float64)
         if self._data is not None:
             block = self._data[np.ix_(self._row_indices(to_nodes), from_nodes)]
-        else:
-            block = self.rows(to_nodes)[:, from_nodes]
-        return block.T.astype(np.float64)
+            return decode(block.T, self.unit)
+        # The dense branch's layout (Fortran order): a reduction over the result rounds the same
+        # whether the table is dense or lazy.
+        return np.asfortranarray(self.rows(to_nodes)[:, from_nodes].T, dtype=np.float64)
 
     def path(self, origin: int, target: int) -> tuple[np.ndarray, np.ndarray]:
         """A shortest path from ``origin`` to ``target``.
@@ -327,96 +348,3 @@ class DistanceTable:
     def _lazy_row(self, target: int) -> np.ndarray:
         self._lazy.move_to_end(target)
         return self._lazy[target]
-
-
-def compute_rows(roadmap: Roadmap, targets: np.ndarray, progress: bool = False) -> np.ndarray:
-    """Distances from every node to each target, by Dijkstra on the reversed graph.
-
-    Returns:
-        # (len(targets), num_nodes) float32, inf where a target cannot be reached.
-    """
-    from tqdm.auto import tqdm
-
-    targets = np.asarray(targets, dtype=np.int64)
-    out = np.empty((targets.size, roadmap.num_nodes), dtype=np.float32)
-    graph = roadmap.csr_reversed
-    starts = range(0, targets.size, BATCH)
-    bar = tqdm(
-        starts,
-        disable=not progress,
-        desc=f"distance table {roadmap.name}",
-        unit="batch",
-        leave=False,
-    )
-    for lo in bar:
-        hi = min(lo + BATCH, targets.size)
-        out[lo:hi] = dijkstra(graph, directed=True, indices=targets[lo:hi])
-    return out
-
-
-def cache_key(roadmap: Roadmap, targets: np.ndarray) -> str:
-    digest = hashlib.sha256(f"distance-table-v{TABLE_VERSION}".encode())
-    digest.update(roadmap.graph_hash.encode())
-    digest.update(np.ascontiguousarray(targets, dtype=np.int64).tobytes())
-    return digest.hexdigest()
-
-
-def cache_paths(directory: Path, key: str) -> tuple[Path, Path]:
-    stem = f"dist-{key[:32]}"
-    return directory / f"{stem}.npy", directory / f"{stem}.json"
-
-
-def _load_cached(directory: Path, key: str, shape: tuple[int, int]) -> np.ndarray | None:
-    data_path, meta_path = cache_paths(directory, key)
-    if not data_path.exists() and not meta_path.exists():
-        return None
-    try:
-        meta = json.loads(meta_path.read_text())
-        if meta.get("key") != key:
-            raise ValueError(f"it belongs to another map (key {str(meta.get('key'))[:12]}...)")
-        if tuple(meta.get("shape", ())) != shape or meta.get("dtype") != "float32":
-            raise ValueError(f"its shape {meta.get('shape')} does not match {list(shape)}")
-        data = np.load(data_path, allow_pickle=False)
-        if data.shape != shape or data.dtype != np.float32:
-            raise ValueError(f"the data file holds {data.dtype} {data.shape}")
-        if zlib.crc32(np.ascontiguousarray(data).tobytes()) != meta.get("crc32"):
-            raise ValueError("its checksum does not match (the file is corrupted)")
-        return data
-    except (OSError, ValueError, EOFError, json.JSONDecodeError, TypeError, AttributeError) as exc:
-        warnings.warn(
-            f"distance cache {data_path} is unusable ({exc}); rebuilding it",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-        return None
-
-
-def _store_cached(directory: Path, key: str, data: np.ndarray) -> None:
-    data_path, meta_path = cache_paths(directory, key)
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        meta = {
-            "key": key,
-            "shape": list(data.shape),
-            "dtype": "float32",
-            "crc32": zlib.crc32(np.ascontiguousarray(data).tobytes()),
-            "version": TABLE_VERSION,
-        }
-        for path, write in (
-            (data_path, lambda f: np.save(f, data, allow_pickle=False)),
-            (meta_path, lambda f: f.write(json.dumps(meta).encode())),
-        ):
-            fd, tmp = tempfile.mkstemp(dir=directory, prefix=path.name, suffix=".tmp")
-            try:
-                with os.fdopen(fd, "wb") as handle:
-                    write(handle)
-                os.replace(tmp, path)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-    except OSError as exc:
-        warnings.warn(
-            f"cannot write the distance cache in {directory} ({exc}); continuing without it",
-            RuntimeWarning,
-            stacklevel=3,
-        )

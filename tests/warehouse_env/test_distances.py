@@ -514,3 +514,110 @@ def test_distances__lazy_memory_stays_within_budget_after_a_big_query(small_map:
     assert len(lazy._lazy) <= budget_rows
     # Rows kept in the LRU must not pin the 200-row block they were computed in (~1 MB).
     assert held < budget_rows * row_bytes + 100_000
+
+
+# ---------------------------------------------------------------------- compact tables
+def _compact_budget(roadmap: Roadmap) -> int:
+    """A budget that a float32 table of ``targets_of(roadmap)`` exceeds and a uint16 one fits."""
+    return np.unique(targets_of(roadmap)).size * roadmap.num_nodes * 3
+
+
+def test_distances__compact_table_reads_bit_for_bit_as_the_float_table(
+    small_map: Roadmap, small_table: DistanceTable
+) -> None:
+    compact = DistanceTable.build(
+        small_map,
+        targets_of(small_map),
+        cache_dir=False,
+        max_dense_bytes=_compact_budget(small_map),
+    )
+    assert not compact.is_lazy and compact.unit == 1.0 and small_table.unit is None
+    rng = np.random.default_rng(4)
+    origins = rng.integers(0, small_map.num_nodes, size=300)
+    dests = rng.choice(small_table.targets, size=300)
+    for got, want in (
+        (compact.between(origins, dests), small_table.between(origins, dests)),
+        (compact.rows(dests[:7]), small_table.rows(dests[:7])),
+        (compact.matrix(origins[:30], dests[:9]), small_table.matrix(origins[:30], dests[:9])),
+    ):
+        assert got.dtype == want.dtype
+        np.testing.assert_array_equal(got, want)
+    scalar = compact.between(int(origins[0]), int(dests[0]))
+    assert np.ndim(scalar) == 0 and scalar == small_table.between(int(origins[0]), int(dests[0]))
+    rows = compact.dense_rows(dests[:5])
+    heads = origins[:15].reshape(5, 3)
+    got = compact.from_rows(rows, heads)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(
+        got, small_table.from_rows(small_table.dense_rows(dests[:5]), heads)
+    )
+    nodes, cum = compact.path(int(origins[1]), int(dests[1]))
+    dense_nodes, dense_cum = small_table.path(int(origins[1]), int(dests[1]))
+    np.testing.assert_array_equal(nodes, dense_nodes)
+    np.testing.assert_array_equal(cum, dense_cum)
+
+
+def test_distances__compact_table_keeps_no_path_as_inf(tmp_path: Path) -> None:
+    # 0 <-> 1 -> 2: node 2 cannot get back to 0.
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    role = np.array([NodeRole.STATION, NodeRole.AISLE, NodeRole.STORAGE])
+    roadmap = Roadmap.from_edges(xy, role, np.array([0, 1, 1]), np.array([1, 0, 2]), name="oneway")
+    table = DistanceTable.build(roadmap, [0, 2], cache_dir=tmp_path, max_dense_bytes=12)
+    assert table.unit == 1.0
+    np.testing.assert_array_equal(table.rows([0, 2]), [[0.0, 1.0, np.inf], [2.0, 1.0, 0.0]])
+    assert table.between(2, 0) == np.inf
+
+
+def test_distances__compact_table_is_cached_as_uint16_and_checked(
+    small_map: Roadmap, small_table: DistanceTable, tmp_path: Path
+) -> None:
+    cache = tmp_path / "cache"
+    budget = _compact_budget(small_map)
+    first = _build(small_map, cache, max_dense_bytes=budget)
+    targets = np.unique(targets_of(small_map)).astype(np.int64)
+    data_path, meta_path = cache_paths(cache, cache_key(small_map, targets, "uint16"))
+    assert json.loads(meta_path.read_text())["dtype"] == "uint16"
+    assert not _paths(small_map, cache)[0].exists()  # not the float32 entry's name
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        second = _build(small_map, cache, max_dense_bytes=budget)
+    assert second.built_from_cache and second.unit == 1.0 and not first.built_from_cache
+    np.testing.assert_array_equal(
+        second.rows(second.targets), small_table.rows(small_table.targets)
+    )
+    raw = bytearray(data_path.read_bytes())
+    raw[len(raw) // 2] ^= 0xFF
+    data_path.write_bytes(bytes(raw))
+    with pytest.warns(RuntimeWarning, match="checksum does not match"):
+        third = _build(small_map, cache, max_dense_bytes=budget)
+    assert not third.built_from_cache
+    np.testing.assert_array_equal(third.rows(third.targets), small_table.rows(small_table.targets))
+
+
+def test_distances__irregular_graph_too_large_for_float32_is_lazy(tmp_path: Path) -> None:
+    roadmap = load_octile_map(SMALL_MAP, connectivity=8)  # sqrt(2) diagonals: no compact rows
+    table = DistanceTable.build(
+        roadmap, targets_of(roadmap), cache_dir=tmp_path, max_dense_bytes=_compact_budget(roadmap)
+    )
+    assert table.is_lazy and table.unit is None
+
+
+def test_distances__matrix_has_one_memory_layout_dense_lazy_or_compact(
+    small_map: Roadmap, small_table: DistanceTable
+) -> None:
+    """A sum over a matrix rounds by its memory layout: every storage form gives the same one,
+    so an allocator's reductions (placement's p-median scores) do not depend on it."""
+    lazy = DistanceTable.build(small_map, targets_of(small_map), cache_dir=False, max_dense_bytes=1)
+    compact = DistanceTable.build(
+        small_map,
+        targets_of(small_map),
+        cache_dir=False,
+        max_dense_bytes=_compact_budget(small_map),
+    )
+    nodes = small_table.targets[:50]
+    for table in (small_table, lazy, compact):
+        block = table.matrix(nodes, nodes)
+        assert block.flags.f_contiguous
+        np.testing.assert_array_equal(
+            block.sum(axis=1), small_table.matrix(nodes, nodes).sum(axis=1)
+        )

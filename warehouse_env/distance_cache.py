@@ -1,0 +1,107 @@
+"""The disk cache of distance tables: one ``.npy`` data file and one ``.json`` metadata file each.
+
+An entry is keyed by the SHA-256 of the graph, the target list and (for compact tables) the
+storage type; its metadata holds the key, the shape, the dtype and a CRC-32 of the data. A
+missing, truncated, corrupted or stale entry is reported with a warning and rebuilt, never trusted.
+Writes go through a temporary file and an atomic rename, so an interrupted build leaves no half
+entry behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import warnings
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from warehouse_env.roadmap import Roadmap
+
+TABLE_VERSION = 1
+
+
+def cache_key(roadmap: Roadmap, targets: np.ndarray, dtype: str = "float32") -> str:
+    """The key of a table of ``roadmap`` for ``targets`` stored as ``dtype``."""
+    digest = hashlib.sha256(f"distance-table-v{TABLE_VERSION}".encode())
+    digest.update(roadmap.graph_hash.encode())
+    digest.update(np.ascontiguousarray(targets, dtype=np.int64).tobytes())
+    if dtype != "float32":  # float32 keys are those of the first release: old entries stay valid
+        digest.update(dtype.encode())
+    return digest.hexdigest()
+
+
+def cache_paths(directory: Path, key: str) -> tuple[Path, Path]:
+    stem = f"dist-{key[:32]}"
+    return directory / f"{stem}.npy", directory / f"{stem}.json"
+
+
+def checksum(data: np.ndarray) -> int:
+    """CRC-32 of the array's bytes, read in place (no copy of a 2 GB table)."""
+    return zlib.crc32(np.ascontiguousarray(data).reshape(-1).view(np.uint8).data)
+
+
+def load_cached(
+    directory: Path, key: str, shape: tuple[int, int], dtype: str = "float32"
+) -> np.ndarray | None:
+    """The cached table of ``key``, or None (with a warning when an entry is there but bad)."""
+    data_path, meta_path = cache_paths(directory, key)
+    if not data_path.exists() and not meta_path.exists():
+        return None
+    try:
+        meta = json.loads(meta_path.read_text())
+        if meta.get("key") != key:
+            raise ValueError(f"it belongs to another map (key {str(meta.get('key'))[:12]}...)")
+        if tuple(meta.get("shape", ())) != shape or meta.get("dtype") != dtype:
+            raise ValueError(
+                f"its shape {meta.get('shape')} {meta.get('dtype')} does not match "
+                f"{list(shape)} {dtype}"
+            )
+        data = np.load(data_path, allow_pickle=False)
+        if data.shape != shape or data.dtype != np.dtype(dtype):
+            raise ValueError(f"the data file holds {data.dtype} {data.shape}")
+        if checksum(data) != meta.get("crc32"):
+            raise ValueError("its checksum does not match (the file is corrupted)")
+        return data
+    except (OSError, ValueError, EOFError, json.JSONDecodeError, TypeError, AttributeError) as exc:
+        warnings.warn(
+            f"distance cache {data_path} is unusable ({exc}); rebuilding it",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return None
+
+
+def store_cached(directory: Path, key: str, data: np.ndarray) -> None:
+    """Writes ``data`` as the entry of ``key`` (a warning, not an error, when it cannot)."""
+    data_path, meta_path = cache_paths(directory, key)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "key": key,
+            "shape": list(data.shape),
+            "dtype": str(data.dtype),
+            "crc32": checksum(data),
+            "version": TABLE_VERSION,
+        }
+        for path, write in (
+            (data_path, lambda f: np.save(f, data, allow_pickle=False)),
+            (meta_path, lambda f: f.write(json.dumps(meta).encode())),
+        ):
+            fd, tmp = tempfile.mkstemp(dir=directory, prefix=path.name, suffix=".tmp")
+            try:
+                with os.fdopen(fd, "wb") as handle:
+                    write(handle)
+                os.replace(tmp, path)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+    except OSError as exc:
+        warnings.warn(
+            f"cannot write the distance cache in {directory} ({exc}); continuing without it",
+            RuntimeWarning,
+            stacklevel=3,
+        )
