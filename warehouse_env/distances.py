@@ -43,6 +43,7 @@ __all__ = [
 ]
 
 DEFAULT_MAX_DENSE_BYTES = 2 << 30  # 2 GiB: warehouse_large's compact table (1.9 GB) is dense
+SORTED_GATHER_MIN = 64  # matrix() reads a row in node order from this many origin nodes on
 
 
 def default_cache_dir() -> Path:
@@ -289,7 +290,13 @@ class DistanceTable:
         if self._split_extra(to_nodes) is not None:
             return self.rows(to_nodes)[:, from_nodes].T.astype(np.float64)
         if self._data is not None:
-            block = self._data[np.ix_(self._row_indices(to_nodes), from_nodes)]
+            rows = self._row_indices(to_nodes)
+            if from_nodes.size < SORTED_GATHER_MIN:
+                block = self._data[np.ix_(rows, from_nodes)]
+            else:  # read each row in node order (fewer cache misses on a large table)
+                order = np.argsort(from_nodes, kind="stable")
+                block = np.empty((rows.size, from_nodes.size), dtype=self._data.dtype)
+                block[:, order] = self._data[np.ix_(rows, from_nodes[order])]
             return decode(block.T, self.unit)
         # The dense branch's layout (Fortran order): a reduction over the result rounds the same
         # whether the table is dense or lazy.

@@ -167,6 +167,7 @@ class Simulator:
         self.robot_arrived = np.zeros(r, dtype=bool)  # (R,) pre-positioned robot at its centre
         self.robot_next_event_s = np.full(r, np.inf)  # (R,)
         self._pending: list[list[int]] = [[] for _ in range(r)]  # pre-positioning segment ids
+        self._pending_count = np.zeros(r, dtype=np.int64)  # (R,) len(self._pending[r])
         self._pending_sector = np.full(r, -1, dtype=np.int64)  # (R,) sector of the pending legs
         self._pending_node = np.full(r, -1, dtype=np.int64)  # (R,) target node of the pending legs
         self._pending_m = np.zeros(r)  # (R,) distance driven on the pending legs
@@ -398,9 +399,22 @@ class Simulator:
             for i in self._pending[r]:
                 self._seg["misled"][i] = True
         self._pending[r] = []
+        self._pending_count[r] = 0
         self._pending_sector[r] = -1
         self._pending_node[r] = -1
         self._pending_m[r] = 0.0
+
+    def _resolve_pending_misled(self, robots: np.ndarray) -> None:
+        """:meth:`_resolve_pending` of ``robots`` (distinct), their pending legs misguided."""
+        flags = self._seg["misled"]
+        for r in robots.tolist():
+            for i in self._pending[r]:
+                flags[i] = True
+            self._pending[r] = []
+        self._pending_count[robots] = 0
+        self._pending_sector[robots] = -1
+        self._pending_node[robots] = -1
+        self._pending_m[robots] = 0.0
 
     def _misled_by(self, r: int, sector: int, node: int) -> bool:
         """Whether robot r's pending legs were misguided if it now serves ``sector`` at ``node``
@@ -445,6 +459,7 @@ class Simulator:
                     strict=True,
                 ):
                     self._pending[r].append(i)
+                    self._pending_count[r] += 1
                     self._pending_m[r] += self._seg["distance"][i]
             self.robot_node[en_route] = node
             self.robot_ready_s[en_route] = ready
@@ -534,23 +549,20 @@ class Simulator:
         holders = self.task_robot[target[is_task]]
         losers = holders[(holders >= 0) & (holders != robot[is_task]) & ~np.isin(holders, robot)]
         self._stop_many(np.concatenate([losers, robot]), t)
-        for h in losers.tolist():
-            if self._pending[h]:
-                self._resolve_pending(h, misled=True)
+        self._resolve_pending_misled(losers[self._pending_count[losers] > 0])
         # Pending pre-positioning legs end misguided unless the robot stays with that sector (or
-        # fetches a task at its target node).
-        for i in np.flatnonzero([bool(self._pending[r]) for r in robot.tolist()]).tolist():
-            r, k, target_i = int(robot[i]), int(kind[i]), int(target[i])
-            if k == KIND_TASK:
-                misled = self._misled_by(
-                    r, int(self.tasks.sector[target_i]), int(self.tasks.pickup[target_i])
-                )
-            elif k in (KIND_SECTOR, KIND_NODE):
-                misled = self._misled_by(r, int(tag[i]), int(node_of[i]))
-            else:
-                misled = True
-            if misled:
-                self._resolve_pending(r, misled=True)
+        # fetches a task at its target node): _misled_by, for all of them at once.
+        pend = np.flatnonzero(self._pending_count[robot] > 0)
+        if pend.size:
+            r, k, target_p = robot[pend], kind[pend], target[pend]
+            task_of = np.where(k == KIND_TASK, target_p, 0)
+            served = np.where(k == KIND_TASK, self.tasks.sector[task_of], tag[pend])
+            at = np.where(k == KIND_TASK, self.tasks.pickup[task_of], node_of[pend])
+            pending_sector = self._pending_sector[r]
+            same_sector = (pending_sector >= 0) & (served == pending_sector)
+            misled = ~same_sector & (at != self._pending_node[r])
+            misled |= (k != KIND_TASK) & (k != KIND_SECTOR) & (k != KIND_NODE)
+            self._resolve_pending_misled(r[misled])
         fetch, tasks = robot[is_task], target[is_task]
         self.robot_state[fetch] = TO_PICKUP
         self.robot_task[fetch] = tasks
@@ -709,6 +721,7 @@ class Simulator:
                     float(self.robot_leg_m[r]),
                 )
                 self._pending[r].append(seg)
+                self._pending_count[r] += 1
                 self._pending_m[r] += float(self.robot_leg_m[r])
                 self.robot_arrived[r] = True
                 self.robot_ready_s[r] = arrive

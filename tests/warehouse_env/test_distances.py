@@ -621,3 +621,17 @@ def test_distances__matrix_has_one_memory_layout_dense_lazy_or_compact(
         np.testing.assert_array_equal(
             block.sum(axis=1), small_table.matrix(nodes, nodes).sum(axis=1)
         )
+
+
+def test_distances__matrix_of_many_unsorted_origins_equals_between(
+    small_map: Roadmap, small_table: DistanceTable
+) -> None:
+    """From 64 origins on, a dense matrix reads rows in node order: the same values, in the
+    caller's order, duplicates included."""
+    rng = np.random.default_rng(5)
+    origins = rng.integers(0, small_map.num_nodes, size=300)
+    origins[10] = origins[200]  # a duplicate
+    dests = small_table.targets[rng.choice(small_table.num_targets, size=12, replace=False)]
+    got = small_table.matrix(origins, dests)
+    np.testing.assert_array_equal(got, small_table.between(origins[:, None], dests[None, :]))
+    assert got.flags.f_contiguous and got.dtype == np.float64
