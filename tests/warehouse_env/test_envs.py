@@ -288,3 +288,14 @@ def test_envs__rllib_wraps_the_parallel_env() -> None:
     assert set(obs) == {f"robot_{i}" for i in range(30)}
     obs, rewards, _terms, _truncs, _ = env.step({agent: 0 for agent in obs})
     assert len(rewards) == 30
+
+
+def test_envs__map_file_may_name_a_bundled_map() -> None:
+    env = gym.make("warehouse_env/PreSchedule-v0", map_file="warehouse_small", robots=6, tasks=40)
+    obs, _ = env.reset(seed=0)
+    assert obs["robot_node"].shape == (6,)
+    assert env.unwrapped.warehouse.name == "warehouse_small"
+    obs, *_ = env.step(np.zeros(6, dtype=np.int64))
+    env.close()
+    with pytest.raises(ValueError, match=r"neither a file nor a bundled map \(warehouse_large"):
+        PreScheduleEnv(map_file="no_such_map")

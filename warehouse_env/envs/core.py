@@ -28,7 +28,6 @@ takes it from that robot (which stops where it is), as the simulator's rules say
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -36,6 +35,7 @@ from gymnasium import spaces
 
 from warehouse_env.allocation import AssignKind, Assignment
 from warehouse_env.layouts import DEFAULT_LOAD, PRESETS, check_load, preset
+from warehouse_env.mapfile import bundled_maps, resolve_map_path
 from warehouse_env.metrics import EpisodeMetrics
 from warehouse_env.placement import sector_anchors
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, load_window_s
@@ -53,7 +53,8 @@ class EnvConfig:
 
     Attributes:
         preset: ``small``, ``middle`` or ``large`` (ignored when ``map_file`` is given).
-        map_file: An octile ``.map`` or roadmap ``.json`` file instead of a preset.
+        map_file: An octile ``.map`` or roadmap ``.json`` file, or the name of a bundled map
+            (``warehouse_small``, ``warehouse_large``), instead of a preset.
         sectors: Sector count for ``map_file`` (default about sqrt(storage / 10)).
         robots: Fleet size (the preset's when None; 20 for map files).
         tasks: Real tasks per episode (the preset's when None; 2000 for map files).
@@ -88,8 +89,11 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if self.map_file is None and self.preset not in PRESETS:
             raise ValueError(f"unknown preset {self.preset!r}; known presets: {', '.join(PRESETS)}")
-        if self.map_file is not None and not Path(self.map_file).exists():
-            raise ValueError(f"map_file {self.map_file!r} does not exist")
+        if self.map_file is not None and not resolve_map_path(self.map_file).exists():
+            raise ValueError(
+                f"map_file {self.map_file!r} is neither a file nor a bundled map "
+                f"({', '.join(bundled_maps())})"
+            )
         for name in ("robots", "tasks", "sectors", "max_episode_steps"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int | np.integer) or value < 1):
