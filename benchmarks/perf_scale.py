@@ -343,6 +343,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         )
     axes[2].set_xlabel("robots (warehouse_large)")
     axes[2].set_ylabel("peak memory GB")
+    axes[2].set_ylim(bottom=0)
     axes[2].grid(True, alpha=0.3)
     axes[2].legend()
     save_figure(fig, path)
