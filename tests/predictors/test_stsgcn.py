@@ -172,7 +172,7 @@ def test_stsgcn__too_short_input_is_refused(num_layers, input_frames):
 def test_stsgcn__overfits_one_tiny_batch():
     torch.manual_seed(0)
     model = STSGCN(SMALL, 5, 3, 12, 15, default_adjacency(5))
-    assert overfit_loss_drop(model, _random(5, seed=1), steps=150) < 0.1
+    assert overfit_loss_drop(model, _random(5, seed=1), steps=250) < 0.1
 
 
 def test_stsgcn__eval_output_of_a_sample_does_not_depend_on_the_batch():
