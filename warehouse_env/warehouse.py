@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warehouse_env.distances import DistanceTable
+from warehouse_env.distances import DEFAULT_MAX_DENSE_BYTES, DistanceTable
 from warehouse_env.layouts import generate_layout, preset
 from warehouse_env.mapfile import load_octile_map, resolve_map_path
 from warehouse_env.roadmap import Roadmap
@@ -50,12 +50,23 @@ class Warehouse:
         epsilon: float = DEFAULT_EPSILON,
         cache_dir: str | Path | bool | None = None,
         progress: bool = False,
+        max_dense_bytes: int = DEFAULT_MAX_DENSE_BYTES,
     ) -> Warehouse:
-        """Builds the sector graph and the distance table of a partitioned roadmap."""
+        """Builds the sector graph and the distance table of a partitioned roadmap.
+
+        ``max_dense_bytes`` caps the distance table's memory (see
+        :meth:`DistanceTable.build`): above it rows are computed on demand.
+        """
         roadmap.check_connectivity()
         centre = sector_centres(roadmap)
         targets = np.concatenate([roadmap.storage_nodes, roadmap.station_nodes, centre])
-        table = DistanceTable.build(roadmap, targets, cache_dir=cache_dir, progress=progress)
+        table = DistanceTable.build(
+            roadmap,
+            targets,
+            cache_dir=cache_dir,
+            progress=progress,
+            max_dense_bytes=max_dense_bytes,
+        )
         graph = SectorGraph.build(roadmap, table, sigma=sigma, epsilon=epsilon, centre=centre)
         return cls(roadmap=roadmap, sectors=graph, distances=table)
 
@@ -81,6 +92,7 @@ class Warehouse:
         cell_size_m: float = 1.0,
         cache_dir: str | Path | bool | None = None,
         progress: bool = False,
+        max_dense_bytes: int = DEFAULT_MAX_DENSE_BYTES,
     ) -> Warehouse:
         """A warehouse from an octile ``.map`` file or a roadmap ``.json`` file.
 
@@ -93,6 +105,9 @@ class Warehouse:
             cell_size_m: Cell side in metres, for ``.map`` files.
             cache_dir: Distance-table cache folder (None = default, False = none).
             progress: Show progress while building the distance table.
+            max_dense_bytes: The most memory the distance table may hold (2 GiB by default,
+                which keeps ``warehouse_large``'s compact 1.9 GB table whole); above it rows
+                are computed on demand, slower but in bounded memory.
         """
         path = resolve_map_path(path)
         if path.suffix.lower() == ".json":
@@ -104,4 +119,6 @@ class Warehouse:
                 sectors if sectors is not None else default_sector_count(roadmap.storage_nodes.size)
             )
             roadmap = roadmap.with_sectors(partition_storage(roadmap, count))
-        return cls.from_roadmap(roadmap, cache_dir=cache_dir, progress=progress)
+        return cls.from_roadmap(
+            roadmap, cache_dir=cache_dir, progress=progress, max_dense_bytes=max_dense_bytes
+        )

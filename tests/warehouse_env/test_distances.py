@@ -635,3 +635,15 @@ def test_distances__matrix_of_many_unsorted_origins_equals_between(
     got = small_table.matrix(origins, dests)
     np.testing.assert_array_equal(got, small_table.between(origins[:, None], dests[None, :]))
     assert got.flags.f_contiguous and got.dtype == np.float64
+
+
+def test_distances__warehouse_from_file_caps_the_table_memory() -> None:
+    from warehouse_env.warehouse import Warehouse
+
+    whole = Warehouse.from_file("warehouse_small", cache_dir=False)
+    capped = Warehouse.from_file("warehouse_small", cache_dir=False, max_dense_bytes=1 << 16)
+    assert not whole.distances.is_lazy and capped.distances.is_lazy
+    nodes = whole.distances.targets[::9]
+    np.testing.assert_array_equal(
+        capped.distances.matrix(nodes, nodes), whole.distances.matrix(nodes, nodes)
+    )
