@@ -4,7 +4,7 @@ Two ways to compute a row, with the same result bit for bit where both apply:
 
 * **Dijkstra** on the reversed graph (``scipy.sparse.csgraph.dijkstra``), for any edge lengths;
 * **breadth-first search** when every edge has the same whole-number length (a grid map of 1 m
-  cells, the presets' 1 m lanes): the distance is then the BFS level times that length, and the
+  cells; the small and large presets): the distance is then the BFS level times that length, and the
   Dijkstra sums are exact whole numbers, so both give the same float32 values. BFS runs in C
   (``breadth_first_order``) and the levels follow from its queue order in a few array passes, about
   4x faster than Dijkstra on the 38,586-node ``warehouse_large`` map.
