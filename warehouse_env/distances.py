@@ -28,19 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from warehouse_env.distance_cache import cache_key, cache_paths, load_cached, store_cached
+from warehouse_env.distance_cache import cache_key, load_cached, store_cached
 from warehouse_env.distance_rows import BATCH, compact_unit, compute_rows, decode
 from warehouse_env.roadmap import Roadmap
-
-__all__ = [
-    "DEFAULT_MAX_DENSE_BYTES",
-    "DistanceTable",
-    "cache_key",
-    "cache_paths",
-    "compute_rows",
-    "default_cache_dir",
-    "resolve_cache_dir",
-]
 
 DEFAULT_MAX_DENSE_BYTES = 2 << 30  # 2 GiB: warehouse_large's compact table (1.9 GB) is dense
 SORTED_GATHER_MIN = 64  # matrix() reads a row in node order from this many origin nodes on
@@ -77,7 +67,6 @@ class DistanceTable:
         data: np.ndarray | None,
         *,
         lazy_budget_bytes: int = DEFAULT_MAX_DENSE_BYTES,
-        unit: float | None = None,
     ) -> None:
         self.roadmap = roadmap
         self.targets = np.asarray(targets, dtype=np.int32)  # (num_targets,)
@@ -88,9 +77,11 @@ class DistanceTable:
         # (num_targets, num_nodes): float32 metres, uint16 units of ``unit`` (compact), or None
         # when lazy
         self._data = data
-        self.unit = unit  # the metres of one compact unit; None for float32 (or lazy) tables
-        if data is not None and (data.dtype == np.uint16) != (unit is not None):
-            raise ValueError(f"a {data.dtype} table needs unit=None for float32, a unit for uint16")
+        compact = data is not None and data.dtype == np.uint16
+        # The metres of one compact unit; None for float32 (or lazy) tables.
+        self.unit = compact_unit(roadmap) if compact else None
+        if compact and self.unit is None:
+            raise ValueError(f"roadmap {roadmap.name!r} cannot hold a compact (uint16) table")
         if data is not None:
             data.setflags(write=False)
         self._lazy: OrderedDict[int, np.ndarray] = OrderedDict()
@@ -150,14 +141,14 @@ class DistanceTable:
         if directory is not None:
             cached = load_cached(directory, key, (targets.size, roadmap.num_nodes), dtype)
             if cached is not None:
-                table = cls(roadmap, targets, cached, unit=unit)
+                table = cls(roadmap, targets, cached)
                 table.built_from_cache = True
                 table.build_seconds = time.perf_counter() - start
                 return table
         data = compute_rows(roadmap, targets, progress=progress, compact=unit is not None)
         if directory is not None:
             store_cached(directory, key, data)
-        table = cls(roadmap, targets, data, unit=unit)
+        table = cls(roadmap, targets, data)
         table.build_seconds = time.perf_counter() - start
         return table
 
@@ -287,9 +278,7 @@ class DistanceTable:
         to_nodes = np.asarray(to_nodes, dtype=np.int64).reshape(-1)
         if to_nodes.size == 0 or from_nodes.size == 0:
             return np.zeros((from_nodes.size, to_nodes.size))
-        if self._split_extra(to_nodes) is not None:
-            return self.rows(to_nodes)[:, from_nodes].T.astype(np.float64)
-        if self._data is not None:
+        if self._data is not None and self._split_extra(to_nodes) is None:
             rows = self._row_indices(to_nodes)
             if from_nodes.size < SORTED_GATHER_MIN:
                 block = self._data[np.ix_(rows, from_nodes)]
@@ -297,9 +286,9 @@ class DistanceTable:
                 order = np.argsort(from_nodes, kind="stable")
                 block = np.empty((rows.size, from_nodes.size), dtype=self._data.dtype)
                 block[:, order] = self._data[np.ix_(rows, from_nodes[order])]
-            return decode(block.T, self.unit)
-        # The dense branch's layout (Fortran order): a reduction over the result rounds the same
-        # whether the table is dense or lazy.
+            return decode(block.T, self.unit)  # Fortran order, as below
+        # One layout (Fortran order) whatever the rows come from (the table, lazy rows, extra
+        # targets): a reduction over the result rounds the same in every case.
         return np.asfortranarray(self.rows(to_nodes)[:, from_nodes].T, dtype=np.float64)
 
     def path(self, origin: int, target: int) -> tuple[np.ndarray, np.ndarray]:

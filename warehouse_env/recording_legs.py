@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from warehouse_env.distances import compute_rows
+from warehouse_env.distance_rows import compute_rows
 from warehouse_env.metrics import SegmentKind
 from warehouse_env.types import RobotState
 from warehouse_env.warehouse import Warehouse

@@ -15,12 +15,8 @@ import pytest
 from scipy.sparse.csgraph import dijkstra
 
 from tests.conftest import MAPS_DIR
-from warehouse_env.distances import (
-    DistanceTable,
-    cache_key,
-    cache_paths,
-    default_cache_dir,
-)
+from warehouse_env.distance_cache import cache_key, cache_paths
+from warehouse_env.distances import DistanceTable, default_cache_dir
 from warehouse_env.layouts import LayoutConfig, generate_layout
 from warehouse_env.mapfile import load_octile_map
 from warehouse_env.roadmap import Roadmap
@@ -621,6 +617,14 @@ def test_distances__matrix_has_one_memory_layout_dense_lazy_or_compact(
         np.testing.assert_array_equal(
             block.sum(axis=1), small_table.matrix(nodes, nodes).sum(axis=1)
         )
+    # Extra targets (pre-positioning nodes that are not table targets) keep that layout.
+    aisle = np.setdiff1d(np.arange(small_map.num_nodes), small_table.targets)[:3]
+    for table in (compact, lazy):
+        table.add_targets(aisle)
+        mixed = np.concatenate([nodes[:5], aisle])
+        block = table.matrix(nodes, mixed)
+        assert block.flags.f_contiguous
+        np.testing.assert_array_equal(block, table.between(nodes[:, None], mixed[None, :]))
 
 
 def test_distances__matrix_of_many_unsorted_origins_equals_between(
