@@ -394,35 +394,29 @@ class Simulator:
         seg["misled"].extend([False] * robots.size)
         return np.arange(first, first + robots.size)
 
-    def _resolve_pending(self, r: int, misled: bool) -> None:
-        if misled:
-            for i in self._pending[r]:
-                self._seg["misled"][i] = True
-        self._pending[r] = []
-        self._pending_count[r] = 0
-        self._pending_sector[r] = -1
-        self._pending_node[r] = -1
-        self._pending_m[r] = 0.0
-
-    def _resolve_pending_misled(self, robots: np.ndarray) -> None:
-        """:meth:`_resolve_pending` of ``robots`` (distinct), their pending legs misguided."""
+    def _resolve_pending(self, robots: np.ndarray, misled: np.ndarray | bool) -> None:
+        """Ends the pending pre-positioning legs of ``robots`` (distinct); those of the robots
+        with ``misled`` set end misguided. # robots, misled: (k,)"""
         flags = self._seg["misled"]
-        for r in robots.tolist():
-            for i in self._pending[r]:
-                flags[i] = True
+        for r, bad in zip(
+            robots.tolist(), np.broadcast_to(misled, robots.shape).tolist(), strict=True
+        ):
+            if bad:
+                for i in self._pending[r]:
+                    flags[i] = True
             self._pending[r] = []
         self._pending_count[robots] = 0
         self._pending_sector[robots] = -1
         self._pending_node[robots] = -1
         self._pending_m[robots] = 0.0
 
-    def _misled_by(self, r: int, sector: int, node: int) -> bool:
-        """Whether robot r's pending legs were misguided if it now serves ``sector`` at ``node``
-        (a pickup, or a new pre-positioning target): neither the sector it served nor its
-        target node."""
-        pending_sector = int(self._pending_sector[r])
-        same_sector = pending_sector >= 0 and sector == pending_sector
-        return not same_sector and node != int(self._pending_node[r])
+    def _misled_by(self, robots: np.ndarray, sector: np.ndarray, node: np.ndarray) -> np.ndarray:
+        """Whether the pending legs of ``robots`` were misguided if each now serves ``sector`` at
+        ``node`` (a pickup, or a new pre-positioning target): neither the sector it served nor
+        its target node. # (k,) bool"""
+        pending_sector = self._pending_sector[robots]
+        same_sector = (pending_sector >= 0) & (sector == pending_sector)
+        return ~same_sector & (node != self._pending_node[robots])
 
     def _publish(self, t: float) -> None:
         self._published = int(np.searchsorted(self.tasks.publish_s, t, side="right"))
@@ -549,20 +543,18 @@ class Simulator:
         holders = self.task_robot[target[is_task]]
         losers = holders[(holders >= 0) & (holders != robot[is_task]) & ~np.isin(holders, robot)]
         self._stop_many(np.concatenate([losers, robot]), t)
-        self._resolve_pending_misled(losers[self._pending_count[losers] > 0])
+        self._resolve_pending(losers[self._pending_count[losers] > 0], misled=True)
         # Pending pre-positioning legs end misguided unless the robot stays with that sector (or
-        # fetches a task at its target node): _misled_by, for all of them at once.
+        # fetches a task at its target node).
         pend = np.flatnonzero(self._pending_count[robot] > 0)
         if pend.size:
             r, k, target_p = robot[pend], kind[pend], target[pend]
             task_of = np.where(k == KIND_TASK, target_p, 0)
             served = np.where(k == KIND_TASK, self.tasks.sector[task_of], tag[pend])
             at = np.where(k == KIND_TASK, self.tasks.pickup[task_of], node_of[pend])
-            pending_sector = self._pending_sector[r]
-            same_sector = (pending_sector >= 0) & (served == pending_sector)
-            misled = ~same_sector & (at != self._pending_node[r])
+            misled = self._misled_by(r, served, at)
             misled |= (k != KIND_TASK) & (k != KIND_SECTOR) & (k != KIND_NODE)
-            self._resolve_pending_misled(r[misled])
+            self._resolve_pending(r[misled], misled=True)
         fetch, tasks = robot[is_task], target[is_task]
         self.robot_state[fetch] = TO_PICKUP
         self.robot_task[fetch] = tasks
@@ -682,9 +674,10 @@ class Simulator:
             depart = float(self.robot_ready_s[r])
             self._record(r, SEG_TO_PICKUP, depart, t, float(self.robot_leg_m[r]))
             task = int(self.robot_task[r])
-            if self._pending[r]:
-                sector, pickup = int(self.tasks.sector[task]), int(self.tasks.pickup[task])
-                self._resolve_pending(r, misled=self._misled_by(r, sector, pickup))
+            if self._pending_count[r]:
+                one = np.array([r])
+                misled = self._misled_by(one, self.tasks.sector[task], self.tasks.pickup[task])
+                self._resolve_pending(one, misled)
             self.task_pickup_s[task] = t
             self.task_picked_by[task] = r
             self._picked[task] = True
@@ -732,7 +725,7 @@ class Simulator:
                     self._claim(r, task, arrive)
             else:  # the hold ended (at the centre or on the way): release to idle
                 self._stop(r, t)
-                self._resolve_pending(r, misled=True)
+                self._resolve_pending(np.array([r]), misled=True)
         else:  # pragma: no cover - idle robots have no events
             self.robot_next_event_s[r] = np.inf
 
