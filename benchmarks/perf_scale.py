@@ -33,27 +33,25 @@ from typing import Any
 
 import numpy as np
 
+from warehouse_env.layouts import PRESETS
+
 TARGET = {"map": "warehouse_large", "robots": 500, "tasks": 20_000, "window_h": 4.0}
 ROBOTS = (50, 100, 200, 500, 1_000)
 TASKS_PER_ROBOT = 40
 MAP_SIZES = ("small", "middle", "large", "warehouse_small", "warehouse_large")
 MAP_ROBOTS = 200
-PRESETS = ("small", "middle", "large")
+
 ENV_STEPS = 300
 HORIZON = 10
 
 
 # ------------------------------------------------------------------------- child measurements
 def _warehouse(name: str, cache: str | None) -> Any:
-    from warehouse_env.layouts import generate_layout, preset
-    from warehouse_env.sectors import partition_storage
+    """A preset's layout (any fleet and task count go on it) or a map file by name or path."""
     from warehouse_env.warehouse import Warehouse
 
-    if name in PRESETS:  # the preset's layout, with any fleet and task count
-        spec = preset(name)
-        layout = generate_layout(spec.layout, name=name)
-        labels = partition_storage(layout.roadmap, spec.sectors, groups=layout.block_of)
-        return Warehouse.from_roadmap(layout.roadmap.with_sectors(labels), cache_dir=cache)
+    if name in PRESETS:
+        return Warehouse.from_preset(name, cache_dir=cache)
     return Warehouse.from_file(name, cache_dir=cache)
 
 
@@ -109,7 +107,10 @@ def child_episode(spec: dict[str, Any]) -> dict[str, Any]:
 
     result = scenario.simulator().run(Timed())
     ms = np.asarray(rounds) * 1e3
-    matched = ms[ms > 0.05 * np.median(ms)] if ms.size else ms  # skipped steps take microseconds
+    # A decision that skipped the matching (nothing changed) takes microseconds, a round
+    # milliseconds: rounds are the decisions above 5 % of the median (at 500 robots nearly every
+    # decision is a round, so the median is a round's).
+    matched = ms[ms > 0.05 * np.median(ms)] if ms.size else ms
     return {
         "steps": result.steps,
         "episode_s": result.wall_s,
@@ -132,12 +133,11 @@ def child_env(spec: dict[str, Any]) -> dict[str, Any]:
 
     import warehouse_env  # noqa: F401  (registers the environments)
     from benchmarks.perf_env import valid_random_action
-    from warehouse_env.mapfile import resolve_map_path
 
     warehouse = _warehouse(spec["map"], spec.get("cache"))
     env = gym.make(
         "warehouse_env/PreSchedule-v0",
-        map_file=str(resolve_map_path(spec["map"])),
+        map_file=spec["map"],
         robots=spec["robots"],
         tasks=spec["tasks"],
         arrival_window_s=spec["window_h"] * 3600.0,
