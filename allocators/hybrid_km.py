@@ -68,14 +68,20 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 from scipy.special import ndtr
 
 from allocators.registry import register
 from allocators.slots import Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.matching import BIG, RealTaskWeights, decision_signature, real_task_costs
+from warehouse_env.matching import (
+    BIG,
+    EXACT_TIES_UP_TO,
+    RealTaskWeights,
+    decision_signature,
+    match_or_stay,
+    real_task_costs,
+)
 from warehouse_env.placement import SectorAnchors, sector_anchors
 from warehouse_env.types import Forecast, RobotState
 from warehouse_env.warehouse import Warehouse
@@ -123,6 +129,9 @@ class HybridKMConfig:
         max_predicted_per_sector: Cap on slots per sector.
         past_frames: Frames of pre-episode history handed to the forecaster in front of the
             episode's frames (one day and some by default: enough for a seasonal model).
+        exact_ties_up_to: Candidate robots up to which the matching keeps its stay-column form;
+            above, its reduced form, the same optimal cost about twice as fast at 500 robots
+            (:func:`~warehouse_env.matching.match_or_stay`; ties may resolve differently).
     """
 
     alpha: float = 0.1
@@ -152,6 +161,7 @@ class HybridKMConfig:
     entropy_frames: int = 20
     max_predicted_per_sector: int = 50
     past_frames: int = 3000
+    exact_ties_up_to: int = EXACT_TIES_UP_TO
 
     def __post_init__(self) -> None:
         for name in (
@@ -180,6 +190,11 @@ class HybridKMConfig:
                 raise ValueError(f"HybridKMConfig.{name} must be a positive integer")
         if not self.completion_window_s > 0:
             raise ValueError("HybridKMConfig.completion_window_s must be > 0")
+        if not isinstance(self.exact_ties_up_to, int) or self.exact_ties_up_to < 0:
+            raise ValueError(
+                "HybridKMConfig.exact_ties_up_to must be an integer >= 0; "
+                f"got {self.exact_ties_up_to!r}"
+            )
         if self.hold_s is not None and not self.hold_s > 0:
             raise ValueError(f"HybridKMConfig.hold_s must be > 0 or None; got {self.hold_s}")
         if self.placement not in ("anchors", "centre"):
@@ -456,11 +471,8 @@ class HybridKMAllocator:
         if robots.size == 0 or (unchanged and not new_round):
             return Assignment.empty()
         cost, real_tasks = self.cost_matrix(view, robots, slots)
-        rows, cols = linear_sum_assignment(cost)
-        valid = cost[rows, cols] < BIG / 2  # a forbidden pair is no match
-        return self._to_assignment(
-            view, robots, rows[valid], cols[valid], real_tasks, slots, new_round
-        )
+        rows, cols = match_or_stay(cost, real_tasks.size, self.config.exact_ties_up_to)
+        return self._to_assignment(view, robots, rows, cols, real_tasks, slots, new_round)
 
     def real_task_weights(self) -> RealTaskWeights:
         """The real-task part of the config, for :func:`~warehouse_env.matching.real_task_costs`."""
@@ -481,10 +493,13 @@ class HybridKMAllocator:
     def cost_matrix(
         self, view: AllocationView, robots: np.ndarray, slots: Slots
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The cost of every candidate robot against the real tasks, the slots and staying.
+        """The cost of every candidate robot against the real tasks and the slots.
+
+        Staying (keeping the current plan) costs 0 and is added by
+        :func:`~warehouse_env.matching.match_or_stay`.
 
         Returns:
-            The cost # (robots, real + slots + robots) and the real tasks' ids # (real,).
+            The cost # (robots, real + slots) and the real tasks' ids # (real,).
         """
         cfg = self.config
         scale, speed = self._scale, view.speed_mps
@@ -496,7 +511,7 @@ class HybridKMAllocator:
             view, robots, node, delay_m, eta, scale, self.real_task_weights()
         )
         n_real, n_slot, n_rob = real_tasks.size, len(slots), robots.size
-        cost = np.zeros((n_rob, n_real + n_slot + n_rob))
+        cost = np.zeros((n_rob, n_real + n_slot))
         cost[:, :n_real] = real_cost
         sector = view.robot_sector[robots]
         holding = (view.robot_state[robots] == PREPOSITIONING) & (sector >= 0)
@@ -539,10 +554,7 @@ class HybridKMAllocator:
                     block[rows] += np.where(same, 0.0, switch[:, None])
                 here = same & (slots.node[None, :] == view.robot_target_node[robots][rows][:, None])
                 block[rows] -= np.where(here, cfg.hysteresis, 0.0)
-            cost[:, n_real : n_real + n_slot] = block
-        stay = np.full((n_rob, n_rob), BIG)
-        np.fill_diagonal(stay, 0.0)
-        cost[:, n_real + n_slot :] = stay
+            cost[:, n_real:] = block
         return cost, real_tasks
 
     def _to_assignment(

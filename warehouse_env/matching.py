@@ -24,6 +24,15 @@ The cost of robot ``j`` for real task ``i`` (Hybrid-KM's ``C_ij`` with ``alpha =
 
 ``d`` from the robot once free (the node it reaches next), ``scale`` the largest
 centre-to-centre sector distance; loaded robots cannot take a real task (``BIG``).
+
+**Solving it** (:func:`match_or_stay`, also Hybrid-KM's): every robot may keep its plan at cost
+0 instead of taking a column. Up to :data:`EXACT_TIES_UP_TO` candidate robots this is one
+Hungarian assignment with one stay column per robot, as the recorded episodes were made. Above
+it the same problem is solved in a *reduced form* with the same optimal cost, about twice as
+fast at 500 robots: the stay block is dropped (costs clamped at 0), and when every robot that
+may take a real task prefers each real task to anything else and there are at least as many real
+tasks as such robots, the real tasks and the rest are two separate assignments. Among optima of
+equal cost the reduced form may pick another one (idle robots on one station node are ties).
 """
 
 from __future__ import annotations
@@ -38,6 +47,7 @@ from warehouse_env.types import RobotState
 from warehouse_env.warehouse import Warehouse
 
 BIG = 1.0e9  # a forbidden pair
+EXACT_TIES_UP_TO = 200  # candidate robots up to which match_or_stay keeps the stay-column form
 TO_PICKUP, PREPOSITIONING, LOADED = (
     int(RobotState.TO_PICKUP),
     int(RobotState.PREPOSITIONING),
@@ -116,12 +126,37 @@ def real_task_costs(
         candidate.
     """
     w = weights
-    speed = view.speed_mps
     held_by = view.open_robot
     if robots.size >= np.count_nonzero(view.robot_state != LOADED):
         real = np.arange(held_by.size)  # every holder (fetching, not loaded) is a candidate
     else:
         real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
+    real_tasks = view.open_tasks[real]
+    loaded = view.robot_state[robots] == LOADED
+    if not loaded.any():
+        return _free_robot_costs(view, robots, node, delay_m, eta, scale, w, real), real_tasks
+    # Loaded robots cannot take a real task: only the others' distances are read.
+    cost = np.full((robots.size, real.size), BIG)
+    free = np.flatnonzero(~loaded)
+    cost[free] = _free_robot_costs(
+        view, robots[free], node[free], delay_m[free], eta, scale, w, real
+    )
+    return cost, real_tasks
+
+
+def _free_robot_costs(
+    view: AllocationView,
+    robots: np.ndarray,
+    node: np.ndarray,
+    delay_m: np.ndarray,
+    eta: np.ndarray,
+    scale: float,
+    w: RealTaskWeights,
+    real: np.ndarray,
+) -> np.ndarray:
+    """:func:`real_task_costs` of robots none of which is loaded, for the open tasks ``real``
+    (indices into the view's open tasks). # (robots, real)"""
+    speed = view.speed_mps
     real_tasks = view.open_tasks[real]
     real_sector = view.open_sector[real]
     n_real = real.size
@@ -151,10 +186,91 @@ def real_task_costs(
             leave = w.leave_weight * w.beta * view.robot_pending_m[robots][rows] / scale
             leave = leave[:, None] + w.leave_bonus_share * w.real_task_bonus
         cost[np.ix_(rows, np.arange(n_real))] += np.where(away, leave, 0.0)
-    loaded = view.robot_state[robots] == LOADED
-    if loaded.any():  # loaded robots cannot take a real task
-        cost[loaded, :] = BIG
-    return cost, real_tasks
+    return cost
+
+
+def match_or_stay(
+    cost: np.ndarray, n_real: int = 0, exact_ties_up_to: int = EXACT_TIES_UP_TO
+) -> tuple[np.ndarray, np.ndarray]:
+    """The least-cost matching of rows to columns where every row may also stay (cost 0).
+
+    Args:
+        cost: The cost of each row (robot) for each column (task, slot); ``BIG`` forbids a pair.
+            # (rows, columns)
+        n_real: The first ``n_real`` columns are real tasks (lets the reduced form split them
+            off, module docstring).
+        exact_ties_up_to: Up to this many rows, one assignment with a stay column per row (the
+            tie order of the recorded episodes); above, the reduced form of the same problem.
+
+    Returns:
+        The matched rows # (matched,), ascending, and their columns # (matched,): the pairs of
+        an optimal matching, rows that stay left out.
+    """
+    n_rows, n_cols = cost.shape
+    if n_rows <= exact_ties_up_to:
+        full = np.zeros((n_rows, n_cols + n_rows))
+        full[:, :n_cols] = cost
+        stay = np.full((n_rows, n_rows), BIG)
+        np.fill_diagonal(stay, 0.0)
+        full[:, n_cols:] = stay
+        rows, cols = linear_sum_assignment(full)
+        keep = (cols < n_cols) & (full[rows, cols] < BIG / 2)
+        return rows[keep], cols[keep]
+    split = _real_task_split(cost, n_real)
+    if split is None:
+        return _clamped_matching(cost)
+    takers, rest = split  # every taker takes a real task in every optimum
+    rows, cols = linear_sum_assignment(cost[takers, :n_real])
+    other_rows, other_cols = _clamped_matching(cost[np.ix_(rest, np.arange(n_real, n_cols))])
+    rows = np.concatenate([takers[rows], rest[other_rows]])
+    cols = np.concatenate([cols, other_cols + n_real])
+    order = np.argsort(rows, kind="stable")
+    return rows[order], cols[order]
+
+
+def _clamped_matching(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`match_or_stay` without the stay block: costs clamped at 0, rows and columns with
+    nothing below 0 left out (they stay, they are not taken), zero columns padded in so that
+    every row can stay. A full matching of that matrix is an optimal partial one of the original
+    (its pairs below 0; a pair at or above 0 is never better than staying)."""
+    negative = cost < 0
+    rows = np.flatnonzero(negative.any(axis=1))
+    cols = np.flatnonzero(negative.any(axis=0))
+    if rows.size == 0:
+        return rows, cols[:0]
+    sub = np.minimum(cost[np.ix_(rows, cols)], 0.0)
+    if rows.size > cols.size:
+        sub = np.concatenate([sub, np.zeros((rows.size, rows.size - cols.size))], axis=1)
+    r, c = linear_sum_assignment(sub)
+    keep = (c < cols.size) & (sub[r, c] < 0)
+    return rows[r[keep]], cols[c[keep]]
+
+
+def _real_task_split(cost: np.ndarray, n_real: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The rows that take a real task in every optimum and the others, when that is provable.
+
+    The takers are the rows allowed any real task. When each of them may take every real task,
+    likes each better than staying and than any other column, and the real tasks are at least as
+    many as the takers, a taker left without a real task would leave one open that it prefers:
+    no optimum does that, so the takers and the real tasks form an assignment of their own.
+    None when any condition fails.
+    """
+    if n_real == 0:
+        return None
+    real = cost[:, :n_real]
+    allowed = real < BIG / 2
+    takers_mask = allowed.any(axis=1)
+    takers = np.flatnonzero(takers_mask)
+    if takers.size == 0 or takers.size > n_real or not allowed[takers].all():
+        return None
+    worst_real = real[takers].max(axis=1)
+    if cost.shape[1] > n_real:
+        best_other = np.minimum(cost[takers, n_real:].min(axis=1), 0.0)
+    else:
+        best_other = np.zeros(takers.size)
+    if not (worst_real < best_other).all():
+        return None
+    return takers, np.flatnonzero(~takers_mask)
 
 
 def decision_signature(view: AllocationView, frame: int, robots: np.ndarray) -> tuple[int, ...]:
@@ -182,12 +298,16 @@ class RealTaskMatcher:
 
     Args:
         weights: The cost weights (Hybrid-KM's defaults when None).
+        exact_ties_up_to: :func:`match_or_stay`'s switch to the reduced form.
     """
 
     name = "real-task-matcher"
 
-    def __init__(self, weights: RealTaskWeights | None = None) -> None:
+    def __init__(
+        self, weights: RealTaskWeights | None = None, exact_ties_up_to: int = EXACT_TIES_UP_TO
+    ) -> None:
         self.weights = weights or RealTaskWeights()
+        self.exact_ties_up_to = exact_ties_up_to
         self._scale = 1.0
         self._frame = -1
         self._signature: tuple[int, ...] = ()
@@ -218,17 +338,8 @@ class RealTaskMatcher:
         real_cost, real_tasks = real_task_costs(
             view, robots, node, delay_m, eta, self._scale, self.weights
         )
-        n_real, n_rob = real_tasks.size, robots.size
-        cost = np.zeros((n_rob, n_real + n_rob))
-        cost[:, :n_real] = real_cost
-        stay = np.full((n_rob, n_rob), BIG)
-        np.fill_diagonal(stay, 0.0)
-        cost[:, n_real:] = stay
-        rows, cols = linear_sum_assignment(cost)
-        valid = cost[rows, cols] < BIG / 2  # a forbidden pair is no match
-        rows, cols = rows[valid], cols[valid]
-        real = cols < n_real
-        task_r, task_t = robots[rows[real]], real_tasks[cols[real]]
+        rows, cols = match_or_stay(real_cost, real_tasks.size, self.exact_ties_up_to)
+        task_r, task_t = robots[rows], real_tasks[cols]
         changed = view.robot_task[task_r] != task_t
         task_r, task_t = task_r[changed], task_t[changed]
         if task_r.size == 0:

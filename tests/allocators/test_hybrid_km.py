@@ -18,6 +18,7 @@ from allocators.hybrid_km import (
 )
 from tests.conftest import corridor_warehouse
 from warehouse_env.allocation import AssignKind
+from warehouse_env.matching import match_or_stay
 from warehouse_env.metrics import SegmentKind, compute_metrics
 from warehouse_env.scenario import ScenarioConfig, build_scenario
 from warehouse_env.simulator import Simulator
@@ -86,6 +87,8 @@ def test_config__rejects_bad_weights() -> None:
         HybridKMConfig(hold_s=0.0)
     with pytest.raises(ValueError, match="placement"):
         HybridKMConfig(placement="corner")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="exact_ties_up_to"):
+        HybridKMConfig(exact_ties_up_to=-1)
     with pytest.raises(ValueError, match="needs a forecaster"):
         allocators.make("hybrid-km")
 
@@ -296,3 +299,28 @@ def test_hybrid_km__never_gives_a_task_to_two_robots(
         held = sim.robot_task[sim.robot_task >= 0]
         assert held.size == np.unique(held).size
     assert np.isfinite(sim.task_delivered_s).sum() == sim.delivered
+
+
+class BothForms(HybridKMAllocator):
+    """Hybrid-KM that solves every round in both forms and keeps the two optimal costs."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.totals: list[tuple[float, float]] = []
+
+    def cost_matrix(self, view, robots, slots):
+        cost, real_tasks = super().cost_matrix(view, robots, slots)
+        pairs = [match_or_stay(cost, real_tasks.size, limit) for limit in (10**9, 0)]
+        self.totals.append(tuple(float(cost[r, c].sum()) for r, c in pairs))
+        return cost, real_tasks
+
+
+def test_hybrid_km__reduced_matching_has_the_exact_optimal_cost_on_every_round() -> None:
+    # Real rounds (ties from robots on one station node, forbidden pairs, slots, loaded robots
+    # planned from their drop-off): the reduced form's optimum costs what the exact one does.
+    policy = BothForms(FrameForecaster(spread([3.0, 1.0, 0.0, 2.0, 4.0, 0.5])))
+    result = small_sim(robots=12, tasks=150).run(policy)
+    assert result.metrics.tasks_delivered == 150
+    assert len(policy.totals) > 50
+    exact, reduced = np.array(policy.totals).T
+    np.testing.assert_allclose(reduced, exact, rtol=0, atol=1e-9)
