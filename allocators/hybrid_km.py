@@ -65,18 +65,24 @@ with robots free now only (``plan_loaded=False``). ``benchmarks/ablation.py`` me
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.special import ndtr
 
+from allocators.hybrid_config import HybridKMConfig
+from allocators.hybrid_terms import (
+    confidence_term,
+    entropy_score,
+    expected_saving,
+    uncertainty_cost,
+)
 from allocators.registry import register
 from allocators.slots import Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.matching import (
     BIG,
-    EXACT_TIES_UP_TO,
     RealTaskWeights,
     decision_signature,
     match_or_stay,
@@ -91,185 +97,6 @@ IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
 
 class Forecaster(Protocol):
     def predict(self, history: TaskFlowDataset) -> Forecast: ...
-
-
-@dataclass(frozen=True)
-class HybridKMConfig:
-    """Weights and rules of Hybrid-KM (module docstring).
-
-    Attributes:
-        alpha: Weight of the uncertainty term ``u`` (slots only).
-        beta: Weight of the normalised distance (and of the saving, for slots).
-        sigma: Weight of the sector completion rate ``eta_S``.
-        mu: Mix of confidence and entropy score in ``u``.
-        horizon_frames: Forecast horizon, frames: how far ahead slots are placed.
-        hold_s: How long a pre-positioned robot is held (renewed at each round while it keeps a
-            slot); None = the forecast horizon, released when a round does not support it (v0).
-        sector_lock: Held robots may only take real tasks of their sector (v0).
-        slot_timing: Place slots at their expected time (False: all due now, v0).
-        placement: ``"anchors"`` (greedy p-median of past pickups) or ``"centre"`` (v0).
-        anchors_per_sector: Anchor nodes per sector.
-        saving_gate: Send a robot only when its expected saving is positive (False: when the
-            paper's cost is below ``stay_cost``, v0).
-        stay_cost: The v0 gate.
-        misguide_weight: ``kappa``: metres of misguided trip counted per metre saved.
-        slack_weight: ``tau``: cost per metre-equivalent a robot would arrive early.
-        leave_weight: A held robot taking a real task outside its sector pays this times the
-            sector's station distance (normalised).
-        hysteresis: Discount of a robot's current choice (normalised distance units).
-        real_task_bonus: Subtracted from real-task costs so real tasks are served first.
-        age_weight: Metres of detour worth one second of a real task's age.
-        rematch: Robots heading to a real task take part in every matching.
-        plan_loaded: Loaded robots take part in the slots, from their drop-off once free: a slot
-            matched to one is reserved for it (nothing is sent; the next matching plans again),
-            so an idle robot far away is not sent ahead where a robot about to be free is
-            nearer. (Real tasks go to robots free now, as in null-km.)
-        completion_window_s: Window of the completion rate ``eta_S``.
-        entropy_frames: Frames of history in the entropy score.
-        max_predicted_per_sector: Cap on slots per sector.
-        past_frames: Frames of pre-episode history handed to the forecaster in front of the
-            episode's frames (one day and some by default: enough for a seasonal model).
-        exact_ties_up_to: Candidate robots up to which the matching keeps its stay-column form;
-            above, its reduced form, the same optimal cost about twice as fast at 500 robots
-            (:func:`~warehouse_env.matching.match_or_stay`; ties may resolve differently).
-    """
-
-    alpha: float = 0.1
-    beta: float = 1.0
-    sigma: float = 0.05
-    mu: float = 0.5
-    horizon_frames: int = 10
-    hold_s: float | None = 600.0
-    sector_lock: bool = False
-    slot_timing: bool = True
-    placement: Literal["anchors", "centre"] = "anchors"
-    anchors_per_sector: int = 4
-    saving_gate: bool = True
-    stay_cost: float = 0.6
-    misguide_weight: float = 6.0
-    slack_weight: float = 0.2
-    travel_weight: float = 0.1
-    leave_weight: float = 10.0
-    leave_bonus_share: float = 0.0
-    hysteresis: float = 0.05
-    real_task_bonus: float = 10.0
-    age_weight: float = 0.0
-    rematch: bool = True
-    retarget: bool = True
-    plan_loaded: bool = True
-    completion_window_s: float = 600.0
-    entropy_frames: int = 20
-    max_predicted_per_sector: int = 50
-    past_frames: int = 3000
-    exact_ties_up_to: int = EXACT_TIES_UP_TO
-
-    def __post_init__(self) -> None:
-        for name in (
-            "alpha",
-            "beta",
-            "sigma",
-            "hysteresis",
-            "real_task_bonus",
-            "misguide_weight",
-            "slack_weight",
-            "leave_weight",
-            "age_weight",
-        ):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"HybridKMConfig.{name} must be >= 0; got {getattr(self, name)}")
-        if not 0 <= self.mu <= 1:
-            raise ValueError(f"HybridKMConfig.mu must lie in [0, 1]; got {self.mu}")
-        for name in (
-            "horizon_frames",
-            "entropy_frames",
-            "max_predicted_per_sector",
-            "past_frames",
-            "anchors_per_sector",
-        ):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"HybridKMConfig.{name} must be a positive integer")
-        if not self.completion_window_s > 0:
-            raise ValueError("HybridKMConfig.completion_window_s must be > 0")
-        if not isinstance(self.exact_ties_up_to, int) or self.exact_ties_up_to < 0:
-            raise ValueError(
-                "HybridKMConfig.exact_ties_up_to must be an integer >= 0; "
-                f"got {self.exact_ties_up_to!r}"
-            )
-        if self.hold_s is not None and not self.hold_s > 0:
-            raise ValueError(f"HybridKMConfig.hold_s must be > 0 or None; got {self.hold_s}")
-        if self.placement not in ("anchors", "centre"):
-            raise ValueError(
-                f"HybridKMConfig.placement must be 'anchors' or 'centre'; got {self.placement!r}"
-            )
-
-
-def confidence_term(mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """``Con`` per sector: relative uncertainty of the expected count over the horizon.
-
-    Args:
-        mean: # (λ, H) expected tasks per frame.
-        std: # (λ, H) their uncertainty.
-    Returns:
-        # (λ,) in [0, 1); 0 for a certain forecast.
-    """
-    spread = np.sqrt((np.asarray(std, dtype=np.float64) ** 2).sum(axis=1))
-    expected = np.asarray(mean, dtype=np.float64).sum(axis=1)
-    return np.divide(
-        spread, expected + spread, out=np.zeros_like(spread), where=expected + spread > 0
-    )
-
-
-def entropy_score(counts: np.ndarray) -> np.ndarray:
-    """``EnScore`` per sector: normalised Shannon entropy of the recent counts.
-
-    Args:
-        counts: # (frames, λ) tasks per frame, oldest first.
-    Returns:
-        # (λ,) in [0, 1]: 1 when the tasks are spread evenly over the frames, 0 when there are
-        none or they all fell in one frame.
-    """
-    counts = np.asarray(counts, dtype=np.float64)
-    frames = counts.shape[0]
-    total = counts.sum(axis=0)
-    p = np.divide(counts, total, out=np.zeros_like(counts), where=total > 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h = -np.where(p > 0, p * np.log(p), 0.0).sum(axis=0)
-    return h / np.log(frames) if frames > 1 else np.zeros(counts.shape[1])
-
-
-def uncertainty_cost(con: np.ndarray, enscore: np.ndarray, mu: float) -> np.ndarray:
-    """``u(T) = mu * Con(T) - (1 - mu) * EnScore(X_raw)`` per sector."""
-    return mu * np.asarray(con) - (1.0 - mu) * np.asarray(enscore)
-
-
-def expected_saving(
-    distance_m: np.ndarray,
-    arrival_s: np.ndarray,
-    due_s: np.ndarray,
-    station_m: np.ndarray,
-    residual_m: np.ndarray,
-    confidence: np.ndarray,
-    speed_mps: float,
-    misguide_weight: float,
-    slack_weight: float,
-) -> np.ndarray:
-    """Metres of pickup distance a robot saves by serving a slot (module docstring).
-
-    Args:
-        distance_m: Distance from each robot to each slot's node. # (robots, slots)
-        arrival_s: When each robot would be there. # (robots, slots)
-        due_s: Each slot's due time. # (slots,)
-        station_m: ``D_S`` of each slot's sector. # (slots,)
-        residual_m: ``rho`` of each slot. # (slots,)
-        confidence: ``q`` of each slot. # (slots,)
-    Returns:
-        # (robots, slots)
-    """
-    late = np.maximum(0.0, arrival_s - due_s[None, :]) * speed_mps
-    slack = np.maximum(0.0, due_s[None, :] - arrival_s) * speed_mps
-    value = confidence[None, :] * np.maximum(0.0, (station_m - residual_m)[None, :] - late)
-    risk = (1.0 - confidence)[None, :] * misguide_weight * distance_m
-    return value - risk - slack_weight * slack
 
 
 @dataclass

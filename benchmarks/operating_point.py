@@ -99,7 +99,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="results/operating-point")
     args = parser.parse_args()
-    from allocators.hybrid_km import HybridKMConfig
+    from allocators.hybrid_config import HybridKMConfig
 
     if args.knob not in HybridKMConfig.__dataclass_fields__:
         raise SystemExit(f"--knob {args.knob!r} is not a HybridKMConfig field")

@@ -276,7 +276,7 @@ def prescheduling_policy(
         return made, info
     if not predictor:
         raise ValueError("hybrid-km needs --predictor NAME_OR_CHECKPOINT (e.g. historical-average)")
-    from allocators.hybrid_km import HybridKMConfig
+    from allocators.hybrid_config import HybridKMConfig
     from predictors.precomputed import PrecomputedForecaster
 
     start = time.perf_counter()

@@ -8,9 +8,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import allocators
-from allocators.hybrid_km import (
-    HybridKMAllocator,
-    HybridKMConfig,
+from allocators.hybrid_config import HybridKMConfig
+from allocators.hybrid_km import HybridKMAllocator
+from allocators.hybrid_terms import (
     confidence_term,
     entropy_score,
     expected_saving,
