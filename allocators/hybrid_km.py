@@ -349,9 +349,11 @@ class HybridKMAllocator:
             u, confidence = self.slot_terms(slots)
             block = cfg.alpha * u[None, :] + cfg.sigma * eta[slots.sector][None, :]
             if cfg.saving_gate:
+                arrival = d_slot / speed
+                arrival += view.now_s
                 saving = expected_saving(
                     d_slot,
-                    view.now_s + d_slot / speed,
+                    arrival,
                     slots.due_s,
                     self._station_m[slots.sector],
                     slots.residual_m,
@@ -360,9 +362,15 @@ class HybridKMAllocator:
                     cfg.misguide_weight,
                     cfg.slack_weight,
                 )
-                extra = d_slot - self._station_m[slots.sector][None, :]
-                saving = saving - cfg.travel_weight * extra
-                block = np.where(saving > 0, block - cfg.beta * saving / scale, BIG)
+                # In place, each operation as in: saving -= t_w * (d - D_S);
+                # block = where(saving > 0, block - beta * saving / scale, BIG).
+                extra = np.subtract(d_slot, self._station_m[slots.sector][None, :], out=arrival)
+                extra *= cfg.travel_weight
+                saving -= extra
+                gain = np.multiply(saving, cfg.beta, out=extra)
+                gain /= scale
+                block = np.subtract(block, gain, out=gain)
+                block[~(saving > 0)] = BIG
             else:
                 block = block + cfg.beta * d_slot / scale
                 block = np.where(block < cfg.stay_cost, block - cfg.stay_cost, BIG)

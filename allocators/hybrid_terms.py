@@ -57,7 +57,7 @@ def expected_saving(
     misguide_weight: float,
     slack_weight: float,
 ) -> np.ndarray:
-    """Metres of pickup distance a robot saves by serving a slot (module docstring).
+    """Metres of pickup distance a robot saves by serving a slot (:mod:`allocators.hybrid_km`).
 
     Args:
         distance_m: Distance from each robot to each slot's node. # (robots, slots)
@@ -69,8 +69,21 @@ def expected_saving(
     Returns:
         # (robots, slots)
     """
-    late = np.maximum(0.0, arrival_s - due_s[None, :]) * speed_mps
-    slack = np.maximum(0.0, due_s[None, :] - arrival_s) * speed_mps
-    value = confidence[None, :] * np.maximum(0.0, (station_m - residual_m)[None, :] - late)
-    risk = (1.0 - confidence)[None, :] * misguide_weight * distance_m
-    return value - risk - slack_weight * slack
+    # In place on three (robots, slots) arrays, each operation as in
+    #   late = (arrival - due)+ * speed;  slack = (due - arrival)+ * speed
+    #   q * ((D_S - rho) - late)+ - ((1 - q) * kappa) * d - tau * slack
+    # so the result is the same to the bit (a hot path at hundreds of robots).
+    early = np.subtract(arrival_s, due_s[None, :])  # arrival - due
+    value = np.maximum(0.0, early)
+    value *= speed_mps  # late
+    np.subtract((station_m - residual_m)[None, :], value, out=value)
+    np.maximum(0.0, value, out=value)
+    value *= confidence[None, :]
+    np.negative(early, out=early)  # due - arrival, exactly
+    np.maximum(0.0, early, out=early)
+    early *= speed_mps  # slack
+    risk = ((1.0 - confidence) * misguide_weight)[None, :] * distance_m
+    value -= risk
+    early *= slack_weight
+    value -= early
+    return value
