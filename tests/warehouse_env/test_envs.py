@@ -161,6 +161,32 @@ def test_envs__robot_task_slot_names_the_slot_a_robot_fetches() -> None:
     assert (obs["robot_task_slot"][env.core.sim.robot_state != RobotState.TO_PICKUP] == -1).all()
 
 
+def test_envs__cost_block_is_every_robots_distance_plus_delay_at_every_step() -> None:
+    # The fixed targets' distances are kept per robot while its next-free node stays the same:
+    # after moves, new episodes and another seed they must still equal a fresh computation.
+    env = PreScheduleEnv(**SMALL)
+    core = env.core
+    rng = np.random.default_rng(0)
+    for seed in (1, 2):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(120):
+            sim = core.sim
+            node, ready = sim.robot_positions()
+            delay_m = np.maximum(0.0, ready - sim.now_s)[:, None] * sim.config.speed_mps
+            targets = np.concatenate([core.warehouse.sectors.centre, core.candidate_nodes])
+            fixed = core.warehouse.distances.matrix(node, targets) + delay_m
+            np.testing.assert_array_equal(
+                obs["cost"][:, core.num_slots :], np.minimum(fixed, core.far_m)
+            )
+            m = int(obs["task_valid"].sum())
+            pickups = sim.tasks.pickup[core._slots]
+            tasks = core.warehouse.distances.matrix(node, pickups) + delay_m
+            np.testing.assert_array_equal(obs["cost"][:, :m], np.minimum(tasks, core.far_m))
+            mask = obs["action_mask"].astype(bool)
+            action = np.array([rng.choice(np.flatnonzero(row)) for row in mask])
+            obs, *_ = env.step(action)
+
+
 def test_envs__unknown_load_lists_the_valid_ones() -> None:
     with pytest.raises(ValueError, match="unknown load 'rush'; valid loads: light"):
         PreScheduleEnv(load="rush")
