@@ -193,11 +193,6 @@ class DecisionCore:
         self.last_forecast: Any = None  # set by ForecastObservation, read by the viewer
         self._viewer: Any = None
         self._slots = np.zeros(0, dtype=np.int64)
-        # Distances to the fixed targets (sector centres, candidate nodes) per robot, kept while
-        # the robot's next-free node stays the same (a trip's end, an idle robot's node).
-        self._fixed_targets = np.concatenate([warehouse.sectors.centre, self.candidate_nodes])
-        self._fixed_node = np.full(self.num_robots, -1, dtype=np.int64)  # (robots,)
-        self._fixed_m = np.zeros((self.num_robots, self._fixed_targets.size))  # (robots, targets)
         self.observation_space = self._observation_space()
         self.action_space = spaces.MultiDiscrete(
             np.full(self.num_robots, self.num_candidates, dtype=np.int64)
@@ -273,14 +268,12 @@ class DecisionCore:
         wait[:m] = sim.now_s - sim.tasks.publish_s[open_ids]
         delay = np.maximum(0.0, ready - sim.now_s)
         cost = np.zeros((r, self.num_cost_columns))
-        delay_m = delay[:, None] * sim.config.speed_mps
-        distances = self.warehouse.distances
-        cost[:, :m] = distances.matrix(node, sim.tasks.pickup[open_ids]) + delay_m
-        moved = np.flatnonzero(node != self._fixed_node)
-        if moved.size:
-            self._fixed_m[moved] = distances.matrix(node[moved], self._fixed_targets)
-            self._fixed_node[moved] = node[moved]
-        cost[:, k:] = self._fixed_m + delay_m
+        targets = np.concatenate(
+            [sim.tasks.pickup[open_ids], self.warehouse.sectors.centre, self.candidate_nodes]
+        )
+        cost[:, np.r_[0:m, k : self.num_cost_columns]] = (
+            self.warehouse.distances.matrix(node, targets) + delay[:, None] * sim.config.speed_mps
+        )
         mask = np.zeros((r, self.num_candidates), dtype=np.int8)
         mask[:, 0] = 1
         free = state != RobotState.LOADED
