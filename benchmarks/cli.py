@@ -417,9 +417,11 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
 
     add_tables_parser(sub)
     add_leaderboard_parser(sub)
+    from benchmarks.cache import add_cache_parser
     from benchmarks.replay import add_replay_parser
 
     add_replay_parser(sub)
+    add_cache_parser(sub)
 
     render = sub.add_parser(
         "render",

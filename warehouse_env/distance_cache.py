@@ -4,17 +4,25 @@ An entry is keyed by the SHA-256 of the graph, the target list and (for compact 
 storage type; its metadata holds the key, the shape, the dtype and a CRC-32 of the data. A
 missing, truncated, corrupted or stale entry is reported with a warning and rebuilt, never trusted.
 Writes go through a temporary file and an atomic rename, so an interrupted build leaves no half
-entry behind.
+entry behind (a process killed while writing leaves a ``.tmp`` file, which
+:func:`cache_entries` lists and :func:`remove_entries` deletes).
+
+A table of a competition map is large (``warehouse_large``: 1.9 GB), so each load marks its
+entry as used (the metadata file's modification time): :func:`cache_entries` lists entries with
+their size and last use, and ``warehouse-bench cache --unused-days N`` removes the stale ones.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import tempfile
+import time
 import warnings
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +73,7 @@ def load_cached(
             raise ValueError(f"the data file holds {data.dtype} {data.shape}")
         if checksum(data) != meta.get("crc32"):
             raise ValueError("its checksum does not match (the file is corrupted)")
+        _mark_used(meta_path)
         return data
     except (OSError, ValueError, EOFError, json.JSONDecodeError, TypeError, AttributeError) as exc:
         warnings.warn(
@@ -105,3 +114,82 @@ def store_cached(directory: Path, key: str, data: np.ndarray) -> None:
             RuntimeWarning,
             stacklevel=3,
         )
+
+
+def _mark_used(meta_path: Path) -> None:
+    """Sets the entry's last use to now (nothing happens on a read-only cache)."""
+    with contextlib.suppress(OSError):
+        os.utime(meta_path)
+
+
+@dataclass(frozen=True)
+class CacheEntry:
+    """One entry of a distance-table cache folder.
+
+    Attributes:
+        paths: Its files (the data and the metadata; one ``.tmp`` file for a partial write).
+        size_bytes: Their total size.
+        last_used_s: When it was last written or loaded (seconds since the epoch).
+        description: ``"(targets, nodes) dtype"``, or why the entry is unusable.
+        usable: Both files there and the metadata readable (a load still checks the data).
+    """
+
+    paths: tuple[Path, ...]
+    size_bytes: int
+    last_used_s: float
+    description: str
+    usable: bool
+
+    def age_days(self, now_s: float | None = None) -> float:
+        """Days since its last use."""
+        return ((time.time() if now_s is None else now_s) - self.last_used_s) / 86400.0
+
+
+def cache_entries(directory: Path) -> list[CacheEntry]:
+    """The distance tables (and partial writes) in ``directory``, least recently used first."""
+    if not directory.is_dir():
+        return []
+    entries = []
+    stems = {p.name.split(".")[0] for p in directory.glob("dist-*.npy")}
+    stems |= {p.name.split(".")[0] for p in directory.glob("dist-*.json")}
+    for stem in sorted(stems):
+        data_path, meta_path = directory / f"{stem}.npy", directory / f"{stem}.json"
+        paths = tuple(p for p in (data_path, meta_path) if p.exists())
+        usable, description = False, "metadata missing"
+        if meta_path.exists():
+            try:
+                meta = json.loads(meta_path.read_text())
+                shape, dtype = tuple(meta["shape"]), str(meta["dtype"])
+                usable = data_path.exists()
+                description = f"{shape} {dtype}" if usable else "data file missing"
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                description = f"metadata unreadable ({exc})"
+        entries.append(_entry(paths, description, usable))
+    for tmp in sorted(directory.glob("dist-*.tmp")):
+        entries.append(_entry((tmp,), "partial write (interrupted)", False))
+    return sorted(entries, key=lambda e: e.last_used_s)
+
+
+def _entry(paths: tuple[Path, ...], description: str, usable: bool) -> CacheEntry:
+    stats = [p.stat() for p in paths]
+    return CacheEntry(
+        paths=paths,
+        size_bytes=sum(st.st_size for st in stats),
+        last_used_s=max(st.st_mtime for st in stats),
+        description=description,
+        usable=usable,
+    )
+
+
+def remove_entries(entries: list[CacheEntry]) -> int:
+    """Deletes the entries' files; returns the bytes freed (files already gone are skipped)."""
+    freed = 0
+    for entry in entries:
+        for path in entry.paths:
+            try:
+                size = path.stat().st_size
+                path.unlink()
+                freed += size
+            except FileNotFoundError:
+                continue
+    return freed
