@@ -41,6 +41,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 
 from benchmarks.rl import run_env_episode
 from benchmarks.rl_agents import Observation, save_agent
@@ -213,6 +214,8 @@ def learn_and_save(
         out=out,
         settings=settings,
     )
+    if model.tensorboard_log is None:  # else SB3 leaves an empty SB3-<date> folder in /tmp
+        model.set_logger(Logger(folder=None, output_formats=[]))
     start = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=monitor, progress_bar=False)
     train_s = time.perf_counter() - start

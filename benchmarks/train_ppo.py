@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
 
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     # 1. The environment: short episodes of the chosen preset, truncated by TimeLimit.
     settings = {
@@ -64,6 +65,7 @@ def main(argv: list[str] | None = None) -> dict:
         verbose=0,
         device="cpu",
     )
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<date> folder in /tmp
     start = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, progress_bar=False)
     train_s = time.perf_counter() - start

@@ -4,6 +4,7 @@ through ``simulate`` as ``residual-ppo:`` / ``maskable-ppo:`` policies."""
 from __future__ import annotations
 
 import csv
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -27,11 +28,19 @@ def read_progress(path: Path) -> list[dict[str, str]]:
         return list(reader)
 
 
+def sb3_temp_folders() -> set[Path]:
+    """The ``SB3-<date>`` folders SB3 makes in the temp folder when a run sets no logger."""
+    return set(Path(tempfile.gettempdir()).glob("SB3-*"))
+
+
 @pytest.fixture(scope="module")
 def residual(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     out = tmp_path_factory.mktemp("residual")
     argv = [*TINY, "--timesteps", "256", "--n-steps", "128", "--eval-every", "128"]
-    return train_residual.main([*argv, "--budget-minutes", "1", "--out", str(out)])
+    before = sb3_temp_folders()
+    report = train_residual.main([*argv, "--budget-minutes", "1", "--out", str(out)])
+    report["sb3_temp_folders"] = sb3_temp_folders() - before
+    return report
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +95,7 @@ def check_outputs(report: dict[str, Any]) -> None:
 
 
 def test_train_residual__logs_saves_and_plays_through_simulate(residual: dict[str, Any]) -> None:
+    assert residual["sb3_temp_folders"] == set()  # nothing left behind in /tmp
     check_outputs(residual)
     assert residual["timesteps"] == 256 and not residual["out_of_budget"]
     assert len(read_progress(Path(residual["progress"]))) == 2  # at 128 and 256 steps
