@@ -27,6 +27,7 @@ import allocators
 from warehouse_env.layouts import LOADS, PRESETS
 from warehouse_env.mapfile import BUNDLED_MAPS_DIR, resolve_map_path
 from warehouse_env.mapscenario import (
+    DEFAULT_METHOD,
     LoadCalibration,
     calibrate,
     first_estimate_window_s,
@@ -36,7 +37,7 @@ from warehouse_env.scenario import FlowName, Scenario, preset_scenario
 from warehouse_env.taskflow import FLOWS
 from warehouse_env.warehouse import Warehouse
 
-MEASURE_METHOD = "classic-km seed 0 run 0"
+MEASURE_METHOD = DEFAULT_METHOD
 """What :func:`classic_km_utilisation` does (part of the calibration cache key)."""
 MAP_FLEET_ROBOTS = 100
 MAP_FLEETS: dict[str, tuple[int, int]] = {

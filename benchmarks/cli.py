@@ -202,16 +202,25 @@ def cmd_render(args: argparse.Namespace) -> int:
 
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out must name a .gif file; got {args.out!r}")
+    window_s = None if args.window_h is None else args.window_h * 3600.0
+    warehouse = None
+    if args.map and window_s is None:  # a map file at a named load: measured once, as simulate
+        from benchmarks.calibration import map_calibration
+
+        warehouse = Warehouse.from_file(args.map, sectors=args.sectors)
+        robots, tasks = args.robots or MAP_FILE_ROBOTS, args.tasks or MAP_FILE_TASKS
+        window_s = map_calibration(warehouse, robots, tasks).window_s(check_load(args.load))
     env = PreScheduleEnv(
         preset=args.preset,
         map_file=args.map,
         sectors=args.sectors,
         robots=args.robots,
         tasks=args.tasks,
-        arrival_window_s=None if args.window_h is None else args.window_h * 3600.0,
+        arrival_window_s=window_s,
         load=check_load(args.load),
         max_open_tasks=args.max_open_tasks,
         render_mode="rgb_array",
+        warehouse=warehouse,
     )
     policy = cast(Callable[[dict[str, np.ndarray]], np.ndarray], allocators.make(args.policy))
     obs, _ = env.reset(options={"scenario_seed": args.seed})
@@ -223,7 +232,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         if terminated:
             break
     path = save_animation([f for f in frames if f is not None], args.out, fps=args.fps)
-    summary = {"out": str(path), "frames": len(frames), "steps": step + 1, "policy": args.policy}
+    summary = {
+        "out": str(path),
+        "frames": len(frames),
+        "steps": step + 1,
+        "policy": args.policy,
+        "arrival_window_s": env.core.scenario_config.arrival_window_s,
+    }
     if args.json:
         _print_json(summary)
     else:

@@ -29,13 +29,12 @@ import numpy as np
 import allocators
 from benchmarks.calibration import map_load_scenario
 from warehouse_env.layouts import DEFAULT_LOAD
+from warehouse_env.mapscenario import MAP_FILE_ROBOTS, MAP_FILE_TASKS
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.simulator import SimConfig
 from warehouse_env.taskflow import FlowName, WaveFlowModel
 from warehouse_env.warehouse import Warehouse
 
-MAP_FILE_ROBOTS = 20
-MAP_FILE_TASKS = 2000
 PRESCHEDULING = ("null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
 

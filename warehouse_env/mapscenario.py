@@ -76,6 +76,10 @@ REFERENCE_UTILISATION = 0.70
 LINEAR_RANGE = (0.50, 0.85)
 """Measured utilisations accepted for the constant; outside it the window is re-aimed."""
 MAX_EPISODES = 3
+MAP_FILE_ROBOTS, MAP_FILE_TASKS = 20, 2000
+"""A map file's fleet and tasks when none are given (the envs, ``warehouse-bench simulate``)."""
+DEFAULT_METHOD = "classic-km seed 0 run 0"
+"""How :func:`benchmarks.calibration.classic_km_utilisation` measures (part of the key)."""
 EMPTY_LEG_SHARE = 0.5
 """classic-km's empty leg over a random pairing's (first estimate only; 0.47 measured on
 warehouse_large with 100 robots)."""
@@ -211,7 +215,7 @@ def calibrate(
     measure: Measure,
     *,
     flow: FlowName = "wave",
-    method: str = "classic-km seed 0 run 0",
+    method: str = DEFAULT_METHOD,
     cache_dir: str | Path | bool | None = None,
 ) -> LoadCalibration:
     """The load constant of a map, fleet and task count: from the cache, or measured and cached.
@@ -266,6 +270,34 @@ def calibrate(
     return result
 
 
+def cached_calibration(
+    warehouse: Warehouse,
+    robots: int,
+    tasks: int,
+    *,
+    flow: FlowName = "wave",
+    method: str = DEFAULT_METHOD,
+    cache_dir: str | Path | bool | None = None,
+) -> LoadCalibration | None:
+    """The cached calibration of a map, fleet and task count, or None: nothing is measured
+    (for :mod:`warehouse_env.envs`, which cannot run classic-km; see :func:`calibrate`)."""
+    check_flow(flow)
+    directory = resolve_cache_dir(cache_dir, calibration_cache_dir)
+    if directory is None:
+        return None
+    return _load(directory, calibration_key(warehouse, robots, tasks, flow, method))
+
+
+def estimated_window_s(
+    warehouse: Warehouse, robots: int, tasks: int, load: str, *, flow: FlowName = "wave"
+) -> float:
+    """The window of ``load`` from the first estimate alone (:func:`first_estimate_window_s`
+    taken as the reference window at :data:`REFERENCE_UTILISATION`): what a map file gets when
+    its calibration has not been measured. Uncalibrated: classic-km may be some points off."""
+    reference = first_estimate_window_s(warehouse, robots, tasks, flow=flow)
+    return rule_window_s(REFERENCE_UTILISATION * reference, load)
+
+
 def map_scenario(
     warehouse: Warehouse,
     robots: int,
@@ -276,7 +308,7 @@ def map_scenario(
     seed: int = 0,
     run: int = 0,
     flow: FlowName = "wave",
-    method: str = "classic-km seed 0 run 0",
+    method: str = DEFAULT_METHOD,
     cache_dir: str | Path | bool | None = None,
 ) -> Scenario:
     """A scenario of any map at a named load: ``tasks`` tasks for ``robots`` robots over the

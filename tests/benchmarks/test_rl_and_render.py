@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import tempfile
+import warnings
 from pathlib import Path
 
 import pytest
@@ -16,6 +18,7 @@ def test_train_ppo__saves_a_model_that_simulate_can_evaluate(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "ppo_tiny"
+    before = set(Path(tempfile.gettempdir()).glob("SB3-*"))
     report = train_ppo.main(
         [
             "--eval-max-steps",
@@ -33,6 +36,7 @@ def test_train_ppo__saves_a_model_that_simulate_can_evaluate(
         ]
     )
     assert (tmp_path / "ppo_tiny.zip").exists() and (tmp_path / "ppo_tiny.json").exists()
+    assert set(Path(tempfile.gettempdir()).glob("SB3-*")) == before  # no SB3 folder left in /tmp
     assert 0 <= report["ppo"]["tasks_delivered"] <= 30
     assert report["classic-km"]["tasks_delivered"] == 30  # the heuristic finishes in 150 steps
     capsys.readouterr()
@@ -131,3 +135,20 @@ def test_render__writes_an_animated_gif(tmp_path: Path, capsys: pytest.CaptureFi
     assert summary["frames"] == 5
     with Image.open(target) as gif:
         assert gif.n_frames == 5 and gif.size[0] > 300
+
+
+def test_render__a_map_file_at_a_named_load_uses_its_calibrated_window(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from benchmarks.calibration import map_calibration
+    from warehouse_env.warehouse import Warehouse
+
+    args = ["render", "--map", "warehouse_small", "--robots", "6", "--tasks", "60"]
+    target = tmp_path / "map.gif"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # measured, not estimated: no warning
+        code = main([*args, "--load", "light", "--steps", "4", "--out", str(target), "--json"])
+    assert code == 0 and target.exists()
+    window = json.loads(capsys.readouterr().out)["arrival_window_s"]
+    calibration = map_calibration(Warehouse.from_file("warehouse_small"), 6, 60)  # now cached
+    assert window == calibration.window_s("light")

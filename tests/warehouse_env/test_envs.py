@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -316,8 +317,14 @@ def test_envs__rllib_wraps_the_parallel_env() -> None:
     assert len(rewards) == 30
 
 
-def test_envs__map_file_may_name_a_bundled_map() -> None:
-    env = gym.make("warehouse_env/PreSchedule-v0", map_file="warehouse_small", robots=6, tasks=40)
+def test_envs__map_file_may_name_a_bundled_map(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("WAREHOUSE_ENV_CACHE", str(tmp_path))  # no calibration cached here
+    with pytest.warns(UserWarning, match="no load calibration cached"):
+        env = gym.make(
+            "warehouse_env/PreSchedule-v0", map_file="warehouse_small", robots=6, tasks=40
+        )
     obs, _ = env.reset(seed=0)
     assert obs["robot_node"].shape == (6,)
     assert env.unwrapped.warehouse.name == "warehouse_small"

@@ -27,6 +27,7 @@ takes it from that robot (which stops where it is), as the simulator's rules say
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -36,6 +37,12 @@ from gymnasium import spaces
 from warehouse_env.allocation import AssignKind, Assignment
 from warehouse_env.layouts import DEFAULT_LOAD, PRESETS, check_load, preset
 from warehouse_env.mapfile import bundled_maps, resolve_map_path
+from warehouse_env.mapscenario import (
+    MAP_FILE_ROBOTS,
+    MAP_FILE_TASKS,
+    cached_calibration,
+    estimated_window_s,
+)
 from warehouse_env.metrics import EpisodeMetrics
 from warehouse_env.placement import sector_anchors
 from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, load_window_s
@@ -59,8 +66,9 @@ class EnvConfig:
         robots: Fleet size (the preset's when None; 20 for map files).
         tasks: Real tasks per episode (the preset's when None; 2000 for map files).
         arrival_window_s: Publish window (when None: the preset's window at ``load``, scaled to
-            the fleet and tasks; 4 h for map files).
-        load: The preset's load (:data:`~warehouse_env.layouts.LOADS`), default ``moderate``.
+            the fleet and tasks; for a map file, the window of ``load`` from the map's cached
+            load calibration, else an estimate with a warning: :func:`map_file_window_s`).
+        load: The load (:data:`~warehouse_env.layouts.LOADS`), default ``moderate``.
         decision_interval_s: Seconds per step.
         frame_s: Frame of the task flow (history window, forecasts).
         horizon_frames: How long a pre-positioning holds, and the forecast horizon.
@@ -120,8 +128,14 @@ class EnvConfig:
             spec = preset(self.preset)
             robots, tasks = self.robots or spec.robots, self.tasks or spec.tasks
             window = load_window_s(spec, self.load, robots, tasks)
+        elif self.arrival_window_s is None:
+            raise ValueError(
+                "a map file's arrival window depends on the map: build the env (its "
+                "DecisionCore resolves it, map_file_window_s) or give arrival_window_s"
+            )
         else:
-            robots, tasks, window = self.robots or 20, self.tasks or 2000, 4 * 3600.0
+            robots, tasks = self.robots or MAP_FILE_ROBOTS, self.tasks or MAP_FILE_TASKS
+            window = self.arrival_window_s
         return ScenarioConfig(
             robots=robots,
             tasks=tasks,
@@ -158,16 +172,40 @@ def episode_of(np_random: np.random.Generator, options: dict[str, Any] | None) -
     return scenario_seed, run
 
 
+def map_file_window_s(warehouse: Warehouse, config: EnvConfig) -> float:
+    """The arrival window of ``config.load`` on a map file: the map's load calibration for the
+    fleet and task count when one is cached (:mod:`warehouse_env.mapscenario`; this package cannot
+    run classic-km to measure it), else the uncalibrated estimate, with a warning saying how to
+    measure it once."""
+    robots, tasks = config.robots or MAP_FILE_ROBOTS, config.tasks or MAP_FILE_TASKS
+    calibration = cached_calibration(warehouse, robots, tasks)
+    if calibration is not None:
+        return calibration.window_s(config.load)
+    window = estimated_window_s(warehouse, robots, tasks, config.load)
+    warnings.warn(
+        f"{warehouse.name}: no load calibration cached for {robots} robots and {tasks} tasks, "
+        f"so the window of load {config.load!r} is estimated from task distances "
+        f"({window / 3600:.2f} h; classic-km may be some points off the load). Measure it once "
+        f"with: warehouse-bench simulate --map {config.map_file} --robots {robots} --tasks "
+        f"{tasks} --load {config.load} (cached for every later env), or give arrival_window_s.",
+        UserWarning,
+        stacklevel=4,  # the code that built the env
+    )
+    return window
+
+
 class DecisionCore:
     """Simulator + observation/action/reward mapping, shared by the env adapters."""
 
     def __init__(self, config: EnvConfig, warehouse: Warehouse | None = None) -> None:
-        self.config = config
         if warehouse is None:
             if config.map_file is not None:
                 warehouse = Warehouse.from_file(config.map_file, sectors=config.sectors)
             else:
                 warehouse = Warehouse.from_preset(config.preset)
+        if config.map_file is not None and config.arrival_window_s is None:
+            config = replace(config, arrival_window_s=map_file_window_s(warehouse, config))
+        self.config = config  # a map file's window resolved: the adapters adopt this config
         self.warehouse = warehouse
         self.scenario_config = config.scenario_config()
         self.sim_config = SimConfig(decision_interval_s=config.decision_interval_s)

@@ -56,6 +56,7 @@ class PreScheduleParallelEnv(ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.core = DecisionCore(self.config, warehouse)
+        self.config = self.core.config  # with a map file's window resolved
         self.render_mode = render_mode
         self.possible_agents = [f"robot_{i}" for i in range(self.core.num_robots)]
         self.agents: list[str] = []

@@ -113,6 +113,7 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             )
         self.config = EnvConfig(**settings)  # the keywords of EnvConfig; validated there
         self.core = DecisionCore(self.config, warehouse)
+        self.config = self.core.config  # with a map file's window resolved
         self.observation_space = self.core.observation_space  # type: ignore[assignment]
         self.action_space = self.core.action_space
         self.render_mode = render_mode

@@ -190,6 +190,8 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             )
         self.config = SectorsEnvConfig(**settings)  # validated there
         self.core = DecisionCore(self.config.env_config(), warehouse)
+        window = self.core.config.arrival_window_s  # a map file's, resolved
+        self.config = replace(self.config, arrival_window_s=window)
         self.render_mode = render_mode
         self._default_seed = seed
         wh = self.core.warehouse
