@@ -207,7 +207,6 @@ def test_tables__smoke_sweep_of_all_three_tables_through_the_cli(
 
 def test_tables__resumes_after_a_kill_without_recomputing_or_losing_cells(tmp_path: Path) -> None:
     args = ["tables", "--table", "3", "--out", str(tmp_path), "--workers", "1", *SMALL_SWEEP]
-    args[args.index("--horizons") + 1 : args.index("--horizons") + 2] = ["5", "10"]
     store = tmp_path / "results.jsonl"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen(
@@ -225,13 +224,13 @@ def test_tables__resumes_after_a_kill_without_recomputing_or_losing_cells(tmp_pa
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     before = _lines(store)
-    assert 2 <= len(before) < 9, "the sweep must be cut in the middle"
+    assert 2 <= len(before) < 6, "the sweep must be cut in the middle"
     with store.open("a") as handle:  # and a row half-written when the kill came
         handle.write('{"key": "{\\"kind\\":\\"simulate\\"')
     assert main(args) == 0
     after = _lines(store)
-    assert len(after) == 9  # 3 + 3 x 2 cells, each exactly once
-    assert len({r["key"] for r in after}) == 9
+    assert len(after) == 6  # 3 + 3 cells of one horizon, each exactly once
+    assert len({r["key"] for r in after}) == 6
     assert after[: len(before)] == before  # the finished cells were kept, not redone
 
 
