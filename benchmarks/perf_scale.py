@@ -1,7 +1,7 @@
 """Real-scale speed and memory: hundreds of robots on the competition maps (issue 14's targets).
 
-``python -m benchmarks.perf_scale [--out DIR] [--quick]`` measures, each in a fresh subprocess so
-that its peak memory (max RSS) is its own:
+``python -m benchmarks.perf_scale [--out DIR] [--quick] [--repeats N]`` measures, each in a fresh
+subprocess so that its peak memory (max RSS) is its own:
 
 1. **The target episode**: ``warehouse_large`` (38,586 nodes), 500 robots, 20,000 tasks over 4 h
    (wave flow, scenario seed 0): decision steps/s of ``classic-km``, ``null-km`` (Hybrid-KM's
@@ -15,10 +15,12 @@ that its peak memory (max RSS) is its own:
    tasks: the three presets' layouts, ``warehouse_small``, ``warehouse_large``), with the growth
    rate: the least-squares slope of log(time a step) on log(robots), or on log(nodes).
 
-Every finished measurement is appended to ``DIR/results.jsonl`` at once; a rerun skips those
-there, so an interrupted run resumes and loses no finished work. The report (``DIR/report.md``)
-and the plot (``DIR/scaling.png``) are written at the end. Timings are wall-clock on this machine:
-compare ratios across machines, not absolute values.
+This shared machine's timings vary by up to 40 % from one run to the next: ``--repeats N``
+measures the target's episodes and env N times, in turn, and the report gives each one's median
+and range. Every finished measurement is appended to ``DIR/results.jsonl`` at once; a rerun
+skips those there, so an interrupted run resumes and loses no finished work. The report
+(``DIR/report.md``) and the plot (``DIR/scaling.png``) are written at the end. Timings are
+wall-clock on this machine: compare ratios across machines, not absolute values.
 """
 
 from __future__ import annotations
@@ -183,12 +185,20 @@ CHILDREN = {"episode": child_episode, "env": child_env, "table": child_table}
 
 
 # ------------------------------------------------------------------------------- the driver
-def plan(quick: bool) -> list[dict[str, Any]]:
-    """Every measurement of a run, each a spec with a unique ``key``."""
+def plan(quick: bool, repeats: int = 1) -> list[dict[str, Any]]:
+    """Every measurement of a run, each a spec with a unique ``key``; the target's episodes and
+    env are measured ``repeats`` times, in turn (a repeat's key has its number; the first one's
+    key is that of a run without repeats, so such a run's results count as the first)."""
+    if repeats < 1:
+        raise ValueError(f"--repeats must be >= 1; got {repeats}")
     specs: list[dict[str, Any]] = [{"kind": "table", "map": "warehouse_large"}]
-    for policy in ("classic-km", "null-km", "hybrid-km"):
-        specs.append({"kind": "episode", "group": "target", "policy": policy, **TARGET})
-    specs.append({"kind": "env", "group": "target", "steps": ENV_STEPS, **TARGET})
+    for repeat in range(repeats):
+        again = {"repeat": repeat} if repeat else {}
+        for policy in ("classic-km", "null-km", "hybrid-km"):
+            specs.append(
+                {"kind": "episode", "group": "target", "policy": policy, **TARGET, **again}
+            )
+        specs.append({"kind": "env", "group": "target", "steps": ENV_STEPS, **TARGET, **again})
     robots = ROBOTS[:3] if quick else ROBOTS
     for r in robots:
         for policy in ("classic-km", "null-km"):
@@ -284,19 +294,28 @@ def report(rows: list[dict[str, Any]]) -> str:
             "| what | steps | steps/s | round ms (median / p95) | delivered | peak RSS MB |",
             "|---|---|---|---|---|---|",
         ]
-        for r in target:
-            what = r.get("policy", "gymnasium env, random valid actions")
+        runs: dict[str, list[dict[str, Any]]] = {}
+        for r in target:  # the repeats of one measurement together, in plan order
+            runs.setdefault(r.get("policy", "gymnasium env, random valid actions"), []).append(r)
+        for what, mine in runs.items():
             rounds = (
-                f"{r['round_ms_median']:.1f} / {r['round_ms_p95']:.1f}"
-                if "round_ms_median" in r
+                f"{spread([r['round_ms_median'] for r in mine], '.1f')} / "
+                f"{spread([r['round_ms_p95'] for r in mine], '.1f')}"
+                if "round_ms_median" in mine[0]
                 else ""
             )
-            delivered = f"{r['delivered']} / {r['tasks']}" if "delivered" in r else ""
+            delivered = (
+                f"{min(r['delivered'] for r in mine)} / {mine[0]['tasks']}"
+                if "delivered" in mine[0]
+                else ""
+            )
             lines.append(
-                f"| {what} | {r['steps']} | {r['steps_per_s']:.0f} | {rounds} | "
-                f"{delivered} | {r['peak_rss_mb']:.0f} |"
+                f"| {what} | {mine[0]['steps']} | {spread([r['steps_per_s'] for r in mine])} | "
+                f"{rounds} | {delivered} | {max(r['peak_rss_mb'] for r in mine):.0f} |"
             )
         lines.append("")
+        if any(len(mine) > 1 for mine in runs.values()):
+            lines += ["Repeated measurements: median (min-max, runs); delivered: the fewest.", ""]
     for group, axis in (("robots", "robots"), ("maps", "nodes")):
         part = [r for r in rows if r.get("group") == group]
         if not part:
@@ -319,6 +338,14 @@ def report(rows: list[dict[str, Any]]) -> str:
             lines.append(f"\n{policy}: time a step grows as {axis}^{rate:.2f}.")
         lines.append("")
     return "\n".join(lines)
+
+
+def spread(values: list[float], form: str = ".0f") -> str:
+    """``median (min-max, n)`` of repeated measurements; the value alone for one."""
+    if len(values) == 1:
+        return format(values[0], form)
+    low, mid, high = min(values), float(np.median(values)), max(values)
+    return f"{mid:{form}} ({low:{form}}-{high:{form}}, {len(values)})"
 
 
 def plot(rows: list[dict[str, Any]], path: Path) -> None:
@@ -360,6 +387,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--quick", action="store_true", help="fewer scaling points (robots up to 200, two maps)"
     )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        metavar="N",
+        help="measure the target's episodes and env N times, in turn (the report gives the "
+        "median and range; default 1)",
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -374,7 +409,7 @@ def main(argv: list[str] | None = None) -> None:
         [json.loads(line) for line in results.read_text().splitlines()] if results.exists() else []
     )
     done = {r["key"] for r in rows}
-    todo = [s for s in plan(args.quick) if s["key"] not in done]
+    todo = [s for s in plan(args.quick, args.repeats) if s["key"] not in done]
     with tempfile.TemporaryDirectory() as tmp:
         for spec in tqdm(todo, desc="perf_scale", unit="run"):
             row = {**spec, **run_child(spec, Path(tmp))}

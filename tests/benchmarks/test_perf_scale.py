@@ -74,3 +74,27 @@ def test_perf_scale__rerun_resumes_without_redoing_finished_work(
     assert "| warehouse_large | 5 | 9 | compact uint16 | 2.0 | 0.5 | 100 |" in report
     assert "classic-km: time a step grows as robots^1.00." in report
     assert (tmp_path / "scaling.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_perf_scale__repeats_measure_the_target_in_turn_and_report_median_and_range() -> None:
+    once = perf_scale.plan(quick=True)
+    thrice = perf_scale.plan(quick=True, repeats=3)
+    assert len({s["key"] for s in thrice}) == len(thrice) == len(once) + 2 * 4
+    assert {s["key"] for s in once} <= {s["key"] for s in thrice}  # a first run still counts
+    target = [s for s in thrice if s.get("group") == "target"]
+    assert [s.get("policy", "env") for s in target[:4]] == [
+        "classic-km", "null-km", "hybrid-km", "env"
+    ]  # fmt: skip
+    assert [s.get("repeat", 0) for s in target] == [0] * 4 + [1] * 4 + [2] * 4
+    with pytest.raises(ValueError, match="--repeats must be >= 1"):
+        perf_scale.plan(quick=True, repeats=0)
+    rows = []
+    hybrid = [s for s in target if s.get("policy") == "hybrid-km"]
+    for spec, steps_per_s, p95 in zip(hybrid, (60.0, 90.0, 70.0), (20, 30, 25), strict=True):
+        row = {**spec, **_fake(spec, Path())}
+        row.update(steps_per_s=steps_per_s, round_ms_median=steps_per_s / 10, round_ms_p95=p95)
+        rows.append(row)
+    report = perf_scale.report(rows)
+    assert "| hybrid-km | 10 | 70 (60-90, 3) | 7.0 (6.0-9.0, 3) / 25.0 (20.0-30.0, 3) |" in report
+    assert "Repeated measurements: median (min-max, runs)" in report
+    assert perf_scale.spread([5.0]) == "5"
