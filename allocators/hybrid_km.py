@@ -12,7 +12,9 @@ p-median of the sector's past pickups, :mod:`warehouse_env.placement`; or its ce
 (every robot not carrying a task; and, for slots only, loaded robots from their drop-off once
 free: a slot matched to one is reserved, nothing is sent) against the open real tasks, the slots
 and one "stay" option per robot (cost 0: keep the current plan). It runs at every step where
-something changed (a task published, a robot freed, a new round). The paper's cost, for robot
+something changed (a task published, a robot freed, a new round).
+(:func:`warehouse_env.matching.match_or_stay` solves it: above 200 candidate robots in a reduced
+form with the same optimal cost.) The paper's cost, for robot
 ``j`` and task ``i``::
 
     C_ij = alpha * u(T_i) + beta * d_h(r_j, T_i) + sigma * eta_S(T_i)    (alpha = 0 for real tasks)
