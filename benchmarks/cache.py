@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,8 @@ def add_cache_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--unused-days",
         type=float,
         metavar="N",
-        help="remove entries not loaded or written for N days (partial writes included)",
+        help="remove entries not loaded or written for N days (and partial writes over an "
+        "hour old: younger ones may be a build in progress)",
     )
     which.add_argument("--clear", action="store_true", help="remove every entry")
     parser.add_argument(
@@ -47,17 +49,25 @@ def add_cache_parser(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
+PARTIAL_GRACE_DAYS = 1 / 24
+"""A partial write younger than this (an hour) may be a build in progress: never removed."""
+
+
 def stale_entries(
     entries: list[CacheEntry], unused_days: float | None, clear: bool, now_s: float
 ) -> list[CacheEntry]:
-    """The entries to remove: all with ``clear``, else those unused for ``unused_days``."""
-    if clear:
-        return list(entries)
-    if unused_days is None:
-        return []
-    if not unused_days >= 0:
+    """The entries to remove: all with ``clear``, else those unused for ``unused_days``; a
+    partial write only once it is an hour old (another process may be writing it)."""
+    if unused_days is not None and not unused_days >= 0:
         raise ValueError(f"--unused-days must be >= 0; got {unused_days}")
-    return [e for e in entries if e.age_days(now_s) >= unused_days]
+    if not clear and unused_days is None:
+        return []
+    least = 0.0 if clear or unused_days is None else unused_days
+    return [
+        e
+        for e in entries
+        if e.age_days(now_s) >= (max(least, PARTIAL_GRACE_DAYS) if e.partial else least)
+    ]
 
 
 def cmd_cache(args: argparse.Namespace) -> int:
@@ -65,7 +75,10 @@ def cmd_cache(args: argparse.Namespace) -> int:
     now_s = time.time()
     entries = cache_entries(directory)
     remove = stale_entries(entries, args.unused_days, args.clear, now_s)
-    freed = sum(e.size_bytes for e in remove) if args.dry_run else remove_entries(remove)
+    if args.dry_run:
+        freed, failed = sum(e.size_bytes for e in remove), list[str]()
+    else:
+        freed, failed = remove_entries(remove)
     removed = {id(e) for e in remove}
     if args.json:
         rows = [
@@ -79,9 +92,9 @@ def cmd_cache(args: argparse.Namespace) -> int:
             }
             for e in entries
         ]
-        summary = {"dir": str(directory), "entries": rows, "freed_bytes": freed}
+        summary = {"dir": str(directory), "entries": rows, "freed_bytes": freed, "failed": failed}
         print(json.dumps(summary, indent=1))
-        return 0
+        return 1 if failed else 0
     total = sum(e.size_bytes for e in entries)
     print(f"{directory}: {_count(len(entries))}, {_size(total)}")
     for e in entries:
@@ -95,7 +108,9 @@ def cmd_cache(args: argparse.Namespace) -> int:
     if remove:
         verb = "would free" if args.dry_run else "freed"
         print(f"{verb} {_size(freed)} ({_count(len(remove))})")
-    return 0
+    for failure in failed:
+        print(f"warehouse-bench cache: could not remove {failure}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _count(n: int) -> str:

@@ -132,6 +132,7 @@ class CacheEntry:
         last_used_s: When it was last written or loaded (seconds since the epoch).
         description: ``"(targets, nodes) dtype"``, or why the entry is unusable.
         usable: Both files there and the metadata readable (a load still checks the data).
+        partial: A ``.tmp`` file: an interrupted write, or one in progress in another process.
     """
 
     paths: tuple[Path, ...]
@@ -139,6 +140,7 @@ class CacheEntry:
     last_used_s: float
     description: str
     usable: bool
+    partial: bool = False
 
     def age_days(self, now_s: float | None = None) -> float:
         """Days since its last use."""
@@ -149,12 +151,11 @@ def cache_entries(directory: Path) -> list[CacheEntry]:
     """The distance tables (and partial writes) in ``directory``, least recently used first."""
     if not directory.is_dir():
         return []
+    stems = {p.name[: -len(".npy")] for p in directory.glob("dist-*.npy")}
+    stems |= {p.name[: -len(".json")] for p in directory.glob("dist-*.json")}
     entries = []
-    stems = {p.name.split(".")[0] for p in directory.glob("dist-*.npy")}
-    stems |= {p.name.split(".")[0] for p in directory.glob("dist-*.json")}
     for stem in sorted(stems):
         data_path, meta_path = directory / f"{stem}.npy", directory / f"{stem}.json"
-        paths = tuple(p for p in (data_path, meta_path) if p.exists())
         usable, description = False, "metadata missing"
         if meta_path.exists():
             try:
@@ -164,26 +165,40 @@ def cache_entries(directory: Path) -> list[CacheEntry]:
                 description = f"{shape} {dtype}" if usable else "data file missing"
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 description = f"metadata unreadable ({exc})"
-        entries.append(_entry(paths, description, usable))
+        entries.append(_entry((data_path, meta_path), description, usable))
     for tmp in sorted(directory.glob("dist-*.tmp")):
-        entries.append(_entry((tmp,), "partial write (interrupted)", False))
-    return sorted(entries, key=lambda e: e.last_used_s)
+        entries.append(_entry((tmp,), "partial write", False, partial=True))
+    found = [e for e in entries if e is not None]
+    return sorted(found, key=lambda e: e.last_used_s)
 
 
-def _entry(paths: tuple[Path, ...], description: str, usable: bool) -> CacheEntry:
-    stats = [p.stat() for p in paths]
+def _entry(
+    paths: tuple[Path, ...], description: str, usable: bool, partial: bool = False
+) -> CacheEntry | None:
+    """The entry of the files of ``paths`` that exist (None when none does any more)."""
+    stats = []
+    for path in paths:
+        with contextlib.suppress(FileNotFoundError):  # removed meanwhile
+            stats.append((path, path.stat()))
+    if not stats:
+        return None
     return CacheEntry(
-        paths=paths,
-        size_bytes=sum(st.st_size for st in stats),
-        last_used_s=max(st.st_mtime for st in stats),
+        paths=tuple(path for path, _ in stats),
+        size_bytes=sum(st.st_size for _, st in stats),
+        last_used_s=max(st.st_mtime for _, st in stats),
         description=description,
         usable=usable,
+        partial=partial,
     )
 
 
-def remove_entries(entries: list[CacheEntry]) -> int:
-    """Deletes the entries' files; returns the bytes freed (files already gone are skipped)."""
-    freed = 0
+def remove_entries(entries: list[CacheEntry]) -> tuple[int, list[str]]:
+    """Deletes the entries' files (those already gone are skipped).
+
+    Returns:
+        The bytes freed and, for each file that could not be removed, ``"path: reason"``.
+    """
+    freed, failed = 0, []
     for entry in entries:
         for path in entry.paths:
             try:
@@ -192,4 +207,6 @@ def remove_entries(entries: list[CacheEntry]) -> int:
                 freed += size
             except FileNotFoundError:
                 continue
-    return freed
+            except OSError as exc:
+                failed.append(f"{path}: {exc.strerror or exc}")
+    return freed, failed

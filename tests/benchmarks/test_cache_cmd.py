@@ -69,6 +69,39 @@ def test_cache__clear_removes_every_entry_and_the_listing_says_so(tmp_path: Path
     assert list(tmp_path.iterdir()) == []
 
 
+def test_cache__a_fresh_partial_write_is_kept_and_a_stray_file_is_listed(
+    tmp_path: Path, capsys
+) -> None:
+    Warehouse.from_preset("small", cache_dir=tmp_path)
+    building = tmp_path / "dist-0123.npyab12.tmp"  # another process writing a table right now
+    building.write_bytes(b"\0" * 10)
+    stray = tmp_path / "dist-abc.old.npy"  # a file of no entry's name
+    stray.write_bytes(b"\0" * 7)
+    assert main(["cache", "--dir", str(tmp_path), "--clear"]) == 0
+    out = capsys.readouterr().out
+    assert "metadata missing" in out and "partial write" in out
+    assert building.exists() and not stray.exists()
+    assert [e.paths for e in cache_entries(tmp_path)] == [(building,)]
+
+
+def test_cache__a_file_that_cannot_be_removed_is_reported(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
+    Warehouse.from_preset("small", cache_dir=tmp_path)
+    unlink = Path.unlink
+
+    def refuse_data(path: Path, missing_ok: bool = False) -> None:
+        if path.suffix == ".npy":
+            raise PermissionError(13, "Permission denied")
+        unlink(path, missing_ok)
+
+    monkeypatch.setattr(Path, "unlink", refuse_data)
+    assert main(["cache", "--dir", str(tmp_path), "--clear"]) == 1
+    captured = capsys.readouterr()
+    assert "could not remove" in captured.err and "Permission denied" in captured.err
+    assert "freed" in captured.out  # the metadata file went; the rest was still tried
+
+
 def test_cache__negative_days_and_a_missing_folder(tmp_path: Path, capsys) -> None:
     assert main(["cache", "--dir", str(tmp_path), "--unused-days", "-1"]) == 2
     assert "--unused-days must be >= 0" in capsys.readouterr().err
