@@ -105,7 +105,8 @@ class HybridKMConfig:
                 raise ValueError(f"HybridKMConfig.{name} must be a positive integer")
         if not self.completion_window_s > 0:
             raise ValueError("HybridKMConfig.completion_window_s must be > 0")
-        if not isinstance(self.exact_ties_up_to, int) or self.exact_ties_up_to < 0:
+        limit = self.exact_ties_up_to
+        if isinstance(limit, bool) or not isinstance(limit, int) or limit < 0:
             raise ValueError(
                 "HybridKMConfig.exact_ties_up_to must be an integer >= 0; "
                 f"got {self.exact_ties_up_to!r}"

@@ -285,7 +285,8 @@ def cached_calibration(
     directory = resolve_cache_dir(cache_dir, calibration_cache_dir)
     if directory is None:
         return None
-    return _load(directory, calibration_key(warehouse, robots, tasks, flow, method))
+    key = calibration_key(warehouse, robots, tasks, flow, method)
+    return _load(directory, key, then="ignoring it")
 
 
 def estimated_window_s(
@@ -335,7 +336,7 @@ def _checksum(payload: dict[str, object]) -> int:
     return zlib.crc32(json.dumps(payload, sort_keys=True).encode())
 
 
-def _load(directory: Path, key: str) -> LoadCalibration | None:
+def _load(directory: Path, key: str, then: str = "measuring again") -> LoadCalibration | None:
     path = cache_path(directory, key)
     if not path.exists():
         return None
@@ -349,7 +350,7 @@ def _load(directory: Path, key: str) -> LoadCalibration | None:
         return LoadCalibration(**payload)
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         warnings.warn(
-            f"load calibration cache {path} is unusable ({exc}); measuring again",
+            f"load calibration cache {path} is unusable ({exc}); {then}",
             RuntimeWarning,
             stacklevel=3,
         )

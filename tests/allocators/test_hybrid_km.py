@@ -89,6 +89,8 @@ def test_config__rejects_bad_weights() -> None:
         HybridKMConfig(placement="corner")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="exact_ties_up_to"):
         HybridKMConfig(exact_ties_up_to=-1)
+    with pytest.raises(ValueError, match="exact_ties_up_to"):
+        HybridKMConfig(exact_ties_up_to=True)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="needs a forecaster"):
         allocators.make("hybrid-km")
 
@@ -324,3 +326,25 @@ def test_hybrid_km__reduced_matching_has_the_exact_optimal_cost_on_every_round()
     assert len(policy.totals) > 50
     exact, reduced = np.array(policy.totals).T
     np.testing.assert_allclose(reduced, exact, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("policy", ["hybrid-km", "null-km", "oracle-km"])
+def test_hybrid_km__reduced_matching_drives_a_whole_episode(policy: str) -> None:
+    # The reduced form end to end (exact_ties_up_to=0: every round), through __call__ and
+    # _to_assignment: every task delivered, none given to two robots at once.
+    kwargs = {"forecaster": FrameForecaster(spread([3.0, 1.0, 0.0, 2.0, 4.0, 0.5]))}
+    allocator = allocators.make(
+        policy, exact_ties_up_to=0, **(kwargs if policy == "hybrid-km" else {})
+    )
+    sim = small_sim(robots=12, tasks=150)
+    allocator.reset(SMALL, 12)
+    steps = 0
+    while not sim.done and steps < 20_000:
+        assignment = allocator(sim.view())
+        tasks = assignment.target[assignment.kind == AssignKind.TASK]
+        assert tasks.size == np.unique(tasks).size
+        sim.step(assignment)
+        held = sim.robot_task[sim.robot_task >= 0]
+        assert held.size == np.unique(held).size
+        steps += 1
+    assert sim.delivered == 150

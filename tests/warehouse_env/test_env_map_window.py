@@ -32,8 +32,10 @@ def test_map_env__without_a_calibration_estimates_the_window_and_says_how_to_mea
     expected = estimated_window_s(small_map, 6, 60, "heavy")
     assert env.config.arrival_window_s == expected
     assert env.core.scenario_config.arrival_window_s == expected
-    light = estimated_window_s(small_map, 6, 60, "light")
-    assert light / expected == pytest.approx(0.90 / 0.60)  # the load rule, not a fixed 4 h
+    with pytest.warns(UserWarning, match="load 'light' is estimated"):
+        light = PreScheduleEnv(**SETTINGS, load="light", warehouse=small_map)
+    ratio = light.core.scenario_config.arrival_window_s / expected
+    assert ratio == pytest.approx(0.90 / 0.60)  # the env follows the load rule, not a fixed 4 h
 
 
 def test_map_env__uses_the_cached_calibration_of_its_map_fleet_and_tasks(

@@ -41,6 +41,25 @@ def test_match_or_stay__by_hand() -> None:
         assert rows.tolist() == [0, 1] and cols.tolist() == [1, 0]
 
 
+def test_match_or_stay__by_hand_when_the_real_tasks_split_off() -> None:
+    # Two free robots, three real tasks (each about -10) and a slot; a loaded robot may only
+    # take the slot. Free robots take real tasks whatever the slot offers: robot 0 -> task 1
+    # and robot 1 -> task 0 (-10 - 10 = -20 against -19.5 the other way); the slot goes to the
+    # loaded robot. Total -20.7.
+    cost = np.array(
+        [
+            [-9.5, -10.0, -9.0, -0.9],
+            [-10.0, -9.8, -9.9, -0.5],
+            [BIG, BIG, BIG, -0.7],
+        ]
+    )
+    assert _real_task_split(cost, 3) is not None
+    for limit in (EXACT, REDUCED):
+        rows, cols = match_or_stay(cost, n_real=3, exact_ties_up_to=limit)
+        assert rows.tolist() == [0, 1, 2] and cols.tolist() == [1, 0, 3]
+        assert total(cost, rows, cols) == pytest.approx(-20.7)
+
+
 def test_match_or_stay__forbidden_pairs_and_staying_rows_are_left_out() -> None:
     cost = np.array([[BIG, BIG], [BIG, -1.0]])
     for limit in (EXACT, REDUCED):
@@ -124,3 +143,17 @@ def test_real_task_split__only_when_every_taker_provably_takes_a_real_task() -> 
     positive[1, 0] = 0.5  # a real task worse than staying
     assert _real_task_split(positive, 2) is None
     assert _real_task_split(base, 0) is None
+
+
+def test_real_task_matcher__reduced_form_drives_a_whole_episode() -> None:
+    from warehouse_env.matching import RealTaskMatcher
+    from warehouse_env.scenario import ScenarioConfig, build_scenario
+    from warehouse_env.warehouse import Warehouse
+
+    config = ScenarioConfig(robots=12, tasks=150, arrival_window_s=1200.0)
+    scenario = build_scenario(Warehouse.from_preset("small"), config, seed=0)
+    exact = scenario.simulator().run(RealTaskMatcher()).metrics
+    reduced = scenario.simulator().run(RealTaskMatcher(exact_ties_up_to=0)).metrics
+    assert exact.tasks_delivered == reduced.tasks_delivered == 150
+    # Other optima among ties, the same policy: MPT 0.407 against 0.409 min.
+    assert reduced.mpt_min == pytest.approx(exact.mpt_min, rel=0.1)

@@ -182,12 +182,14 @@ def map_file_window_s(warehouse: Warehouse, config: EnvConfig) -> float:
     if calibration is not None:
         return calibration.window_s(config.load)
     window = estimated_window_s(warehouse, robots, tasks, config.load)
+    sectors = f" --sectors {config.sectors}" if config.sectors is not None else ""
     warnings.warn(
         f"{warehouse.name}: no load calibration cached for {robots} robots and {tasks} tasks, "
         f"so the window of load {config.load!r} is estimated from task distances "
         f"({window / 3600:.2f} h; classic-km may be some points off the load). Measure it once "
-        f"with: warehouse-bench simulate --map {config.map_file} --robots {robots} --tasks "
-        f"{tasks} --load {config.load} (cached for every later env), or give arrival_window_s.",
+        f"with: warehouse-bench simulate --map {config.map_file}{sectors} --robots {robots} "
+        f"--tasks {tasks} --load {config.load} (cached for every later env), or give "
+        "arrival_window_s.",
         UserWarning,
         stacklevel=4,  # the code that built the env
     )
