@@ -6,6 +6,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
 from warehouse_env.envs import PreScheduleEnv
@@ -71,3 +72,19 @@ def test_map_env__an_explicit_window_wins_and_a_bare_config_cannot_guess_one(
     assert env.core.scenario_config.arrival_window_s == 1800.0
     with pytest.raises(ValueError, match="a map file's arrival window depends on the map"):
         EnvConfig(map_file="warehouse_small").scenario_config()
+
+
+def test_map_env__its_spec_rebuilds_the_same_window_and_limit(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("WAREHOUSE_ENV_CACHE", str(tmp_path))
+    with pytest.warns(UserWarning, match="is estimated"):
+        env = gym.make("warehouse_env/PreSchedule-v0", **SETTINGS)
+    window = env.unwrapped.config.arrival_window_s  # type: ignore[attr-defined]
+    assert env.spec is not None and env.spec.kwargs["arrival_window_s"] == window
+    calibrate(env.unwrapped.warehouse, 6, 60, lambda scenario: 0.5)  # type: ignore[attr-defined]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the window is given: nothing to resolve again
+        again = gym.make(env.spec)
+    assert again.unwrapped.config.arrival_window_s == window  # type: ignore[attr-defined]
+    assert again.spec is not None and again.spec.max_episode_steps == env.spec.max_episode_steps

@@ -9,12 +9,13 @@ whose observation bounds (``task_wait_s``) and evaluation helper
 (:func:`benchmarks.rl.run_env_episode`) read the limit from the env's config.
 
 So the ids are registered with no ``max_episode_steps`` and with :class:`ScenarioTimeLimit` as an
-additional wrapper, which ``gymnasium.make`` puts on top of everything else. It takes the limit
-from a ``TimeLimit`` below it (the one ``make(..., max_episode_steps=N)`` added) or else from the
-env's own config, writes it into the env's config (which rebuilds the observation space) and
-truncates there. ``env.spec.max_episode_steps`` reports it, and ``gymnasium.make(env.spec)``
-rebuilds the same env. ``max_episode_steps=-1`` cannot switch the limit off: it only removes
-gymnasium's ``TimeLimit``, and this one then applies the scenario's default.
+additional wrapper, which ``gymnasium.make`` puts on top of everything else. It takes the limit from
+a ``TimeLimit`` below it (the one ``make(..., max_episode_steps=N)`` added) or else from the env's
+own config, writes it into the env's config (which rebuilds the observation space) and truncates
+there. ``env.spec.max_episode_steps`` reports it, and ``gymnasium.make(env.spec)`` rebuilds the same
+env (the spec also carries a map file's resolved arrival window). ``max_episode_steps=-1`` cannot
+switch the limit off: it only removes gymnasium's ``TimeLimit``, and this one then applies the
+scenario's default.
 """
 
 from __future__ import annotations
@@ -81,5 +82,11 @@ class ScenarioTimeLimit(TimeLimit[Any, Any]):
         spec = gym.Wrapper.spec.fget(self)  # type: ignore[attr-defined]  # a deep copy, ours
         if spec is not None:
             spec.max_episode_steps = self._max_episode_steps
+            # A map file's window is resolved when the env is built (its load calibration, or
+            # an estimate): the spec carries it, so gymnasium.make(env.spec) is the same env.
+            config = getattr(self.env.unwrapped, "config", None)
+            window = getattr(config, "arrival_window_s", None)
+            if window is not None:
+                spec.kwargs = {**spec.kwargs, "arrival_window_s": window}
         self._cached_spec = spec
         return spec
