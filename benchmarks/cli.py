@@ -204,10 +204,13 @@ def cmd_render(args: argparse.Namespace) -> int:
         raise ValueError(f"--out must name a .gif file; got {args.out!r}")
     window_s = None if args.window_h is None else args.window_h * 3600.0
     warehouse = None
-    if args.map and window_s is None:  # a map file at a named load: measured once, as simulate
+    if args.map:
+        warehouse = Warehouse.from_file(
+            args.map, sectors=args.sectors, connectivity=args.connectivity
+        )
+    if warehouse is not None and window_s is None:  # a named load: measured once, as simulate
         from benchmarks.calibration import map_calibration
 
-        warehouse = Warehouse.from_file(args.map, sectors=args.sectors)
         robots, tasks = args.robots or MAP_FILE_ROBOTS, args.tasks or MAP_FILE_TASKS
         window_s = map_calibration(warehouse, robots, tasks).window_s(check_load(args.load))
     env = PreScheduleEnv(

@@ -138,17 +138,27 @@ def test_render__writes_an_animated_gif(tmp_path: Path, capsys: pytest.CaptureFi
 
 
 def test_render__a_map_file_at_a_named_load_uses_its_calibrated_window(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from benchmarks.calibration import map_calibration
     from warehouse_env.warehouse import Warehouse
 
+    built: list[int] = []
+    from_file = Warehouse.from_file
+
+    def spy(path: str, **kwargs):  # which grid moves the rendered map was built with
+        built.append(kwargs.get("connectivity", 4))
+        return from_file(path, **kwargs)
+
+    monkeypatch.setattr(Warehouse, "from_file", staticmethod(spy))
     args = ["render", "--map", "warehouse_small", "--robots", "6", "--tasks", "60"]
     target = tmp_path / "map.gif"
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # measured, not estimated: no warning
         code = main([*args, "--load", "light", "--steps", "4", "--out", str(target), "--json"])
-    assert code == 0 and target.exists()
+    assert code == 0 and target.exists() and built == [4]
     window = json.loads(capsys.readouterr().out)["arrival_window_s"]
-    calibration = map_calibration(Warehouse.from_file("warehouse_small"), 6, 60)  # now cached
+    calibration = map_calibration(from_file("warehouse_small"), 6, 60)  # now cached
     assert window == calibration.window_s("light")
+    eight = ["--connectivity", "8", "--window-h", "0.1", "--steps", "2", "--out", str(target)]
+    assert main([*args, *eight]) == 0 and built == [4, 8]  # --connectivity reaches the map
