@@ -132,34 +132,13 @@ def real_task_costs(
     else:
         real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
     real_tasks = view.open_tasks[real]
-    loaded = view.robot_state[robots] == LOADED
-    if not loaded.any():
-        return _free_robot_costs(view, robots, node, delay_m, eta, scale, w, real), real_tasks
-    # Loaded robots cannot take a real task: only the others' distances are read.
-    cost = np.full((robots.size, real.size), BIG)
-    free = np.flatnonzero(~loaded)
-    cost[free] = _free_robot_costs(
-        view, robots[free], node[free], delay_m[free], eta, scale, w, real
-    )
-    return cost, real_tasks
-
-
-def _free_robot_costs(
-    view: AllocationView,
-    robots: np.ndarray,
-    node: np.ndarray,
-    delay_m: np.ndarray,
-    eta: np.ndarray,
-    scale: float,
-    w: RealTaskWeights,
-    real: np.ndarray,
-) -> np.ndarray:
-    """:func:`real_task_costs` of robots none of which is loaded, for the open tasks ``real``
-    (indices into the view's open tasks). # (robots, real)"""
-    speed = view.speed_mps
-    real_tasks = view.open_tasks[real]
     real_sector = view.open_sector[real]
     n_real = real.size
+    # Loaded robots cannot take a real task: only the others' costs are computed.
+    cost_all = np.full((robots.size, n_real), BIG)
+    free = np.flatnonzero(view.robot_state[robots] != LOADED)
+    robots, node, delay_m = robots[free], node[free], delay_m[free]
+    speed = view.speed_mps
     d_real = view.warehouse.distances.matrix(node, view.open_pickup[real]) + delay_m[:, None]
     age = view.now_s - view.open_publish_s[real]
     cost = (
@@ -186,7 +165,8 @@ def _free_robot_costs(
             leave = w.leave_weight * w.beta * view.robot_pending_m[robots][rows] / scale
             leave = leave[:, None] + w.leave_bonus_share * w.real_task_bonus
         cost[np.ix_(rows, np.arange(n_real))] += np.where(away, leave, 0.0)
-    return cost
+    cost_all[free] = cost
+    return cost_all, real_tasks
 
 
 def match_or_stay(
