@@ -87,6 +87,7 @@ from warehouse_env.matching import (
     BIG,
     RealTaskWeights,
     decision_signature,
+    distance_scale,
     match_or_stay,
     real_task_costs,
 )
@@ -167,9 +168,7 @@ class HybridKMAllocator:
         self.last_forecast = None
         self.rounds = 0
         self._signature = ()
-        distance = warehouse.sectors.distance
-        finite = distance[np.isfinite(distance)]
-        self._scale = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+        self._scale = distance_scale(warehouse)
         self._lam = warehouse.sectors.num_sectors
         if warehouse is not self._anchors_for:  # anchors depend on the map and the past only
             anchors = sector_anchors(warehouse, cfg.anchors_per_sector, self.pickup_counts)
@@ -405,20 +404,20 @@ class HybridKMAllocator:
         new_round: bool,
     ) -> Assignment:
         cfg = self.config
-        n_real, n_slot = real_tasks.size, len(slots)
+        n_real = real_tasks.size
         hold_s = cfg.hold_s if cfg.hold_s is not None else cfg.horizon_frames * view.frame_s
         hold_until = view.now_s + hold_s
         state = view.robot_state
         robot = robots[rows]
         free = state[robot] != LOADED  # a loaded robot's match is a reservation: nothing is sent
         robot, cols = robot[free], cols[free]
-        matched = np.zeros(robots.size, dtype=bool)
-        matched[rows[free][cols < n_real + n_slot]] = True
+        matched = np.zeros(robots.size, dtype=bool)  # to a real task or a slot (not staying)
+        matched[rows[free]] = True
         real = cols < n_real
         task_r, task_t = robot[real], real_tasks[cols[real]]
         changed = view.robot_task[task_r] != task_t
         task_r, task_t = task_r[changed], task_t[changed]
-        pre = (cols >= n_real) & (cols < n_real + n_slot)
+        pre = cols >= n_real
         node_r, k = robot[pre], cols[pre] - n_real
         node_s, node_n = slots.sector[k], slots.node[k]
         kept = (
