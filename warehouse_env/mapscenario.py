@@ -234,13 +234,11 @@ def calibrate(
     Raises:
         ValueError: An unknown flow, or ``measure`` returned no utilisation in (0, 1].
     """
-    check_flow(flow)
-    key = calibration_key(warehouse, robots, tasks, flow, method)
-    directory = resolve_cache_dir(cache_dir, calibration_cache_dir)
-    if directory is not None:
-        cached = _load(directory, key)
-        if cached is not None:
-            return cached
+    cached = cached_calibration(
+        warehouse, robots, tasks, flow=flow, method=method, cache_dir=cache_dir
+    )
+    if cached is not None:
+        return cached
     window = first_estimate_window_s(warehouse, robots, tasks, flow=flow)
     for episode in range(1, MAX_EPISODES + 1):
         config = ScenarioConfig(robots=robots, tasks=tasks, arrival_window_s=window)
@@ -265,8 +263,9 @@ def calibrate(
         method=method,
         episodes=episode,
     )
+    directory = resolve_cache_dir(cache_dir, calibration_cache_dir)
     if directory is not None:
-        _store(directory, key, result)
+        _store(directory, calibration_key(warehouse, robots, tasks, flow, method), result)
     return result
 
 
@@ -285,8 +284,7 @@ def cached_calibration(
     directory = resolve_cache_dir(cache_dir, calibration_cache_dir)
     if directory is None:
         return None
-    key = calibration_key(warehouse, robots, tasks, flow, method)
-    return _load(directory, key, then="ignoring it")
+    return _load(directory, calibration_key(warehouse, robots, tasks, flow, method))
 
 
 def estimated_window_s(
@@ -336,7 +334,7 @@ def _checksum(payload: dict[str, object]) -> int:
     return zlib.crc32(json.dumps(payload, sort_keys=True).encode())
 
 
-def _load(directory: Path, key: str, then: str = "measuring again") -> LoadCalibration | None:
+def _load(directory: Path, key: str) -> LoadCalibration | None:
     path = cache_path(directory, key)
     if not path.exists():
         return None
@@ -350,7 +348,7 @@ def _load(directory: Path, key: str, then: str = "measuring again") -> LoadCalib
         return LoadCalibration(**payload)
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         warnings.warn(
-            f"load calibration cache {path} is unusable ({exc}); {then}",
+            f"load calibration cache {path} is unusable ({exc}); it is not used",
             RuntimeWarning,
             stacklevel=3,
         )
