@@ -60,14 +60,13 @@ def stale_entries(
     partial write only once it is an hour old (another process may be writing it)."""
     if unused_days is not None and not unused_days >= 0:
         raise ValueError(f"--unused-days must be >= 0; got {unused_days}")
-    if not clear and unused_days is None:
+    if clear:
+        least = 0.0
+    elif unused_days is None:
         return []
-    least = 0.0 if clear or unused_days is None else unused_days
-    return [
-        e
-        for e in entries
-        if e.age_days(now_s) >= (max(least, PARTIAL_GRACE_DAYS) if e.partial else least)
-    ]
+    else:
+        least = unused_days
+    return [e for e in entries if e.age_days(now_s) >= max(least, PARTIAL_GRACE_DAYS * e.partial)]
 
 
 def cmd_cache(args: argparse.Namespace) -> int:
