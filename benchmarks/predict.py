@@ -172,6 +172,16 @@ def add_predict_parser(subparsers: Any) -> None:
         help="task flow of a synthetic profile: wave (default) or poisson (legacy)",
     )
     p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument(
+        "--activation-budget-mb",
+        type=float,
+        default=TrainConfig.activation_budget_mb,
+        metavar="MB",
+        help="MiB of activations one forward/backward pass may save; a batch that would save "
+        "more is split into micro-batches whose gradients are summed, so the optimiser still "
+        "steps once per batch (measured per model; default %(default)g, which splits only "
+        "on hundreds of sectors)",
+    )
     p.add_argument("--patience", type=int, default=5, help="early-stopping patience (epochs)")
     p.add_argument(
         "--time-budget-s",
@@ -344,6 +354,7 @@ def run_predict(args: argparse.Namespace) -> int:
         config = TrainConfig(
             epochs=args.epochs,
             batch_size=args.batch_size,
+            activation_budget_mb=args.activation_budget_mb,
             patience=args.patience,
             time_budget_s=args.time_budget_s,
             max_windows=args.max_windows,
@@ -382,6 +393,7 @@ def run_predict(args: argparse.Namespace) -> int:
             "best_epoch": report.best_epoch,
             "stopped_early": report.stopped_early,
             "out_of_time": report.out_of_time,
+            "micro_batch_size": report.micro_batch_size,
             "fit_seconds": fit_s,
             "test_windows": len(frames),
             "description": description,
@@ -391,6 +403,11 @@ def run_predict(args: argparse.Namespace) -> int:
             f"({report.mean_epoch_seconds:.2f} s/epoch, best {report.best_epoch}"
             + (", early-stopped" if report.stopped_early else "")
             + (", time budget reached" if report.out_of_time else "")
+            + (
+                f", micro-batches of {report.micro_batch_size}"
+                if 0 < report.micro_batch_size < args.batch_size
+                else ""
+            )
             + f"), fit {fit_s:.1f} s, {len(frames)} test windows",
             file=log,
         )

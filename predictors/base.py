@@ -112,6 +112,8 @@ class FitReport:
         out_of_time: Whether the time budget (``TrainConfig.time_budget_s``) ended training.
         resumed_from: Epoch resumed from (``None`` when not resumed).
         fit_seconds: Wall time of the whole ``fit`` call.
+        micro_batch_size: Windows per forward/backward pass (a training batch larger than it
+            was split; see ``TrainConfig.activation_budget_mb``); 0 for statistical predictors.
     """
 
     name: str
@@ -125,6 +127,7 @@ class FitReport:
     out_of_time: bool = False
     resumed_from: int | None = None
     fit_seconds: float = 0.0
+    micro_batch_size: int = 0
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.best_epoch < 0 or self.best_epoch > self.epochs:

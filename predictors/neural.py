@@ -297,6 +297,7 @@ class NeuralPredictor(Predictor):
             out_of_time=result.out_of_time,
             resumed_from=result.resumed_from,
             fit_seconds=time.perf_counter() - start,
+            micro_batch_size=result.micro_batch_size,
         )
         self.last_report = report
         return report

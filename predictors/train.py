@@ -39,7 +39,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -49,6 +49,8 @@ from tqdm import tqdm
 
 from predictors.base import FORMAT_VERSION, read_checkpoint, write_checkpoint
 from predictors.data import PreparedData, make_loader
+from predictors.micro_batch import choose_micro_batch, saved_bytes_per_window
+from predictors.train_config import RESUMABLE_FIELDS, TrainConfig
 
 __all__ = [
     "RESUMABLE_FIELDS",
@@ -61,10 +63,6 @@ __all__ = [
 ]
 
 # Fields that may differ between an interrupted run and its resumption.
-RESUMABLE_FIELDS = frozenset(
-    {"epochs", "patience", "time_budget_s", "device", "progress", "mc_samples", "checkpoint_dir"}
-)
-_DEVICE_PREFIXES = ("auto", "cpu", "cuda", "mps")
 
 
 class ModelOutput(NamedTuple):
@@ -98,99 +96,6 @@ def as_output(out: Any) -> ModelOutput:
     )
 
 
-@dataclass(frozen=True)
-class TrainConfig:
-    """Training settings (the paper's optimiser settings by default).
-
-    Attributes:
-        lr: Adam learning rate.
-        weight_decay: Adam weight decay (L2).
-        epochs: Maximum epochs.
-        batch_size: Windows per batch.
-        grad_clip: Max gradient norm (``None``: no clipping).
-        patience: Epochs without validation improvement before stopping.
-        time_budget_s: Wall seconds of training after which no new epoch starts (``None``: no
-            bound); at least one epoch always runs.
-        max_windows: Keep at most this many training windows, evenly spread (small CPU runs).
-        max_val_windows: Keep at most this many validation windows, evenly spread.
-        seed: Seed of initialisation, shuffling and dropout.
-        device: ``"auto"`` (CUDA when available, else CPU), ``"cpu"``, ``"cuda"``, ``"cuda:1"``.
-        checkpoint_dir: Where ``last.pt`` / ``best.pt`` go (``None``: nothing written).
-        mc_samples: MC-dropout samples for the forecast's uncertainty (0: none).
-        loss: ``"mae"`` (L1) or ``"mse"``, on the scaled counts.
-        aux_weight: Weight of a model's ``aux_loss`` (e.g. TDTGCN's embedding reconstruction).
-        std_weight: Weight of the Gaussian NLL that trains a model's ``std`` (0: not trained).
-        progress: Show a progress bar (``None``: only when stderr is a terminal).
-    """
-
-    lr: float = 5e-4
-    weight_decay: float = 1e-4
-    epochs: int = 20
-    batch_size: int = 64
-    grad_clip: float | None = 5.0
-    patience: int = 5
-    time_budget_s: float | None = None
-    max_windows: int | None = None
-    max_val_windows: int | None = None
-    seed: int = 0
-    device: str = "auto"
-    checkpoint_dir: str | None = None
-    mc_samples: int = 4
-    loss: str = "mae"
-    progress: bool | None = None
-    aux_weight: float = 1.0
-    std_weight: float = 0.1
-
-    def __post_init__(self) -> None:
-        def positive(
-            label: str, value: float | None, allow_none: bool = False, integer: bool = True
-        ) -> None:
-            if value is None:
-                if allow_none:
-                    return
-                raise ValueError(f"TrainConfig.{label} must not be None")
-            kinds: tuple[type, ...] = (int,) if integer else (int, float)
-            if isinstance(value, bool) or not isinstance(value, kinds) or not value > 0:
-                want = "an integer" if integer else "a number"
-                raise ValueError(f"TrainConfig.{label} must be {want} > 0, got {value!r}")
-            if not integer and not math.isfinite(value):
-                raise ValueError(f"TrainConfig.{label} must be finite, got {value!r}")
-
-        positive("lr", self.lr, integer=False)
-        positive("epochs", self.epochs)
-        positive("batch_size", self.batch_size)
-        positive("patience", self.patience)
-        positive("time_budget_s", self.time_budget_s, allow_none=True, integer=False)
-        positive("grad_clip", self.grad_clip, allow_none=True, integer=False)
-        positive("max_windows", self.max_windows, allow_none=True)
-        positive("max_val_windows", self.max_val_windows, allow_none=True)
-        wd = self.weight_decay
-        if isinstance(wd, bool) or not isinstance(wd, (int, float)) or not 0 <= wd < math.inf:
-            raise ValueError(f"TrainConfig.weight_decay must be a number >= 0, got {wd!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"TrainConfig.seed must be an integer >= 0, got {self.seed!r}")
-        ms = self.mc_samples
-        if isinstance(ms, bool) or not isinstance(ms, int) or ms < 0:
-            raise ValueError(f"TrainConfig.mc_samples must be an integer >= 0, got {ms!r}")
-        for label in ("aux_weight", "std_weight"):
-            w = getattr(self, label)
-            if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w < math.inf:
-                raise ValueError(f"TrainConfig.{label} must be a number >= 0, got {w!r}")
-        if self.loss not in ("mae", "mse"):
-            raise ValueError(f"TrainConfig.loss must be 'mae' or 'mse', got {self.loss!r}")
-        if not isinstance(self.device, str) or not self.device.startswith(_DEVICE_PREFIXES):
-            raise ValueError(
-                f"TrainConfig.device must be 'auto', 'cpu' or 'cuda[:N]', got {self.device!r}"
-            )
-        if self.checkpoint_dir is not None:
-            object.__setattr__(self, "checkpoint_dir", str(self.checkpoint_dir))
-        if self.progress is not None and not isinstance(self.progress, bool):
-            raise ValueError(f"TrainConfig.progress must be a bool or None, got {self.progress!r}")
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
 @dataclass(frozen=True, eq=False)
 class TrainResult:
     """Outcome of :func:`train_model` (the model holds the best weights afterwards)."""
@@ -205,6 +110,7 @@ class TrainResult:
     resumed_from: int | None
     out_of_time: bool = False
     best_state: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
+    micro_batch_size: int = 0  # windows per forward/backward pass used
 
 
 def resolve_device(spec: str) -> torch.device:
@@ -242,13 +148,16 @@ def _evaluate_loss(
     part: str,
     config: TrainConfig,
     device: torch.device,
+    micro: int,
 ) -> float:
+    """Mean loss on ``part``'s windows; passes of 256 windows, or ``micro`` when the training
+    batch had to be split (an eval pass saves nothing, but its largest tensors still grow
+    with the windows)."""
     loss_fn = _loss_fn(config.loss)
     model.eval()
     total, count = 0.0, 0
-    loader = make_loader(
-        data.windows(part), max(config.batch_size, 256), shuffle=False, generator=None
-    )
+    eval_batch = max(config.batch_size, 256) if micro >= config.batch_size else micro
+    loader = make_loader(data.windows(part), eval_batch, shuffle=False, generator=None)
     with torch.no_grad():
         for x, y in loader:
             out = as_output(model(x.to(device))).mean
@@ -283,6 +192,56 @@ def _identity_differences(saved: dict[str, Any], current: dict[str, Any]) -> lis
         if a != b:
             diffs.append(f"{key}: saved {a!r}, now {b!r}")
     return diffs
+
+
+def _backward(
+    model: nn.Module,
+    x: torch.Tensor,
+    y: torch.Tensor,
+    batch: int,
+    config: TrainConfig,
+    loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    label: str,
+    epoch: int,
+) -> float:
+    """Forward and backward of one (micro-)batch, its gradients added to the parameters'.
+
+    The loss is weighted by ``len(y) / batch``, so the gradients of a batch's micro-batches
+    sum to the gradient of the batch's mean loss. Returns the unweighted main loss.
+    """
+    out = as_output(model(x))
+    main = loss_fn(out.mean, y)
+    loss = main
+    if out.aux_loss is not None and config.aux_weight > 0:
+        loss = loss + config.aux_weight * out.aux_loss
+    if out.std is not None and config.std_weight > 0:
+        nll = nn.functional.gaussian_nll_loss(out.mean.detach(), y, out.std.square(), eps=1e-6)
+        loss = loss + config.std_weight * nll
+    if not torch.isfinite(loss):
+        raise ValueError(
+            f"{label}: training loss became {loss.item()} in epoch {epoch + 1}; "
+            "lower the learning rate or check the data"
+        )
+    if len(y) != batch:
+        loss = loss * (len(y) / batch)
+    loss.backward()
+    return float(main.item())
+
+
+def micro_batch_for(model: nn.Module, data: PreparedData, config: TrainConfig) -> int:
+    """Windows per forward/backward pass: ``config.micro_batch_size``, else the largest that
+    keeps the saved activations within ``config.activation_budget_mb`` (measured on ``model``
+    with the first training windows; see :mod:`predictors.micro_batch`)."""
+    if config.micro_batch_size is not None:
+        return min(config.micro_batch_size, config.batch_size)
+    if config.activation_budget_mb is None:
+        return config.batch_size
+    windows = data.windows("train")
+    sample = [windows[i][0] for i in range(min(len(windows), 4))]
+    if not sample:
+        return config.batch_size
+    per_window = saved_bytes_per_window(model, sample)
+    return choose_micro_batch(config.batch_size, per_window, config.activation_budget_mb)
 
 
 def train_model(
@@ -326,6 +285,7 @@ def train_model(
         data.windows("train"), config.batch_size, shuffle=True, generator=generator
     )
     loss_fn = _loss_fn(config.loss)
+    micro = micro_batch_for(model, data, config)
 
     epoch, bad_epochs, best_epoch, best_val = 0, 0, 0, math.inf
     train_hist: list[float] = []
@@ -388,32 +348,18 @@ def train_model(
             for x, y in bar:
                 x, y = x.to(device), y.to(device)
                 optimizer.zero_grad(set_to_none=True)
-                out = as_output(model(x))
-                main = loss_fn(out.mean, y)
-                loss = main
-                if out.aux_loss is not None and config.aux_weight > 0:
-                    loss = loss + config.aux_weight * out.aux_loss
-                if out.std is not None and config.std_weight > 0:
-                    nll = nn.functional.gaussian_nll_loss(
-                        out.mean.detach(), y, out.std.square(), eps=1e-6
-                    )
-                    loss = loss + config.std_weight * nll
-                if not torch.isfinite(loss):
-                    raise ValueError(
-                        f"{label}: training loss became {loss.item()} in epoch {epoch + 1}; "
-                        "lower the learning rate or check the data"
-                    )
-                loss.backward()
+                for xs, ys in zip(x.split(micro), y.split(micro), strict=True):
+                    main = _backward(model, xs, ys, len(y), config, loss_fn, label, epoch)
+                    running += main * len(ys)
                 if config.grad_clip is not None:
                     nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
                 optimizer.step()
-                running += float(main.item()) * len(y)
                 seen += len(y)
                 bar.set_postfix(loss=f"{running / seen:.4f}")
             bar.close()
             epoch += 1
             train_hist.append(running / max(seen, 1))
-            val = _evaluate_loss(model, data, "val", config, device)
+            val = _evaluate_loss(model, data, "val", config, device, micro)
             val_hist.append(val)
             if val < best_val:
                 best_val, best_epoch, bad_epochs = val, epoch, 0
@@ -465,4 +411,5 @@ def train_model(
         resumed_from=resumed_from,
         out_of_time=out_of_time,
         best_state=best_state,
+        micro_batch_size=micro,
     )

@@ -48,8 +48,25 @@ def test_predict_cli__json_has_every_model_and_horizon(tmp_path, capsys) -> None
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["models"]["stgcn"]["num_parameters"] > 0
     assert saved["models"]["stgcn"]["seconds_per_epoch"] > 0
+    assert saved["models"]["stgcn"]["micro_batch_size"] == 64  # 6 sectors: one pass per batch
     assert (tmp_path / "flow.png").stat().st_size > 1000
     assert (tmp_path / "checkpoints" / "stgcn" / "best.pt").is_file()
+
+
+def test_predict_cli__activation_budget_splits_batches_and_says_so(tmp_path, capsys) -> None:
+    args = _parser().parse_args(
+        [
+            "predict", "--dataset", "synthetic-bb", "--days", "1", "--models", "stgcn",
+            "--epochs", "1", "--max-windows", "32", "--max-eval-windows", "50",
+            "--activation-budget-mb", "0.5", "--out", str(tmp_path),
+        ]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    micro = saved["models"]["stgcn"]["micro_batch_size"]
+    assert 1 <= micro < 64
+    captured = capsys.readouterr()
+    assert f"micro-batches of {micro}" in captured.out + captured.err
 
 
 def test_predict_cli__table_without_json_and_custom_horizons(tmp_path, capsys) -> None:

@@ -1,0 +1,112 @@
+"""How many windows one forward/backward pass may hold: activation memory, measured.
+
+At a few dozen sectors a whole batch of 64 windows is a few MB of activations; at 700 sectors
+the same batch is gigabytes (every layer keeps a ``(batch, channels, nodes, frames)`` tensor per
+saved input for the backward pass). The trainer therefore splits a batch into micro-batches and
+sums their gradients (gradient accumulation) when the batch's activations would exceed a budget,
+so peak memory follows the micro-batch while each optimiser step still sees the whole batch.
+
+The size is **measured, not guessed**: :func:`saved_bytes_per_window` runs a training-mode
+forward of a copy of the model on 2 and on 4 real windows with a
+``torch.autograd.graph.saved_tensors_hooks`` that adds up the bytes of every distinct storage
+autograd saves for the backward pass (parameters and buffers excluded), and takes the
+difference per window. The copy and a forked RNG keep the probe from touching the model (batch-norm
+running statistics) or the random stream, so a run whose batch fits the budget is the same, bit
+for bit, as before this module existed.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import nn
+
+__all__ = ["choose_micro_batch", "saved_bytes", "saved_bytes_per_window"]
+
+# The probe's two batch sizes: 2 and 4 rather than 1 and 2, so that layers whose batch
+# statistics need more than one value per channel (batch norm on one frame) can run.
+_PROBE_SIZES = (2, 4)
+
+
+def saved_bytes(model: nn.Module, x: torch.Tensor) -> int:
+    """Bytes of the distinct tensors autograd saves in one training forward of ``model(x)``.
+
+    Parameters and buffers of ``model`` are not counted (they do not grow with the batch);
+    views of one storage count once. The model is called as given (train or eval mode is the
+    caller's); no backward pass is run.
+
+    Args:
+        model: The model.
+        x: Its input batch.
+
+    Returns:
+        The bytes.
+    """
+    own = {t.untyped_storage().data_ptr() for t in [*model.parameters(), *model.buffers()]}
+    seen: dict[int, int] = {}
+
+    def pack(t: torch.Tensor) -> torch.Tensor:
+        try:
+            storage = t.untyped_storage()
+        except (RuntimeError, NotImplementedError):  # an opaque layout: count its elements
+            seen[id(t)] = t.numel() * t.element_size()
+            return t
+        ptr = storage.data_ptr()
+        if ptr not in own:
+            seen[ptr] = storage.nbytes()
+        return t
+
+    with torch.enable_grad(), torch.autograd.graph.saved_tensors_hooks(pack, lambda t: t):
+        model(x)
+    return sum(seen.values())
+
+
+def saved_bytes_per_window(model: nn.Module, windows: Sequence[torch.Tensor]) -> float:
+    """Activation bytes one more window adds to a training forward (see the module docstring).
+
+    Args:
+        model: The model (left untouched: a copy is probed, under a forked RNG).
+        windows: At least one input window ``(I, N, F)``; they are repeated when fewer than 4.
+
+    Returns:
+        Bytes per window, > 0.
+
+    Raises:
+        ValueError: Without any window.
+    """
+    if not windows:
+        raise ValueError("saved_bytes_per_window needs at least one window")
+    probe = copy.deepcopy(model)
+    probe.train()
+    stack = torch.stack([windows[i % len(windows)] for i in range(_PROBE_SIZES[-1])])
+    device = next((p.device for p in probe.parameters()), torch.device("cpu"))
+    stack = stack.to(device)
+    devices = [device] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):
+        small, large = (saved_bytes(probe, stack[:n].clone()) for n in _PROBE_SIZES)
+    per_window = (large - small) / (_PROBE_SIZES[1] - _PROBE_SIZES[0])
+    if per_window <= 0:  # nothing grows with the batch: charge the whole probe to one window
+        per_window = large / _PROBE_SIZES[1]
+    return max(float(per_window), 1.0)
+
+
+def choose_micro_batch(batch_size: int, bytes_per_window: float, budget_mb: float | None) -> int:
+    """The largest micro-batch whose saved activations fit ``budget_mb`` (at least 1).
+
+    Args:
+        batch_size: The training batch.
+        bytes_per_window: From :func:`saved_bytes_per_window`.
+        budget_mb: MiB of saved activations one pass may hold (None: no bound).
+
+    Returns:
+        ``batch_size`` when the whole batch fits (or there is no budget), else the micro-batch,
+        in ``[1, batch_size)``. It is not rounded to divide the batch: the last micro-batch of a
+        batch may be smaller.
+    """
+    if budget_mb is None:
+        return batch_size
+    fits = math.floor(budget_mb * 2**20 / bytes_per_window)
+    return max(1, min(batch_size, fits))
