@@ -82,6 +82,15 @@ __all__ = ["DATA_OPTIONS", "NeuralPredictor", "default_adjacency", "num_paramete
 DATA_OPTIONS = ("input_frames", "horizon", "time_of_day", "day_of_week")
 _MC_SEED = 12345
 _EVAL_BATCH = 512
+# A forecast pass holds at most as many (window, sector) pairs as 512 windows of 24 sectors
+# (the profiles' size, at which every model runs in well under 3 GB): the whole 512 windows up
+# to 24 sectors, fewer beyond, so that 700-sector models stay within the memory they train in.
+_EVAL_SECTOR_WINDOWS = _EVAL_BATCH * 24
+
+
+def eval_batch(num_sectors: int) -> int:
+    """Windows per forecast pass for ``num_sectors`` sectors (512 up to 24, then fewer, >= 1)."""
+    return max(1, min(_EVAL_BATCH, _EVAL_SECTOR_WINDOWS // max(num_sectors, 1)))
 
 
 def default_adjacency(num_sectors: int) -> np.ndarray:
@@ -442,8 +451,9 @@ class NeuralPredictor(Predictor):
         stds: list[np.ndarray] = []
         self.model.eval()
         with torch.no_grad():
-            for i in range(0, len(f), _EVAL_BATCH):
-                starts = torch.from_numpy(f[i : i + _EVAL_BATCH] - self.input_frames - lo)
+            chunk = eval_batch(dataset.num_sectors)
+            for i in range(0, len(f), chunk):
+                starts = torch.from_numpy(f[i : i + chunk] - self.input_frames - lo)
                 x = feats[starts[:, None] + offsets[None, :]]  # (B, I, N, F)
                 res: ModelOutput = as_output(self.model(x.to(device)))
                 out.append(res.mean.cpu().numpy())

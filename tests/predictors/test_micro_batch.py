@@ -110,3 +110,11 @@ def test_train__budget_splits_the_batch_by_the_measured_bytes(small_data) -> Non
     report, _ = _fit(small_data, activation_budget_mb=budget_mb)
     assert report.micro_batch_size == 4
     assert np.isfinite(report.train_loss).all()
+
+
+def test_eval_batch__512_windows_up_to_24_sectors_then_the_same_sector_windows() -> None:
+    from predictors.neural import eval_batch
+
+    assert eval_batch(6) == eval_batch(24) == 512
+    assert eval_batch(700) == 512 * 24 // 700 == 17
+    assert eval_batch(100_000) == 1
