@@ -144,17 +144,35 @@ class ChebGraphConv(nn.Module):
     def forward(self, x: torch.Tensor, cheb: torch.Tensor) -> torch.Tensor:
         """Applies the graph convolution to every frame.
 
+        The channels are mixed before the graph filters: ``sum_k T_k(L~) (x Theta_k)`` is the
+        same sum as ``Theta`` applied to the stacked ``T_k(L~) x`` (the node and channel
+        products commute), but the ``(nodes, nodes)`` products then run on ``c_out`` channels
+        instead of ``c_in`` (16 instead of 64 for the defaults), and ``T_0 = I`` (always, see
+        :func:`~predictors.graph_ops.chebyshev_polynomials`) is no product at all. Equal to the
+        stacked form up to float round-off.
+
         Args:
             x: ``(batch, c_in, nodes, frames)``.
-            cheb: ``(Ks, nodes, nodes)``, the Chebyshev polynomials ``T_k(L~)``.
+            cheb: ``(Ks, nodes, nodes)``, the Chebyshev polynomials ``T_k(L~)``, ``T_0 = I``.
 
         Returns:
             ``(batch, c_out, nodes, frames)``.
         """
         b, c, n, t = x.shape
-        filtered = torch.einsum("kij,bcjt->bkcit", cheb, x)  # (batch, Ks, c_in, nodes, frames)
-        filtered = filtered.reshape(b, self.order * c, n, t)  # (batch, Ks * c_in, nodes, frames)
-        return torch.relu(self.theta(filtered) + self.align(x))  # (batch, c_out, nodes, frames)
+        c_out = self.theta.out_channels
+        # theta's input channel k * c_in + c is T_k x's channel c: regroup its weight by k.
+        weight = self.theta.weight.reshape(c_out, self.order, c, 1, 1).transpose(0, 1)
+        mixed = nn.functional.conv2d(x, weight.reshape(self.order * c_out, c, 1, 1))
+        mixed = mixed.reshape(b, self.order, c_out, n, t)  # (batch, Ks, c_out, nodes, frames)
+        out = mixed[:, 0] + self.theta.bias[:, None, None]  # T_0 = I
+        if self.order > 1:
+            # sum_k sum_j T_k[i, j] mixed[:, k, :, j]: one product over (k, j) for all k >= 1.
+            stacked = mixed[:, 1:].permute(0, 2, 4, 1, 3)  # (batch, c_out, frames, Ks-1, nodes)
+            stacked = stacked.reshape(b * c_out * t, (self.order - 1) * n)
+            filters = cheb[1:].transpose(1, 2).reshape((self.order - 1) * n, n)  # ((k, j), i)
+            graph = (stacked @ filters).reshape(b, c_out, t, n).transpose(2, 3)
+            out = out + graph  # (batch, c_out, nodes, frames)
+        return torch.relu(out + self.align(x))  # (batch, c_out, nodes, frames)
 
 
 class NodeChannelLayerNorm(nn.Module):
