@@ -164,7 +164,9 @@ class ChebGraphConv(nn.Module):
         weight = self.theta.weight.reshape(c_out, self.order, c, 1, 1).transpose(0, 1)
         mixed = nn.functional.conv2d(x, weight.reshape(self.order * c_out, c, 1, 1))
         mixed = mixed.reshape(b, self.order, c_out, n, t)  # (batch, Ks, c_out, nodes, frames)
-        out = mixed[:, 0] + self.theta.bias[:, None, None]  # T_0 = I
+        bias = self.theta.bias
+        assert bias is not None  # theta is built with a bias
+        out = mixed[:, 0] + bias[:, None, None]  # T_0 = I
         if self.order > 1:
             # sum_k sum_j T_k[i, j] mixed[:, k, :, j]: one product over (k, j) for all k >= 1.
             stacked = mixed[:, 1:].permute(0, 2, 4, 1, 3)  # (batch, c_out, frames, Ks-1, nodes)
