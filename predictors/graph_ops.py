@@ -12,10 +12,15 @@ without a map):
   diffusion convolution (Wu et al., IJCAI 2019, Sec. 3.2; the paper under study, Sec. IV-A).
 * :func:`num_parameters` counts trainable parameters (the trainer prints it).
 * :func:`diffuse` applies an ``(N, N)`` operator along the node axis of a
-  ``(batch, channels, nodes, frames)`` tensor (the one product every diffusion layer uses).
+  ``(batch, channels, nodes, frames)`` tensor (the one product every diffusion layer uses);
+  :class:`SparseOperators` gives a fixed operator as a sparse (CSR) matrix when the graph is
+  large and sparse (a warehouse-scale map: hundreds of sectors, a few links each), where the
+  dense product spends almost all of its time multiplying zeros.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +28,9 @@ import torch
 from torch import nn
 
 __all__ = [
+    "SPARSE_MAX_DENSITY",
+    "SPARSE_MIN_NODES",
+    "SparseOperators",
     "chebyshev_polynomials",
     "diffuse",
     "num_parameters",
@@ -34,6 +42,14 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float32]
+
+# A fixed operator is applied as a CSR matrix when it has at least this many nodes and at most
+# this share of non-zero entries: a 700-sector map with 8 links per sector (1.1 %) runs its
+# diffusions 3x faster, forward and backward, on one CPU thread; at 10 % the two are even, and
+# below 128 nodes the dense product is cheap anyway. Every preset and profile (<= 29 sectors)
+# therefore keeps the dense product, bit for bit.
+SPARSE_MIN_NODES = 128
+SPARSE_MAX_DENSITY = 0.05
 
 # Below this the largest Laplacian eigenvalue is taken as degenerate (a graph with no edges).
 _LAMBDA_EPS = 1e-8
@@ -233,4 +249,52 @@ def diffuse(support: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     Returns:
         ``(batch, channels, nodes, frames)``.
     """
+    if support.layout == torch.sparse_csr:
+        b, c, n, t = x.shape
+        # Node-major rows, (nodes, batch channels frames): a free view when x is itself the
+        # output of a sparse diffusion, so a chain P (P X) copies x only once here too.
+        rows = x.permute(2, 0, 1, 3).reshape(n, b * c * t)
+        out = torch.sparse.mm(support, rows)  # (nodes, batch channels frames)
+        return out.reshape(n, b, c, t).permute(1, 2, 0, 3)
     return torch.tensordot(x, support, dims=([2], [1])).transpose(2, 3)
+
+
+class SparseOperators:
+    """The CSR form of fixed ``(N, N)`` operators, for :func:`diffuse`, kept per tensor.
+
+    ``get(matrix)`` returns the CSR copy of ``matrix`` when it qualifies
+    (:data:`SPARSE_MIN_NODES` nodes or more, at most :data:`SPARSE_MAX_DENSITY` non-zero), else
+    ``matrix`` itself. The copy is remembered by the matrix's storage, device and version
+    counter, so loading other weights into the buffer (``load_state_dict`` copies in place) or
+    moving the model builds a new one instead of using a stale copy. Only for operators that
+    need no gradient (fixed buffers, not learned supports).
+    """
+
+    def __init__(self) -> None:
+        self._cache: dict[tuple[int, int, int, str], torch.Tensor] = {}
+
+    def get(self, matrix: torch.Tensor) -> torch.Tensor:
+        """The operator to pass to :func:`diffuse`: CSR when large and sparse, else ``matrix``."""
+        n = matrix.shape[-1]
+        if matrix.dim() != 2 or n < SPARSE_MIN_NODES or matrix.requires_grad:
+            return matrix
+        key = (
+            matrix.untyped_storage().data_ptr(),
+            int(matrix.storage_offset()),
+            matrix._version,
+            str(matrix.device),
+        )
+        cached = self._cache.get(key)
+        if cached is None:
+            dense = matrix.detach()
+            nonzero = int(torch.count_nonzero(dense))
+            if nonzero <= SPARSE_MAX_DENSITY * n * n:
+                with warnings.catch_warnings():  # torch calls its CSR support "beta"
+                    warnings.filterwarnings("ignore", "Sparse CSR tensor support is in beta")
+                    cached = dense.to_sparse_csr()
+            else:
+                cached = dense
+            if len(self._cache) > 16:  # stale versions of the same buffers
+                self._cache.clear()
+            self._cache[key] = cached
+        return cached if cached.layout == torch.sparse_csr else matrix

@@ -27,6 +27,7 @@ from torch import nn
 
 from predictors.embedding import EmbeddedBackbone
 from predictors.graph_ops import (
+    SparseOperators,
     check_model_input,
     check_model_sizes,
     diffuse,
@@ -175,6 +176,7 @@ class GraphWaveNet(nn.Module):
         self.horizon = horizon
         self.receptive_field = config.receptive_field()
 
+        self.sparse_operators = SparseOperators()  # P_f, P_b as CSR on large sparse graphs
         if config.use_fixed_supports:
             forward, backward = transition_matrices(adj)
             self.register_buffer("supports", torch.from_numpy(np.stack([forward, backward])))
@@ -225,7 +227,8 @@ class GraphWaveNet(nn.Module):
         """All transition matrices of this forward pass: ``[P_f, P_b]`` and/or ``A_adp``."""
         supports: list[torch.Tensor] = []
         if self.supports is not None:
-            supports.extend([self.supports[0], self.supports[1]])
+            sparse = self.sparse_operators
+            supports.extend([sparse.get(self.supports[0]), sparse.get(self.supports[1])])
         adaptive = self.adaptive_adjacency()
         if adaptive is not None:
             supports.append(adaptive)

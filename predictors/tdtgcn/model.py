@@ -30,7 +30,7 @@ import torch
 from torch import nn
 
 from predictors.embedding import GaussianKernelEmbedding
-from predictors.graph_ops import check_model_input, check_model_sizes
+from predictors.graph_ops import SparseOperators, check_model_input, check_model_sizes
 from predictors.tdtgcn.blocks import (
     DWTBands,
     FFTPeriodBlock,
@@ -149,6 +149,7 @@ class TDTGCN(nn.Module):
 
         g = graph_structures(adj, config.strong_quantile)
         rows, cols = np.nonzero(g.incidence)
+        self.sparse_operators = SparseOperators()  # P_f, P_b as CSR on large sparse graphs
         self.register_buffer("supports", torch.from_numpy(np.stack([g.forward, g.backward])))
         self.register_buffer("incidence", torch.from_numpy(g.incidence))
         self.register_buffer("edge_rows", torch.from_numpy(rows.astype(np.int64)))
@@ -200,7 +201,9 @@ class TDTGCN(nn.Module):
     def graph_tensors(self) -> GraphTensors:
         """The graph matrices of this forward pass."""
         adaptive = self.adaptive_adjacency()
-        supports = [] if adaptive is None else [self.supports[0], self.supports[1], adaptive]
+        sparse = self.sparse_operators
+        fixed = [sparse.get(self.supports[0]), sparse.get(self.supports[1])]
+        supports = [] if adaptive is None else [*fixed, adaptive]
         return GraphTensors(
             supports=supports,
             incidence=self.incidence,
