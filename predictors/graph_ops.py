@@ -273,6 +273,14 @@ class SparseOperators:
     def __init__(self) -> None:
         self._cache: dict[tuple[int, int, int, str], torch.Tensor] = {}
 
+    def __deepcopy__(self, memo: dict[int, object]) -> SparseOperators:
+        # The copies are derived (and CSR tensors cannot be deep-copied): a copied model
+        # (e.g. the micro-batch probe's) builds its own from its own buffers.
+        return SparseOperators()
+
+    def __getstate__(self) -> dict[str, object]:
+        return {"_cache": {}}
+
     def get(self, matrix: torch.Tensor) -> torch.Tensor:
         """The operator to pass to :func:`diffuse`: CSR when large and sparse, else ``matrix``."""
         n = matrix.shape[-1]

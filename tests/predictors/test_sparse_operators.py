@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import numpy as np
 import torch
 
@@ -51,6 +54,18 @@ def test_sparse_operators__a_changed_buffer_gets_a_new_copy() -> None:
     torch.testing.assert_close(second.to_dense(), matrix, rtol=0, atol=0)
 
 
+def test_sparse_operators__a_model_using_them_deep_copies_and_pickles() -> None:
+    n = 160
+    adjacency = (sparse_transition(n, 6, seed=4).numpy() > 0) * 0.5
+    model = GraphWaveNet(GraphWaveNetConfig(), n, 3, 12, 15, adjacency).eval()
+    x = torch.randn(2, 12, n, 3)
+    out = model(x)  # fills the CSR cache
+    assert model.sparse_operators._cache
+    for clone in (copy.deepcopy(model), pickle.loads(pickle.dumps(model))):
+        assert not clone.sparse_operators._cache
+        torch.testing.assert_close(clone(x), out, rtol=0, atol=0)
+
+
 def test_diffuse__csr_equals_dense_in_value_and_gradient_along_a_chain() -> None:
     torch.manual_seed(0)
     p = sparse_transition(160, 6)
@@ -83,3 +98,19 @@ def test_models__sparse_fixed_supports_give_the_dense_forward(monkeypatch) -> No
         dense_out = out if torch.is_tensor(out) else out.mean
         assert not torch.equal(sparse_out, dense_out)  # the CSR path did run
         torch.testing.assert_close(sparse_out, dense_out, rtol=1e-5, atol=1e-5)
+
+
+def test_fit__large_sparse_graph_with_micro_batches_trains() -> None:
+    # The fit's output check fills the CSR cache before the micro-batch probe copies the model.
+    import predictors
+    from benchmarks.perf_predictors import random_dataset
+
+    dataset = random_dataset(160, 300, 3600.0, 6, 0)
+    predictor = predictors.make(
+        "graph-wavenet", epochs=1, max_windows=8, max_val_windows=4, batch_size=8,
+        activation_budget_mb=2.0, device="cpu", progress=False, mc_samples=0,
+    )  # fmt: skip
+    report = predictor.fit(dataset)
+    assert 1 <= report.micro_batch_size < 8
+    assert np.isfinite(report.train_loss).all()
+    assert predictor.predict(dataset).mean.shape == (160, 15)
