@@ -13,7 +13,9 @@ For every (sector count, model) pair a fresh subprocess (so that its peak RSS is
    with early stopping off, on ``torch.set_num_threads(1)``;
 3. reports the **median of the epochs' seconds** as ``FitReport.seconds_per_epoch`` measures
    them (the training pass over every training window plus the validation loss), and the peak
-   resident memory of the process (``getrusage(RUSAGE_SELF).ru_maxrss``).
+   resident memory of the process (``getrusage(RUSAGE_SELF).ru_maxrss``), and the micro-batch
+   the trainer chose (windows per forward/backward pass: a batch whose activations would pass
+   ``TrainConfig.activation_budget_mb`` is split, so the peak follows the micro-batch).
 
 ``--clock cpu`` times the same epochs in CPU seconds of the process (``time.process_time``
 in place of the trainer's ``time.perf_counter``): on one thread that is the wall time the epoch
@@ -42,7 +44,16 @@ import numpy as np
 
 LEARNED = ("stgcn", "graph-wavenet", "ddstgcn", "stsgcn", "d2stgnn", "tdtgcn")
 REPO_ROOT = Path(__file__).resolve().parents[1]
-COLUMNS = ("sectors", "model", "s/epoch", "vs graph-wavenet", "peak MiB", "epochs", "windows")
+COLUMNS = (
+    "sectors",
+    "model",
+    "s/epoch",
+    "vs graph-wavenet",
+    "peak MiB",
+    "micro-batch",
+    "epochs",
+    "windows",
+)
 
 
 def random_dataset(sectors: int, frames: int, interval_s: float, neighbours: int, seed: int) -> Any:
@@ -126,6 +137,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         "epochs": report.epochs,
         "windows": full["train"],
         "parameters": report.num_parameters,
+        "micro_batch_size": report.micro_batch_size,
     }
 
 
@@ -182,6 +194,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                 seconds,
                 "" if ratio is None else f"{ratio:.2f}",
                 f"{row['peak MiB']:.0f}",
+                str(row.get("micro_batch_size", "")),
                 str(row["epochs"]),
                 str(row["windows"]),
             ]

@@ -34,9 +34,11 @@ def test_main__tiny_run_prints_the_table_and_writes_json(
     assert header == list(perf_predictors.COLUMNS)
     cells = [cell.strip() for cell in lines[2].strip("|").split("|")]
     assert cells[:2] == ["4", "stgcn"] and float(cells[2]) > 0 and float(cells[4]) > 0
+    assert cells[5] == "64"  # 4 sectors: the whole batch in one pass
     (row,) = json.loads(out.read_text())
     assert row["model"] == "stgcn" and row["epochs"] == 1 and row["clock"] == "cpu"
     assert row["s/epoch"] > 0 and row["peak MiB"] > 0 and not row["scaled"]
+    assert row["micro_batch_size"] == 64
 
 
 def test_help__exits_cleanly(capsys: pytest.CaptureFixture[str]) -> None:
