@@ -32,6 +32,7 @@ __all__ = [
     "SPARSE_MIN_NODES",
     "SparseOperators",
     "chebyshev_polynomials",
+    "default_adjacency",
     "diffuse",
     "num_parameters",
     "scaled_laplacian",
@@ -219,6 +220,22 @@ def transition_matrices(adjacency: npt.ArrayLike) -> tuple[FloatArray, FloatArra
     """
     a = validate_adjacency(adjacency)
     return transition_matrix(a), transition_matrix(a.T)
+
+
+def default_adjacency(num_sectors: int) -> np.ndarray:
+    """The adjacency of a data set without a map: ``(1 - I) / (N - 1)``; ``[[1]]`` for one sector.
+
+    Every sector is equally linked to every other, so the graph layers still learn from all.
+
+    Returns:
+        ``(N, N)`` float32.
+    """
+    if num_sectors == 1:
+        return np.ones((1, 1), dtype=np.float32)
+    a = np.ones((num_sectors, num_sectors), dtype=np.float32) - np.eye(
+        num_sectors, dtype=np.float32
+    )
+    return a / np.float32(num_sectors - 1)
 
 
 def num_parameters(module: nn.Module) -> int:

@@ -73,7 +73,9 @@ from predictors.data import (
     split_bounds,
     subsample_evenly,
 )
-from predictors.train import ModelOutput, TrainConfig, as_output, train_model
+from predictors.graph_ops import default_adjacency, num_parameters
+from predictors.inference import batched_outputs
+from predictors.train import TrainConfig, as_output, train_model
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.types import Forecast
 
@@ -81,31 +83,6 @@ __all__ = ["DATA_OPTIONS", "NeuralPredictor", "default_adjacency", "num_paramete
 
 DATA_OPTIONS = ("input_frames", "horizon", "time_of_day", "day_of_week")
 _MC_SEED = 12345
-_EVAL_BATCH = 512
-# A forecast pass holds at most as many (window, sector) pairs as 512 windows of 24 sectors
-# (the profiles' size, at which every model runs in well under 3 GB): the whole 512 windows up
-# to 24 sectors, fewer beyond, so that 700-sector models stay within the memory they train in.
-_EVAL_SECTOR_WINDOWS = _EVAL_BATCH * 24
-
-
-def eval_batch(num_sectors: int) -> int:
-    """Windows per forecast pass for ``num_sectors`` sectors (512 up to 24, then fewer, >= 1)."""
-    return max(1, min(_EVAL_BATCH, _EVAL_SECTOR_WINDOWS // max(num_sectors, 1)))
-
-
-def default_adjacency(num_sectors: int) -> np.ndarray:
-    """``(1 - I) / (N - 1)``, the identity for one sector. # (N, N) float32"""
-    if num_sectors == 1:
-        return np.ones((1, 1), dtype=np.float32)
-    a = np.ones((num_sectors, num_sectors), dtype=np.float32) - np.eye(
-        num_sectors, dtype=np.float32
-    )
-    return a / np.float32(num_sectors - 1)
-
-
-def num_parameters(module: nn.Module) -> int:
-    """Trainable parameters of ``module``."""
-    return int(sum(p.numel() for p in module.parameters() if p.requires_grad))
 
 
 def _data_hash(dataset: TaskFlowDataset) -> str:
@@ -434,37 +411,17 @@ class NeuralPredictor(Predictor):
         """Eval-mode means and model stds (counts; None without one) # (W, horizon, N) each."""
         self._check(dataset)
         assert self.model is not None and self.scaler is not None
-        f = np.asarray(list(frames) if not isinstance(frames, np.ndarray) else frames, np.int64)
-        if f.size == 0:
-            return np.zeros((0, self.horizon, dataset.num_sectors)), None
-        if f.min() < self.input_frames or f.max() > dataset.num_frames:
-            bad = int(f.min()) if f.min() < self.input_frames else int(f.max())
-            raise ValueError(
-                f"forecast frame {bad}: history has {min(bad, dataset.num_frames)} frames; "
-                f"{self.name} needs {self.input_frames} (and at most {dataset.num_frames})"
-            )
-        lo, hi = int(f.min()) - self.input_frames, int(f.max())
-        feats = torch.from_numpy(frame_features(dataset, lo, hi, self.spec, self.scaler))
-        offsets = torch.arange(self.input_frames)
-        device = self._device()
-        out: list[np.ndarray] = []
-        stds: list[np.ndarray] = []
-        self.model.eval()
-        with torch.no_grad():
-            chunk = eval_batch(dataset.num_sectors)
-            for i in range(0, len(f), chunk):
-                starts = torch.from_numpy(f[i : i + chunk] - self.input_frames - lo)
-                x = feats[starts[:, None] + offsets[None, :]]  # (B, I, N, F)
-                res: ModelOutput = as_output(self.model(x.to(device)))
-                out.append(res.mean.cpu().numpy())
-                if res.std is not None:
-                    stds.append(res.std.cpu().numpy())
-        scaled = np.concatenate(out, axis=0)  # (W, H, N)
-        mean = np.maximum(self.scaler.inverse_counts(scaled).astype(np.float64), 0.0)
-        if len(stds) != len(out):
-            return mean, None
-        std = np.concatenate(stds, axis=0).astype(np.float64) * self.scaler.std[:, 0]
-        return mean, std  # (W, H, N) counts
+        return batched_outputs(
+            self.model,
+            dataset,
+            frames,
+            input_frames=self.input_frames,
+            horizon=self.horizon,
+            spec=self.spec,
+            scaler=self.scaler,
+            device=self._device(),
+            name=self.name,
+        )
 
     # ------------------------------------------------------------------ persistence
     def config_dict(self, train: TrainConfig | None = None) -> dict[str, Any]:

@@ -113,7 +113,7 @@ def test_train__budget_splits_the_batch_by_the_measured_bytes(small_data) -> Non
 
 
 def test_eval_batch__512_windows_up_to_24_sectors_then_the_same_sector_windows() -> None:
-    from predictors.neural import eval_batch
+    from predictors.inference import eval_batch
 
     assert eval_batch(6) == eval_batch(24) == 512
     assert eval_batch(700) == 512 * 24 // 700 == 17
