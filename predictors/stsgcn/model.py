@@ -56,13 +56,32 @@ Deviations from the paper / reference and why:
   sample.
 * The reference trains with a Huber loss; here the loss is the trainer's
   (:class:`~predictors.train.TrainConfig`).
-* The individual STSGCMs of a layer (and the per-horizon output layers) are computed together
-  with stacked weights (:class:`GroupedLinear`): mathematically the same as separate modules,
-  and much faster than a Python loop over ~28 small modules.
+* The per-horizon output layers are computed together with stacked weights
+  (:class:`HorizonOutputs`): mathematically the same as separate modules, and much faster
+  than a Python loop over 15 small ones.
 
-Internally every tensor is laid out frame-major, ``(frames, batch, nodes, channels)``, so that the
-windows of an STSGCL are ``(windows, batch, 3N, channels)`` and each window's fully connected
-layer is one slice of a single batched matrix product.
+How the graph convolutions are computed (:mod:`predictors.stsgcn.localized`; the same sums as the
+dense ``(3N, 3N)`` product, equal to it up to float round-off, outputs and gradients, the
+mask's included: ``tests/predictors/test_stsgcn_equivalence.py`` keeps the dense form):
+
+* ``A~`` is applied block by block, never as a dense ``(3N, 3N)`` product: its diagonal blocks
+  are sparse ``(N, N)`` CSR matrices (``A + I`` has ~9 entries per row at 700 sectors, not
+  700), the identity links are element-wise products and the zero corner blocks are skipped.
+  Only the entries of ``A~`` on the graph are gathered from ``M * P`` (:meth:`STSGCN.graph`),
+  and the mask's gradient is the sampled product at those entries (elsewhere it is 0, as
+  through the dense product).
+* The first graph convolution of a window reads its 3 frames where they are (window ``w``'s
+  block ``k`` is frame ``w + k``) instead of a stacked ``(windows, 3N)`` copy of the input.
+* Each graph convolution ``act(A~ z W_w + b_w)`` runs window by window inside one autograd
+  function with reused scratch buffers, and keeps only its input for the backward pass,
+  which recomputes ``A~ z`` and ``A~ z W_w + b_w``: a third of the activation memory, and
+  none of the fresh ``(windows, 3N, batch, 2C)`` tensors whose allocation cost as much as
+  their matrix products on one CPU thread.
+
+Between the STSGCLs the tensors are frame-major, ``(frames, batch, nodes, channels)`` (so that
+dropout draws the same masks for a seed as before); inside an STSGCL they are node-major,
+``(frames, nodes, batch, channels)``, so that every frame of a window is one contiguous
+``(N, batch * channels)`` matrix for the sparse products.
 """
 
 from __future__ import annotations
@@ -81,11 +100,14 @@ from predictors.graph_ops import (
     transition_matrix,
     validate_adjacency,
 )
+from predictors.stsgcn.blocks import GroupedLinear, HorizonOutputs
 from predictors.stsgcn.config import WINDOW, STSGCNConfig
+from predictors.stsgcn.localized import BoundGraph, GraphPattern, graph_convolution
 
 __all__ = [
     "STSGCL",
     "STSGCN",
+    "BoundGraph",
     "EmbeddedSTSGCN",
     "GroupedLinear",
     "HorizonOutputs",
@@ -131,43 +153,6 @@ def localized_adjacency(
     if self_loops:
         np.fill_diagonal(out, 1.0)
     return out
-
-
-class GroupedLinear(nn.Module):
-    """``groups`` independent fully connected layers applied to ``groups`` inputs at once.
-
-    Group ``g`` maps ``x[:, g]`` with its own ``W_g`` and ``b_g``. The weights are drawn
-    uniformly with variance ``gain^2 / c_in`` and the biases are 0. With ``groups = 1`` the one
-    layer is shared by every group of the input (the "sharing" STSGCM).
-
-    Args:
-        groups: Number of independent layers.
-        c_in: Input channels.
-        c_out: Output channels.
-        gain: Initialisation gain (2 before a GLU, ``sqrt(2)`` before a ReLU).
-    """
-
-    def __init__(self, groups: int, c_in: int, c_out: int, gain: float) -> None:
-        super().__init__()
-        bound = gain * math.sqrt(3.0 / c_in)  # uniform(-b, b) has variance b^2 / 3
-        self.weight = nn.Parameter(torch.empty(groups, c_in, c_out).uniform_(-bound, bound))
-        self.bias = nn.Parameter(torch.zeros(groups, c_out))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Applies the layers.
-
-        Args:
-            x: ``(groups', batch, rows, c_in)``; ``groups' == groups`` or, with one group, any.
-
-        Returns:
-            ``(groups', batch, rows, c_out)``.
-        """
-        g, b, r, c = x.shape
-        if self.weight.shape[0] == 1:  # shared: one matrix product over everything
-            out = torch.addmm(self.bias[0], x.reshape(g * b * r, c), self.weight[0])
-        else:  # out[g] = bias[g] + x[g] W[g], with the bias add fused
-            out = torch.baddbmm(self.bias[:, None, :], x.reshape(g, b * r, c), self.weight)
-        return out.reshape(g, b, r, -1)
 
 
 class STSGCL(nn.Module):
@@ -232,81 +217,52 @@ class STSGCL(nn.Module):
         else:
             self.spatial_emb = None
 
-    def forward(self, x: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, adjacency: torch.Tensor | BoundGraph) -> torch.Tensor:
         """Applies the layer.
 
         Args:
             x: ``(frames, batch, nodes, c_in)`` (frame-major, see :class:`STSGCN`).
-            adjacency: ``(3N, 3N)`` localized adjacency ``A~`` (normalised and masked).
+            adjacency: The localized adjacency ``A~`` (normalised and masked): the model's
+                :class:`~predictors.stsgcn.localized.BoundGraph`, or a dense ``(3N, 3N)`` matrix
+                (its non-zero entries are used, and receive the gradient).
 
         Returns:
             ``(frames - 2, batch, nodes, c_out)``.
         """
+        n = self.num_nodes
+        graph = (
+            adjacency if isinstance(adjacency, BoundGraph) else BoundGraph.from_dense(adjacency, n)
+        )
+        # Node-major inside the layer, so that every window's frame is one (N, batch c) matrix.
+        h = x.transpose(1, 2).contiguous()  # (frames, nodes, batch, c_in)
+        embedding = None
         if self.temporal_emb is not None:
-            x = x + self.temporal_emb[:, None, None, :]  # (frames, batch, nodes, c_in)
+            embedding = self.temporal_emb[:, None, :]  # (frames, 1, c_in)
         if self.spatial_emb is not None:
-            x = x + self.spatial_emb
-        _, b, n, c = x.shape
-        # Window w holds frames w, w+1, w+2; its node k N + i is node i of frame w + k.
-        z = x.unfold(0, WINDOW, 1)  # (windows, batch, nodes, c_in, 3)
-        z = z.permute(0, 1, 4, 2, 3).reshape(self.windows, b, WINDOW * n, c)  # (W, b, 3N, C)
+            spatial = self.spatial_emb[None]  # (1, nodes, c_in)
+            embedding = spatial if embedding is None else embedding + spatial
+        if embedding is not None:
+            h = h + embedding[:, :, None, :]  # (frames, nodes, batch, c_in)
+        # Node-major frames: window w's block k (its node k N + i is node i of frame w + k) is
+        # frame w + k, so the first graph convolution reads the frames without stacking them.
+        z = h  # (frames, nodes, batch, c_in), then (windows, 3 or 1, nodes, batch, c_out)
         out: torch.Tensor | None = None
         last = len(self.gcns) - 1
         for layer, gcn in enumerate(self.gcns):
+            assert isinstance(gcn, GroupedLinear)
             # Only the middle frame of the last layer is kept (cropped), so only its N rows of
             # A~ z are computed there: the same result for a third of that layer's work.
-            rows = adjacency[n : 2 * n] if layer == last else adjacency
-            z = rows @ z  # (windows, batch, 3N or N, c)
-            z = gcn(z)  # (windows, batch, 3N or N, width)
-            # GLU: first half * sigmoid(second half), i.e. (A~zW1 + b1) * sigmoid(A~zW2 + b2).
-            z = nn.functional.glu(z, dim=-1) if self.glu else torch.relu(z)
-            middle = z if layer == last else z[:, :, n : 2 * n]  # (windows, batch, N, c_out)
+            rows = (1,) if layer == last else tuple(range(WINDOW))
+            # GLU: (A~zW1 + b1) * sigmoid(A~zW2 + b2), W and b of the window's STSGCM.
+            z, middle = graph_convolution(
+                graph, z, gcn.weight, gcn.bias, frames=layer == 0, rows=rows, glu=self.glu
+            )  # (windows, rows, nodes, batch, c_out), (windows, nodes, batch, c_out)
+            assert middle is not None  # rows hold the middle block
             out = middle if out is None else torch.maximum(out, middle)
         assert out is not None  # gcn_layers >= 1
-        return out  # (frames - 2, batch, nodes, c_out)
-
-
-class HorizonOutputs(nn.Module):
-    """One two-layer fully connected output network per horizon step (Song et al., Fig. 3).
-
-    Each node's remaining frames are flattened to ``frames * channels`` features (frame-major,
-    as in the reference) and step ``h`` predicts ``y_h = FC_h2(ReLU(FC_h1(features)))``; the
-    ``horizon`` networks have separate weights (computed together with stacked weights).
-
-    Args:
-        frames: Frames left after the STSGCLs.
-        channels: Channels of the last STSGCL.
-        hidden: Hidden units of each network (128 in the reference).
-        horizon: Number of networks (future frames).
-    """
-
-    def __init__(self, frames: int, channels: int, hidden: int, horizon: int) -> None:
-        super().__init__()
-        c_in = frames * channels
-        bound1, bound2 = 1.0 / math.sqrt(c_in), 1.0 / math.sqrt(hidden)
-        self.weight1 = nn.Parameter(torch.empty(horizon, c_in, hidden).uniform_(-bound1, bound1))
-        self.bias1 = nn.Parameter(torch.empty(horizon, hidden).uniform_(-bound1, bound1))
-        self.weight2 = nn.Parameter(torch.empty(horizon, hidden).uniform_(-bound2, bound2))
-        self.bias2 = nn.Parameter(torch.empty(horizon).uniform_(-bound2, bound2))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Maps the STSGCL features to the forecast.
-
-        Args:
-            x: ``(frames, batch, nodes, channels)`` (frame-major, see :class:`STSGCN`).
-
-        Returns:
-            ``(batch, horizon, nodes)``.
-        """
-        t, b, n, c = x.shape
-        horizon, k, hidden = self.weight1.shape
-        h = x.permute(1, 2, 0, 3).reshape(b, n, t * c)  # (batch, nodes, frames * channels)
-        # All first layers in one matrix product: (k, horizon * hidden) holds W_h1 side by side.
-        w1 = self.weight1.permute(1, 0, 2).reshape(k, horizon * hidden)
-        h = (h @ w1).reshape(b, n, horizon, hidden)  # (batch, nodes, horizon, hidden)
-        h = torch.relu(h + self.bias1)
-        y = (h * self.weight2).sum(dim=-1) + self.bias2  # (batch, nodes, horizon)
-        return y.transpose(1, 2)  # (batch, horizon, nodes)
+        # Frame-major again: dropout then draws the same mask for a seed as on any frame-major
+        # tensor (the random numbers follow the memory order).
+        return out.transpose(1, 2).contiguous()  # (frames - 2, batch, nodes, c_out)
 
 
 class STSGCN(nn.Module):
@@ -358,6 +314,8 @@ class STSGCN(nn.Module):
 
         raw = localized_adjacency(adj)  # (3N, 3N)
         self.register_buffer("localized", torch.from_numpy(transition_matrix(raw)))
+        self._graph_pattern: GraphPattern | None = None  # the support's blocks, see _pattern
+        self._pattern_key: tuple[int, int, str] | None = None
         if config.learnable_mask:
             self.mask = nn.Parameter(torch.from_numpy((raw != 0).astype(np.float32)))
         else:
@@ -389,11 +347,45 @@ class STSGCN(nn.Module):
         """The localized adjacency of this forward pass, ``A~ = M * P`` (or ``P``).
 
         Returns:
-            ``(3N, 3N)``.
+            ``(3N, 3N)`` (dense; the forward pass uses :meth:`graph`, its non-zero entries).
         """
         if self.mask is None:
             return self.localized
         return self.mask * self.localized
+
+    def graph(self) -> BoundGraph:
+        """``A~ = M * P`` (or ``P``) on the support of ``P``, block by block.
+
+        The same entries as :meth:`adjacency` (the others are 0 there, whatever the mask
+        holds), gathered without forming the dense product; the mask's gradient flows back to
+        those entries only, as through the dense product.
+
+        Returns:
+            The bound graph for :func:`~predictors.stsgcn.localized.graph_convolution`.
+        """
+        pattern = self._pattern()
+        values = self.localized.reshape(-1)[pattern.index]  # (nnz,)
+        if self.mask is not None:
+            values = self.mask.reshape(-1)[pattern.index] * values
+        return pattern.bind(values)
+
+    def _pattern(self) -> GraphPattern:
+        """The block pattern of the ``localized`` buffer's support, rebuilt when it changes.
+
+        Kept by the buffer's storage, version counter and device, so that loading other
+        weights (``load_state_dict`` copies in place), a copy of the model or a move to
+        another device builds a new one instead of using a stale pattern.
+        """
+        key = (
+            self.localized.untyped_storage().data_ptr(),
+            self.localized._version,
+            str(self.localized.device),
+        )
+        if self._pattern_key != key:
+            self._graph_pattern = GraphPattern(self.localized != 0, self.num_nodes)
+            self._pattern_key = key
+        assert self._graph_pattern is not None
+        return self._graph_pattern
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Predicts the next ``horizon`` frames.
@@ -408,11 +400,11 @@ class STSGCN(nn.Module):
             ValueError: If ``x`` does not have the shape the model was built for.
         """
         check_model_input(x, self.input_frames, self.num_nodes, self.in_features)
-        adjacency = self.adjacency()  # (3N, 3N)
+        graph = self.graph()  # A~ on its non-zero entries
         h = x.transpose(0, 1)  # (frames, batch, nodes, features)
         h = torch.relu(self.input_layer(h))  # (frames, batch, nodes, embedding_channels)
         for layer in self.layers:
-            h = self.dropout(layer(h, adjacency))  # (frames - 2, batch, nodes, hidden)
+            h = self.dropout(layer(h, graph))  # (frames - 2, batch, nodes, hidden)
         return self.output(h)  # (batch, horizon, nodes)
 
 
