@@ -86,6 +86,11 @@ class HorizonOutputs(nn.Module):
         # the bias add is fused into it and the ReLU is applied in place.
         w1 = self.weight1.permute(1, 0, 2).reshape(k, horizon * hidden)
         h = torch.addmm(self.bias1.reshape(-1), h, w1).relu_()  # (batch nodes, horizon hidden)
-        h = h.view(b, n, horizon, hidden)
-        y = (h * self.weight2).sum(dim=-1) + self.bias2  # (batch, nodes, horizon)
-        return y.transpose(1, 2)  # (batch, horizon, nodes)
+        # All second layers in one matrix product too: y_h = h_h . w_h2 + b_h2 with the
+        # block-diagonal (horizon hidden, horizon) matrix of the w_h2 (the other entries are 0),
+        # instead of element-wise products and sums over the (batch nodes, horizon hidden)
+        # hidden units.
+        eye = torch.eye(horizon, dtype=h.dtype, device=h.device)
+        w2 = (self.weight2[:, :, None] * eye[:, None, :]).reshape(horizon * hidden, horizon)
+        y = torch.addmm(self.bias2, h, w2)  # (batch nodes, horizon)
+        return y.view(b, n, horizon).transpose(1, 2)  # (batch, horizon, nodes)

@@ -1,10 +1,13 @@
 """STSGCN's block-sparse localized graph product equals the dense one, on fixed weights.
 
-The references are the former ``STSGCL.forward`` and ``STSGCN.forward``, kept verbatim: every
-window's ``3N`` nodes stacked (``unfold``) and multiplied by the dense localized adjacency
-``A~ = M * P``. The new forward applies ``A~`` block by block (sparse ``(N, N)`` diagonal
-blocks, element-wise identity links, node-major layout); outputs and gradients (of the input,
-every weight and the learnable mask) agree up to float round-off.
+The references are the former ``STSGCL.forward``, ``HorizonOutputs.forward`` and
+``STSGCN.forward``, kept verbatim: every window's ``3N`` nodes stacked (``unfold``) and
+multiplied by the dense localized adjacency ``A~ = M * P``, and the output networks' second
+layers as element-wise products. The new forward applies ``A~`` block by block (sparse
+``(N, N)`` diagonal blocks, element-wise identity links, node-major layout, window by window
+with the products recomputed in the backward pass) and the second layers as one
+block-diagonal matrix product; outputs and gradients (of the input, every weight and the
+learnable mask) agree up to float round-off.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import torch
 from torch import nn
 
 from predictors.stsgcn import STSGCN, EmbeddedSTSGCN, STSGCNConfig, STSGCNEmbedConfig
+from predictors.stsgcn.blocks import HorizonOutputs
 from predictors.stsgcn.config import WINDOW
 from predictors.stsgcn.localized import BoundGraph, GraphPattern, graph_convolution
 from predictors.stsgcn.model import STSGCL
@@ -59,6 +63,20 @@ def reference_stsgcl(layer: STSGCL, x: torch.Tensor, adjacency: torch.Tensor) ->
     return out  # (frames - 2, batch, nodes, c_out)
 
 
+def reference_horizon_outputs(module: HorizonOutputs, x: torch.Tensor) -> torch.Tensor:
+    """The former ``HorizonOutputs.forward`` (element-wise second layers)."""
+    self = module
+    t, b, n, c = x.shape
+    horizon, k, hidden = self.weight1.shape
+    h = x.permute(1, 2, 0, 3).reshape(b, n, t * c)  # (batch, nodes, frames * channels)
+    # All first layers in one matrix product: (k, horizon * hidden) holds W_h1 side by side.
+    w1 = self.weight1.permute(1, 0, 2).reshape(k, horizon * hidden)
+    h = (h @ w1).reshape(b, n, horizon, hidden)  # (batch, nodes, horizon, hidden)
+    h = torch.relu(h + self.bias1)
+    y = (h * self.weight2).sum(dim=-1) + self.bias2  # (batch, nodes, horizon)
+    return y.transpose(1, 2)  # (batch, horizon, nodes)
+
+
 def reference_stsgcn(model: STSGCN, x: torch.Tensor) -> torch.Tensor:
     """The former ``STSGCN.forward`` (the dense ``A~ = M * P``, frame-major layout)."""
     self = model
@@ -67,7 +85,7 @@ def reference_stsgcn(model: STSGCN, x: torch.Tensor) -> torch.Tensor:
     h = torch.relu(self.input_layer(h))  # (frames, batch, nodes, embedding_channels)
     for layer in self.layers:
         h = self.dropout(reference_stsgcl(layer, h, adjacency))  # (frames - 2, batch, N, hidden)
-    return self.output(h)  # (batch, horizon, nodes)
+    return reference_horizon_outputs(self.output, h)  # (batch, horizon, nodes)
 
 
 # ------------------------------------------------------------------------------- helpers
@@ -216,6 +234,25 @@ def test_stsgcl__equals_the_dense_form_with_gradients(
     _assert_grads_close(grads_new, grads_old, RTOL, ATOL)
     # A dense (3N, 3N) adjacency passed directly takes the same path, on its non-zero entries.
     torch.testing.assert_close(layer(x, model.adjacency()), old, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize(
+    ("frames", "channels", "hidden", "horizon"), [(4, 64, 128, 15), (1, 3, 5, 1)]
+)
+def test_horizon_outputs__equal_the_element_wise_form_with_gradients(
+    frames, channels, hidden, horizon
+) -> None:
+    torch.manual_seed(0)
+    module = HorizonOutputs(frames, channels, hidden, horizon)
+    x = torch.randn(frames, 3, 7, channels, requires_grad=True)  # (frames, batch, nodes, c)
+    new, old = module(x), reference_horizon_outputs(module, x)
+    assert new.shape == old.shape == (3, horizon, 7)
+    torch.testing.assert_close(new, old, rtol=RTOL, atol=ATOL)
+    upstream = torch.randn_like(old)
+    params = [x, *module.parameters()]
+    grads_new = torch.autograd.grad((new * upstream).sum(), params)
+    grads_old = torch.autograd.grad((old * upstream).sum(), params)
+    _assert_grads_close(grads_new, grads_old, RTOL, ATOL)
 
 
 # ------------------------------------------------------------------------------- whole models
