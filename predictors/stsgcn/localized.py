@@ -1,27 +1,26 @@
-"""STSGCN's graph convolutions on the localized graph, block by block (see
+"""STSGCN's graph convolutions on the localized graph, as sparse products (see
 :mod:`predictors.stsgcn.model`).
 
-The localized adjacency ``A~`` is ``(3N, 3N)``, but only its ``3 x 3`` blocks of ``N x N``
-carry the structure: the diagonal blocks are the (sparse) spatial graph with self-loops, the
-blocks beside them are diagonal (each node linked to itself at the neighbouring frame) and the
-corner blocks are zero. :class:`GraphPattern` splits the support of ``A~`` that way once;
-:class:`BoundGraph` holds one forward pass's values of its non-zero entries (mask times
-normalised adjacency) as CSR matrices; :func:`graph_convolution` then computes every
-window's ``act(A~ z W_w + b_w)``, where::
+The localized adjacency ``A~`` is ``(3N, 3N)``, but sparse: its diagonal ``N x N`` blocks are
+the spatial graph with self-loops (~9 entries per row at 700 sectors), the blocks beside them
+are diagonal (each node linked to itself at the neighbouring frame) and the corner blocks are
+zero, about ``10 N`` entries per block row instead of ``3 N^2``. :class:`GraphPattern` keeps
+its support once, and CSR structure for the bands of block rows a product needs (all three,
+or the middle one alone); :class:`BoundGraph` holds one forward pass's values of the non-zero
+entries (mask times normalised adjacency) as CSR matrices; :func:`graph_convolution` then
+computes every window's ``act(A~ z W_w + b_w)``, where ``A~ z`` is one sparse product
+(``torch.sparse.addmm``) of the window's ``(3N, batch * channels)`` matrix.
 
-    (A~ z)_k = sum_l A~_kl z_l          z_l: the window's frame l, (N, batch * channels)
-
-with one sparse ``(N, N)`` product per diagonal block and window (``torch.sparse.addmm``,
-about ``9 N`` non-zero entries instead of ``N^2``) and an element-wise product per diagonal
-block. The gradient of the values (hence of the learnable mask) is the sampled product
-``G_k z_l^T`` at the non-zero entries only (``torch.sparse.sampled_addmm``): the same sums as
-the dense ``(3N, 3N)`` product, so outputs and gradients agree up to float round-off.
+The gradient of the values (hence of the learnable mask) is the sampled product ``G z^T`` at
+the non-zero entries only (``torch.sparse.sampled_addmm``): the same sums as the dense
+``(3N, 3N)`` product, so outputs and gradients agree up to float round-off.
 
 The windows are computed one at a time in reused scratch buffers (:class:`Workspace`), and
 only the input is saved for the backward pass, which recomputes each window's ``A~ z`` and
-``A~ z W_w + b_w``. The tensors are node-major, ``(windows, blocks, nodes, batch, channels)``,
-so that a window's block is one contiguous ``(N, batch * channels)`` matrix for the sparse
-products and ``(N batch, channels)`` rows for the fully connected layer.
+``A~ z W_w + b_w``. The tensors are node-major, ``(windows, 3, nodes, batch, channels)`` (or
+``(frames, nodes, batch, channels)`` for a layer's input, whose window ``w`` is frames
+``w .. w + 2``), so that a window is one contiguous ``(3N, batch * channels)`` matrix for the
+sparse products and ``(3N batch, channels)`` rows for the fully connected layer.
 """
 
 from __future__ import annotations
@@ -44,46 +43,61 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class _Block:
-    """One non-zero ``(N, N)`` block ``(row, col)`` of the pattern.
+class _Band:
+    """The rows of block rows ``lo .. hi - 1`` of the pattern, as CSR structure.
 
     Attributes:
-        row: Output block ``k`` (frame of the window the rows belong to).
-        col: Input block ``l``.
-        start: First of the block's entries in the values vector.
+        lo: First block row.
+        hi: One past the last block row.
+        start: First of the band's entries in the values vector (row-major, so contiguous).
         stop: One past its last entry.
-        sparse: CSR block (else the full diagonal, one value per node, in node order).
-        crow: CSR row pointers (sparse blocks), ``(N + 1,)`` int32.
+        crow: CSR row pointers, ``((hi - lo) N + 1,)`` int32.
         col_index: CSR column indices, ``(nnz,)`` int32.
-        crow_t: Row pointers of the transposed block, ``(N + 1,)`` int32.
-        col_index_t: Column indices of the transposed block, ``(nnz,)`` int32.
-        perm_t: The block's values in the transposed block's order, ``(nnz,)`` int64.
+        crow_t: Row pointers of the transposed band, ``(S N + 1,)`` int32.
+        col_index_t: Column indices of the transposed band, ``(nnz,)`` int32.
+        perm_t: The band's values in the transposed band's order, ``(nnz,)`` int64.
     """
 
-    row: int
-    col: int
+    lo: int
+    hi: int
     start: int
     stop: int
-    sparse: bool
-    crow: torch.Tensor | None = None
-    col_index: torch.Tensor | None = None
-    crow_t: torch.Tensor | None = None
-    col_index_t: torch.Tensor | None = None
-    perm_t: torch.Tensor | None = None
+    crow: torch.Tensor
+    col_index: torch.Tensor
+    crow_t: torch.Tensor
+    col_index_t: torch.Tensor
+    perm_t: torch.Tensor
 
 
-def _csr(crow: torch.Tensor, col: torch.Tensor, values: torch.Tensor, n: int) -> torch.Tensor:
-    """An ``(n, n)`` CSR matrix from trusted indices (no invariant checks, no beta warning)."""
+def _csr(
+    crow: torch.Tensor, col: torch.Tensor, values: torch.Tensor, shape: tuple[int, int]
+) -> torch.Tensor:
+    """A CSR matrix from trusted indices (no invariant checks, no beta warning)."""
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta")
-        return torch.sparse_csr_tensor(crow, col, values, (n, n), check_invariants=False)
+        return torch.sparse_csr_tensor(crow, col, values, shape, check_invariants=False)
+
+
+def _runs(rows: tuple[int, ...]) -> list[tuple[int, int, int]]:
+    """``rows`` as runs of consecutive block rows: ``(lo, hi, first output row)`` each."""
+    runs: list[tuple[int, int, int]] = []
+    for r, row in enumerate(rows):
+        if runs and runs[-1][1] == row:
+            lo, _, first = runs[-1]
+            runs[-1] = (lo, row + 1, first)
+        else:
+            runs.append((row, row + 1, r))
+    return runs
 
 
 class GraphPattern:
-    """The support of a ``(S N, S N)`` matrix split into its ``S x S`` blocks of ``N x N``.
+    """The support of a ``(S N, S N)`` matrix (``S`` frames of ``N`` nodes) as sparse bands.
 
-    A block is left out when it is zero, kept as a vector when its support is exactly the
-    diagonal (the identity links between frames) and as CSR otherwise (any pattern).
+    The entries are kept row-major (:attr:`index`, flat positions); a band of block rows
+    ``lo .. hi - 1`` (all ``S`` of them, or the middle one alone) is one CSR matrix
+    ``((hi - lo) N, S N)``, built once per band. For the localized graph a block row holds the
+    spatial graph of its frame and the identity links to the neighbouring frames, about
+    ``10 N`` entries instead of ``S N^2``; any other support works the same way.
 
     Args:
         support: ``(S N, S N)`` boolean support.
@@ -99,51 +113,44 @@ class GraphPattern:
             raise ValueError(
                 f"support must be (S N, S N) with N = {num_nodes}, got {tuple(support.shape)}"
             )
-        n = num_nodes
-        self.num_nodes = n
-        self.steps = size // n
+        self.num_nodes = num_nodes
+        self.size = size
+        self.steps = size // num_nodes
         self.device = support.device
-        mask = support.detach().cpu().numpy().astype(bool)
-        eye = np.eye(n, dtype=bool)
-        blocks: list[_Block] = []
-        flat: list[np.ndarray] = []
-        start = 0
-
-        def tensor(a: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
-            return torch.from_numpy(np.ascontiguousarray(a)).to(self.device, dtype)
-
-        # The CSR blocks first: each output (and, in the backward pass, each input) block is
-        # then written by its sparse product and added to by the diagonal ones.
-        pairs = [(k, j) for k in range(self.steps) for j in range(self.steps)]
-        subs = {(k, j): mask[k * n : (k + 1) * n, j * n : (j + 1) * n] for k, j in pairs}
-        diagonal = {pair: np.array_equal(sub, eye) for pair, sub in subs.items()}
-        for k, j in sorted((pair for pair in pairs if subs[pair].any()), key=lambda p: diagonal[p]):
-            sub = subs[k, j]
-            if diagonal[k, j]:
-                rows = cols = np.arange(n)
-                blocks.append(_Block(k, j, start, start + n, sparse=False))
-            else:
-                rows, cols = np.nonzero(sub)  # row-major: the CSR order
-                order = np.lexsort((rows, cols))  # by column, then row: the transpose
-                blocks.append(
-                    _Block(
-                        k,
-                        j,
-                        start,
-                        start + len(rows),
-                        sparse=True,
-                        crow=tensor(np.r_[0, np.cumsum(sub.sum(1))], torch.int32),
-                        col_index=tensor(cols, torch.int32),
-                        crow_t=tensor(np.r_[0, np.cumsum(sub.sum(0))], torch.int32),
-                        col_index_t=tensor(rows[order], torch.int32),
-                        perm_t=tensor(order, torch.int64),
-                    )
-                )
-            flat.append((k * n + rows) * size + j * n + cols)
-            start += len(rows)
-        self.blocks = tuple(blocks)
+        rows, cols = np.nonzero(support.detach().cpu().numpy())  # row-major
+        self._rows, self._cols = rows, cols
+        self._row_starts = np.searchsorted(rows, np.arange(size + 1))  # entries of each row
+        self._bands: dict[tuple[int, int], _Band] = {}
         self.workspace = Workspace()
-        self.index = tensor(np.concatenate(flat) if flat else np.zeros(0, np.int64), torch.int64)
+        self.index = self._tensor(rows * size + cols, torch.int64)
+
+    def _tensor(self, a: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(a)).to(self.device, dtype)
+
+    def band(self, lo: int, hi: int) -> _Band:
+        """The CSR structure of block rows ``lo .. hi - 1`` (cached)."""
+        band = self._bands.get((lo, hi))
+        if band is None:
+            n = self.num_nodes
+            start, stop = int(self._row_starts[lo * n]), int(self._row_starts[hi * n])
+            rows = self._rows[start:stop] - lo * n
+            cols = self._cols[start:stop]
+            order = np.lexsort((rows, cols))  # by column, then row: the transpose
+            pointers = np.cumsum(np.bincount(rows, minlength=(hi - lo) * n))
+            pointers_t = np.cumsum(np.bincount(cols, minlength=self.size))
+            band = _Band(
+                lo,
+                hi,
+                start,
+                stop,
+                crow=self._tensor(np.r_[0, pointers], torch.int32),
+                col_index=self._tensor(cols, torch.int32),
+                crow_t=self._tensor(np.r_[0, pointers_t], torch.int32),
+                col_index_t=self._tensor(rows[order], torch.int32),
+                perm_t=self._tensor(order, torch.int64),
+            )
+            self._bands[lo, hi] = band
+        return band
 
     def bind(self, values: torch.Tensor) -> BoundGraph:
         """This pattern with one forward pass's values.
@@ -169,31 +176,18 @@ class GraphPattern:
 
 
 class BoundGraph:
-    """A :class:`GraphPattern` with values: the CSR blocks of one forward pass.
+    """A :class:`GraphPattern` with values: its CSR bands for one forward pass (built lazily).
 
     Args:
-        pattern: The blocks.
-        values: ``(nnz,)`` values of the non-zero entries, block by block (may need a gradient).
+        pattern: The support.
+        values: ``(nnz,)`` values of the non-zero entries, row-major (may need a gradient).
     """
 
     def __init__(self, pattern: GraphPattern, values: torch.Tensor) -> None:
         self.pattern = pattern
         self.values = values
-        n = pattern.num_nodes
-        self.data = data = values.detach()
-        self.csr: dict[int, torch.Tensor] = {}
-        self.csr_t: dict[int, torch.Tensor] = {}
-        self.support: dict[int, torch.Tensor] = {}
-        for i, block in enumerate(pattern.blocks):
-            if not block.sparse:
-                continue
-            assert block.crow is not None and block.col_index is not None
-            assert block.crow_t is not None and block.col_index_t is not None
-            assert block.perm_t is not None
-            own = data[block.start : block.stop]
-            self.csr[i] = _csr(block.crow, block.col_index, own, n)
-            self.csr_t[i] = _csr(block.crow_t, block.col_index_t, own[block.perm_t], n)
-            self.support[i] = _csr(block.crow, block.col_index, torch.zeros_like(own), n)
+        self.data = values.detach()
+        self._csr: dict[tuple[int, int], tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     @classmethod
     def from_dense(cls, matrix: torch.Tensor, num_nodes: int) -> BoundGraph:
@@ -207,6 +201,26 @@ class BoundGraph:
             The bound graph; gradients flow to ``matrix``'s non-zero entries.
         """
         return GraphPattern(matrix.detach() != 0, num_nodes).bind_dense(matrix)
+
+    def csr(self, lo: int, hi: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Block rows ``lo .. hi - 1``: the band, its transpose and its support (zeros).
+
+        Returns:
+            ``((hi - lo) N, S N)`` CSR, ``(S N, (hi - lo) N)`` CSR and ``((hi - lo) N, S N)``
+            CSR of zeros (the pattern of :func:`torch.sparse.sampled_addmm`).
+        """
+        out = self._csr.get((lo, hi))
+        if out is None:
+            band = self.pattern.band(lo, hi)
+            shape = ((hi - lo) * self.pattern.num_nodes, self.pattern.size)
+            own = self.data[band.start : band.stop]
+            out = (
+                _csr(band.crow, band.col_index, own, shape),
+                _csr(band.crow_t, band.col_index_t, own[band.perm_t], (shape[1], shape[0])),
+                _csr(band.crow, band.col_index, torch.zeros_like(own), shape),
+            )
+            self._csr[lo, hi] = out
+        return out
 
 
 class Workspace:
@@ -242,98 +256,67 @@ class Workspace:
         return buffer[:numel].view(shape)
 
 
-def _window_blocks(z: torch.Tensor, w: int, steps: int, frames: bool) -> list[torch.Tensor]:
-    """Window ``w``'s blocks of ``z``, each ``(N, batch * channels)`` (a view)."""
-    n = z.shape[-3]
-    if frames:  # (frames, N, batch, c): block k is frame w + k
-        return [z[w + k].view(n, -1) for k in range(steps)]
-    return [z[w, k].view(n, -1) for k in range(steps)]  # (windows, S, N, batch, c)
+def _window(z: torch.Tensor, w: int, steps: int, frames: bool) -> torch.Tensor:
+    """Window ``w`` of ``z`` as one ``(S N, batch * channels)`` matrix (a view).
+
+    Frames ``(frames, N, batch, c)``: the window is frames ``w .. w + S - 1``; windows
+    ``(windows, S, N, batch, c)``: it is ``z[w]``.
+    """
+    k = z.shape[-2] * z.shape[-1]
+    return (z[w : w + steps] if frames else z[w]).view(-1, k)
 
 
 def _product(
-    graph: BoundGraph, src: list[torch.Tensor], rows: tuple[int, ...], out: torch.Tensor
+    graph: BoundGraph, src: torch.Tensor, rows: tuple[int, ...], out: torch.Tensor
 ) -> None:
-    """``out[r] = sum_l A~_{rows[r], l} src[l]`` for one window (no autograd).
+    """``out = A~[rows] src`` for one window (no autograd).
 
     Args:
         graph: ``A~``.
-        src: The window's blocks, ``(N, K)`` each.
-        rows: Output blocks.
-        out: ``(len(rows), N, K)``, overwritten.
+        src: The window, ``(S N, K)``.
+        rows: Output block rows.
+        out: ``(len(rows) N, K)``, overwritten.
     """
-    started = [False] * len(rows)
-    for i, block in enumerate(graph.pattern.blocks):
-        if block.row not in rows:
-            continue
-        r = rows.index(block.row)
-        dst = out[r]  # (N, K)
-        if block.sparse:
-            if started[r]:
-                torch.addmm(dst, graph.csr[i], src[block.col], out=dst)
-            else:  # beta 0: dst is not read (torch.mm(out=) would zero it, then copy it)
-                torch.addmm(dst, graph.csr[i], src[block.col], beta=0.0, out=dst)
-        else:
-            diagonal = graph.data[block.start : block.stop, None]  # (N, 1)
-            if started[r]:
-                dst.addcmul_(src[block.col], diagonal)
-            else:
-                torch.mul(src[block.col], diagonal, out=dst)
-        started[r] = True
-    for r, done in enumerate(started):
-        if not done:
-            out[r].zero_()
+    n = graph.pattern.num_nodes
+    for lo, hi, first in _runs(rows):
+        band = graph.csr(lo, hi)[0]
+        dst = out[first * n : (first + hi - lo) * n]
+        # beta 0: dst is not read (torch.mm(out=) would zero it, then copy it).
+        torch.addmm(dst, band, src, beta=0.0, out=dst)
 
 
 def _product_backward(
     graph: BoundGraph,
     rows: tuple[int, ...],
     grad: torch.Tensor,
-    src: list[torch.Tensor],
-    grad_src: list[torch.Tensor] | None,
-    fresh: list[bool],
+    src: torch.Tensor,
+    grad_src: torch.Tensor | None,
+    fresh: bool,
     grad_values: torch.Tensor | None,
-    scratch: torch.Tensor,
 ) -> None:
     """The gradients of :func:`_product` for one window (no autograd).
 
     Args:
         graph: ``A~``.
-        rows: Output blocks of the forward call.
-        grad: ``(len(rows), N, K)`` gradient of its output.
-        src: The window's input blocks, ``(N, K)`` each.
-        grad_src: Their gradients, ``(N, K)`` each, accumulated into (None: not needed).
-        fresh: Per input block, whether its gradient is still unwritten (it is then written,
-            not added to); updated.
-        grad_values: ``(nnz,)`` gradient of ``A~``'s entries, accumulated into (None: not
+        rows: Output block rows of the forward call.
+        grad: ``(len(rows) N, K)`` gradient of its output.
+        src: The window, ``(S N, K)``.
+        grad_src: Its gradient ``(S N, K)``, written when ``fresh`` else added to (None: not
             needed).
-        scratch: ``(N, K)`` scratch space.
+        fresh: Whether ``grad_src`` is still unwritten.
+        grad_values: ``(nnz,)`` gradient of ``A~``'s entries, added to (None: not needed).
     """
-    for i, block in enumerate(graph.pattern.blocks):
-        if block.row not in rows:
-            continue
-        g = grad[rows.index(block.row)]  # (N, K)
-        col = block.col
-        entries = slice(block.start, block.stop)
-        if block.sparse:
-            if grad_src is not None:  # d src_l += A~_kl^T g_k
-                if fresh[col]:
-                    torch.addmm(grad_src[col], graph.csr_t[i], g, beta=0.0, out=grad_src[col])
-                else:
-                    torch.addmm(grad_src[col], graph.csr_t[i], g, out=grad_src[col])
-            if grad_values is not None:  # (g_k src_l^T) at the block's entries only
-                sampled = torch.sparse.sampled_addmm(graph.support[i], g, src[col].mT, beta=0.0)
-                grad_values[entries] += sampled.values()
-        else:
-            diagonal = graph.data[entries, None]  # (N, 1)
-            if grad_src is not None:
-                if fresh[col]:
-                    torch.mul(g, diagonal, out=grad_src[col])
-                else:
-                    grad_src[col].addcmul_(g, diagonal)
-            if grad_values is not None:
-                torch.mul(g, src[col], out=scratch)
-                grad_values[entries] += scratch.sum(dim=-1)
-        fresh[col] = False
+    n = graph.pattern.num_nodes
+    for lo, hi, first in _runs(rows):
+        _, transposed, support = graph.csr(lo, hi)
+        g = grad[first * n : (first + hi - lo) * n]  # (band rows, K)
+        if grad_src is not None:  # d src += A~[band]^T g
+            torch.addmm(grad_src, transposed, g, beta=0.0 if fresh else 1.0, out=grad_src)
+            fresh = False
+        if grad_values is not None:  # (g src^T) at the band's entries only
+            band = graph.pattern.band(lo, hi)
+            sampled = torch.sparse.sampled_addmm(support, g, src.mT, beta=0.0)
+            grad_values[band.start : band.stop] += sampled.values()
 
 
 class _GraphConvolution(torch.autograd.Function):
@@ -367,14 +350,14 @@ class _GraphConvolution(torch.autograd.Function):
         c_out = width // 2 if glu else width
         crop = rows.index(1) if len(rows) > 1 and 1 in rows else None
         workspace = graph.pattern.workspace
-        y = workspace.get("y", (len(rows), n, b * c), z)  # A~ z of one window
+        y = workspace.get("y", (len(rows) * n, b * c), z)  # A~ z of one window
         pre = workspace.get("pre", (len(rows) * n * b, width), z)  # A~ z W + b
         gate = workspace.get("gate", (len(rows) * n * b, c_out), z) if glu else pre
         out = z.new_empty(count, len(rows), n, b, c_out)
         middle = z.new_empty(count if crop is not None else 0, n, b, c_out)
         for w in range(count):
             g = w if weight.shape[0] > 1 else 0
-            _product(graph, _window_blocks(z, w, steps, frames), rows, y)
+            _product(graph, _window(z, w, steps, frames), rows, y)
             torch.addmm(bias[g], y.view(-1, c), weight[g], out=pre)
             if glu:  # (A~zW1 + b1) * sigmoid(A~zW2 + b2), as nn.functional.glu computes it
                 torch.sigmoid(pre[:, c_out:], out=gate)
@@ -406,7 +389,9 @@ class _GraphConvolution(torch.autograd.Function):
         c_out = width // 2 if ctx.glu else width
         need_values, need_z, need_weight, need_bias = ctx.needs_input_grad[:4]
         grad_values = torch.zeros_like(values) if need_values else None
-        grad_z = torch.empty_like(z) if need_z else None  # every block is written, then added to
+        grad_z = None
+        if need_z:  # overlapping windows of frames add up; each window's blocks are written
+            grad_z = torch.zeros_like(z) if frames else torch.empty_like(z)
         grad_weight = torch.zeros_like(weight) if need_weight else None
         grad_bias = torch.zeros_like(bias) if need_bias else None
         if grad is not None:
@@ -414,13 +399,11 @@ class _GraphConvolution(torch.autograd.Function):
         if crop is None:
             grad_middle = None
         workspace = graph.pattern.workspace
-        y = workspace.get("y", (len(rows), n, b * c), z)
+        y = workspace.get("y", (len(rows) * n, b * c), z)
         pre = workspace.get("pre", (len(rows) * n * b, width), z)
         grad_pre = workspace.get("grad_pre", (len(rows) * n * b, width), z)
-        grad_y = workspace.get("grad_y", (len(rows), n, b * c), z)
-        scratch = workspace.get("scratch", (n, b * c), z)
+        grad_y = workspace.get("grad_y", (len(rows) * n, b * c), z)
         combined = workspace.get("grad_out", (len(rows), n, b, c_out), z)
-        written: set[tuple[int, int]] = set()  # the blocks of grad_z written so far
         for w in range(count):
             g = w if weight.shape[0] > 1 else 0
             if grad is not None and grad_middle is None:
@@ -433,7 +416,7 @@ class _GraphConvolution(torch.autograd.Function):
                 if grad_middle is not None:
                     combined[crop].add_(grad_middle[w])
                 grad_out = combined
-            src = _window_blocks(z, w, steps, frames)
+            src = _window(z, w, steps, frames)  # (S N, batch c)
             _product(graph, src, rows, y)  # recomputed, as in the forward pass
             torch.addmm(bias[g], y.view(-1, c), weight[g], out=pre)
             if ctx.glu:
@@ -451,16 +434,8 @@ class _GraphConvolution(torch.autograd.Function):
             if grad_values is None and grad_z is None:
                 continue
             torch.mm(grad_pre, weight[g].T, out=grad_y.view(-1, c))
-            slots = [(w + k, 0) if frames else (w, k) for k in range(steps)]
-            fresh = [slot not in written for slot in slots]
-            grad_src = None if grad_z is None else _window_blocks(grad_z, w, steps, frames)
-            _product_backward(graph, rows, grad_y, src, grad_src, fresh, grad_values, scratch)
-            written.update(slot for slot, new in zip(slots, fresh, strict=True) if not new)
-        if grad_z is not None:  # blocks no output depends on (none for the localized graph)
-            for w in range(count):
-                for k in range(steps):
-                    if ((w + k, 0) if frames else (w, k)) not in written:
-                        _window_blocks(grad_z, w, steps, frames)[k].zero_()
+            grad_src = None if grad_z is None else _window(grad_z, w, steps, frames)
+            _product_backward(graph, rows, grad_y, src, grad_src, not frames, grad_values)
         return grad_values, grad_z, grad_weight, grad_bias, None, None, None, None
 
 

@@ -64,12 +64,11 @@ How the graph convolutions are computed (:mod:`predictors.stsgcn.localized`; the
 dense ``(3N, 3N)`` product, equal to it up to float round-off, outputs and gradients, the
 mask's included: ``tests/predictors/test_stsgcn_equivalence.py`` keeps the dense form):
 
-* ``A~`` is applied block by block, never as a dense ``(3N, 3N)`` product: its diagonal blocks
-  are sparse ``(N, N)`` CSR matrices (``A + I`` has ~9 entries per row at 700 sectors, not
-  700), the identity links are element-wise products and the zero corner blocks are skipped.
-  Only the entries of ``A~`` on the graph are gathered from ``M * P`` (:meth:`STSGCN.graph`),
-  and the mask's gradient is the sampled product at those entries (elsewhere it is 0, as
-  through the dense product).
+* ``A~`` is applied as a sparse CSR matrix, never as a dense ``(3N, 3N)`` product: ``A + I``
+  has ~9 entries per row at 700 sectors (not 700), the identity links 1 or 2 and the corner
+  blocks none. Only the entries of ``A~`` on the graph are gathered from ``M * P``
+  (:meth:`STSGCN.graph`), and the mask's gradient is the sampled product at those entries
+  (elsewhere it is 0, as through the dense product).
 * The first graph convolution of a window reads its 3 frames where they are (window ``w``'s
   block ``k`` is frame ``w + k``) instead of a stacked ``(windows, 3N)`` copy of the input.
 * Each graph convolution ``act(A~ z W_w + b_w)`` runs window by window inside one autograd
@@ -80,8 +79,8 @@ mask's included: ``tests/predictors/test_stsgcn_equivalence.py`` keeps the dense
 
 Between the STSGCLs the tensors are frame-major, ``(frames, batch, nodes, channels)`` (so that
 dropout draws the same masks for a seed as before); inside an STSGCL they are node-major,
-``(frames, nodes, batch, channels)``, so that every frame of a window is one contiguous
-``(N, batch * channels)`` matrix for the sparse products.
+``(frames, nodes, batch, channels)``, so that every window is one contiguous
+``(3N, batch * channels)`` matrix for the sparse products.
 """
 
 from __future__ import annotations
@@ -233,7 +232,7 @@ class STSGCL(nn.Module):
         graph = (
             adjacency if isinstance(adjacency, BoundGraph) else BoundGraph.from_dense(adjacency, n)
         )
-        # Node-major inside the layer, so that every window's frame is one (N, batch c) matrix.
+        # Node-major inside the layer, so that every window is one (3N, batch c) matrix.
         h = x.transpose(1, 2).contiguous()  # (frames, nodes, batch, c_in)
         embedding = None
         if self.temporal_emb is not None:
@@ -314,7 +313,7 @@ class STSGCN(nn.Module):
 
         raw = localized_adjacency(adj)  # (3N, 3N)
         self.register_buffer("localized", torch.from_numpy(transition_matrix(raw)))
-        self._graph_pattern: GraphPattern | None = None  # the support's blocks, see _pattern
+        self._graph_pattern: GraphPattern | None = None  # the support, sparse; see _pattern
         self._pattern_key: tuple[int, int, str] | None = None
         if config.learnable_mask:
             self.mask = nn.Parameter(torch.from_numpy((raw != 0).astype(np.float32)))
@@ -354,7 +353,7 @@ class STSGCN(nn.Module):
         return self.mask * self.localized
 
     def graph(self) -> BoundGraph:
-        """``A~ = M * P`` (or ``P``) on the support of ``P``, block by block.
+        """``A~ = M * P`` (or ``P``) on the support of ``P``, as sparse CSR bands.
 
         The same entries as :meth:`adjacency` (the others are 0 there, whatever the mask
         holds), gathered without forming the dense product; the mask's gradient flows back to

@@ -22,7 +22,7 @@ from torch import nn
 from predictors.stsgcn import STSGCN, EmbeddedSTSGCN, STSGCNConfig, STSGCNEmbedConfig
 from predictors.stsgcn.blocks import HorizonOutputs
 from predictors.stsgcn.config import WINDOW
-from predictors.stsgcn.localized import BoundGraph, GraphPattern, graph_convolution
+from predictors.stsgcn.localized import BoundGraph, GraphPattern, _runs, graph_convolution
 from predictors.stsgcn.model import STSGCL
 from tests.predictors.helpers import gaussian_adjacency
 
@@ -112,27 +112,34 @@ def _adjacency(n: int, seed: int = 0) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------- components
-def test_graph_pattern__splits_the_localized_support_into_its_blocks() -> None:
-    model = STSGCN(SMALL, 7, 2, 12, 3, _adjacency(7))
+def test_graph_pattern__holds_the_localized_graph_as_sparse_bands() -> None:
+    n = 7
+    model = _perturbed(STSGCN(SMALL, n, 2, 12, 3, _adjacency(n)), 0)
     pattern = model._pattern()
-    kinds = {(b.row, b.col): b.sparse for b in pattern.blocks}
-    # Sparse spatial blocks on the diagonal, identity links beside them, no corner blocks.
-    assert kinds == {
-        (0, 0): True,
-        (0, 1): False,
-        (1, 0): False,
-        (1, 1): True,
-        (1, 2): False,
-        (2, 1): False,
-        (2, 2): True,
-    }
     support = model.localized != 0
     assert pattern.index.numel() == int(support.sum())
     rebuilt = torch.zeros(support.numel(), dtype=torch.bool)
     rebuilt[pattern.index] = True
     assert torch.equal(rebuilt.reshape(support.shape), support)
     graph = model.graph()
+    dense = model.adjacency().detach()
     torch.testing.assert_close(graph.values, model.adjacency().reshape(-1)[pattern.index])
+    # The whole matrix, the middle block row and the last one as CSR (and transposed).
+    for lo, hi in [(0, 3), (1, 2), (2, 3)]:
+        band, transposed, support_csr = graph.csr(lo, hi)
+        rows = dense[lo * n : hi * n]
+        assert torch.equal(band.to_dense(), rows)
+        assert torch.equal(transposed.to_dense(), rows.T)
+        assert torch.equal(support_csr.to_dense(), torch.zeros_like(rows))
+    # No corner blocks (frames 0 and 2 are not linked); identity links between neighbours.
+    assert not dense[:n, 2 * n :].any() and not dense[2 * n :, :n].any()
+    assert torch.equal(dense[:n, n : 2 * n] != 0, torch.eye(n, dtype=torch.bool))
+
+
+def test_runs__split_the_rows_into_consecutive_bands() -> None:
+    assert _runs((0, 1, 2)) == [(0, 3, 0)]
+    assert _runs((1,)) == [(1, 2, 0)]
+    assert _runs((2, 0, 1)) == [(2, 3, 0), (0, 2, 1)]
 
 
 @pytest.mark.parametrize("glu", [True, False])
@@ -142,7 +149,7 @@ def test_graph_pattern__splits_the_localized_support_into_its_blocks() -> None:
 def test_graph_convolution__equals_the_dense_product_with_gradients(
     rows, frames, groups, glu
 ) -> None:
-    # Any (3N, 3N) matrix: dense random blocks (corners included), zeros, a diagonal block.
+    # Any (3N, 3N) matrix: random sparse blocks (corners included), a diagonal one, a zero one.
     torch.manual_seed(0)
     n, b, c, c_out, windows = 6, 2, 5, 3, 4
     dense = torch.randn(3 * n, 3 * n) * (torch.rand(3 * n, 3 * n) < 0.4)
