@@ -10,6 +10,11 @@
 * :class:`EdgeScorer`: the dynamic weight of every graph edge (edge attention + one hypergraph
   convolution step + sigmoid).
 
+Every operator along the node / edge axis (supports, hypergraph factors, endpoint selectors)
+may be a dense matrix or a :class:`~predictors.ddstgcn.sparse.SparseMatrix`; the model passes
+the sparse form of its sparse ones (:func:`~predictors.ddstgcn.sparse.matmul_nodes`), which is
+the same product in ``O(nnz)`` instead of ``O(rows columns)``.
+
 Every tensor inside is laid out ``(batch, channels, nodes or edges, frames)`` unless said
 otherwise.
 """
@@ -17,9 +22,12 @@ otherwise.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import torch
 from torch import nn
+
+from predictors.ddstgcn.sparse import SparseMatrix, hstack, matmul_nodes, sparse_mm
 
 __all__ = [
     "BatchNorm",
@@ -81,22 +89,25 @@ def hypergraph_operator(incidence: torch.Tensor, weights: torch.Tensor) -> torch
 
 
 def apply_hypergraph(
-    x: torch.Tensor, left: torch.Tensor, right: torch.Tensor, weights: torch.Tensor
+    x: torch.Tensor,
+    left: torch.Tensor | SparseMatrix,
+    right: torch.Tensor | SparseMatrix,
+    weights: torch.Tensor,
 ) -> torch.Tensor:
     """``G X`` on every channel and frame, through the factors: ``left (w * (right X))``.
 
     Args:
         x: ``(batch, channels, vertices, frames)``.
-        left: ``(vertices, hyperedges)`` from :func:`hypergraph_factors`.
-        right: ``(hyperedges, vertices)`` from :func:`hypergraph_factors`.
+        left: ``(vertices, hyperedges)`` from :func:`hypergraph_factors`, dense or sparse.
+        right: ``(hyperedges, vertices)`` from :func:`hypergraph_factors`, dense or sparse.
         weights: Hyperedge weights ``(hyperedges,)`` or per sample ``(batch, hyperedges)``.
 
     Returns:
         ``(batch, channels, vertices, frames)``.
     """
-    z = torch.einsum("ev,bcvt->bcet", right, x)  # (batch, channels, hyperedges, frames)
+    z = matmul_nodes(right, x)  # (batch, channels, hyperedges, frames)
     w = weights[:, None, :, None] if weights.dim() == 2 else weights[None, None, :, None]
-    return torch.einsum("ve,bcet->bcvt", left, z * w)  # (batch, channels, vertices, frames)
+    return matmul_nodes(left, z * w)  # (batch, channels, vertices, frames)
 
 
 # ----------------------------------------------------------------------------- the layers
@@ -124,19 +135,18 @@ class BatchNorm(nn.BatchNorm2d):
         return super().forward(input)
 
 
-def _diffuse(support: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+def _diffuse(support: torch.Tensor | SparseMatrix, x: torch.Tensor) -> torch.Tensor:
     """``P X`` with ``P`` ``(nodes, nodes)`` or per sample ``(batch, nodes, nodes)``.
 
     Args:
-        support: Row ``i`` weights node ``i``'s neighbours.
+        support: Row ``i`` weights node ``i``'s neighbours; dense, or sparse with values
+            ``(nnz,)`` or per sample ``(batch, nnz)``.
         x: ``(batch, channels, nodes, frames)``.
 
     Returns:
         ``(batch, channels, nodes, frames)``.
     """
-    if support.dim() == 2:
-        return torch.einsum("ij,bcjt->bcit", support, x)
-    return torch.einsum("bij,bcjt->bcit", support, x)
+    return matmul_nodes(support, x)
 
 
 class DiffusionConv(nn.Module):
@@ -177,12 +187,14 @@ class DiffusionConv(nn.Module):
         )
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, x: torch.Tensor, supports: list[torch.Tensor]) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, supports: Sequence[torch.Tensor | SparseMatrix]
+    ) -> torch.Tensor:
         """Applies the convolution.
 
         Args:
             x: ``(batch, c_in, nodes, frames)``.
-            supports: ``(nodes, nodes)`` or ``(batch, nodes, nodes)`` matrices.
+            supports: ``(nodes, nodes)`` or ``(batch, nodes, nodes)`` matrices, dense or sparse.
 
         Returns:
             ``(batch, c_out, nodes, frames - (kernel - 1) dilation)``.
@@ -230,14 +242,18 @@ class HypergraphConv(nn.Module):
         self.dropout = nn.Dropout(dropout)
 
     def forward(
-        self, x: torch.Tensor, left: torch.Tensor, right: torch.Tensor, weights: torch.Tensor
+        self,
+        x: torch.Tensor,
+        left: torch.Tensor | SparseMatrix,
+        right: torch.Tensor | SparseMatrix,
+        weights: torch.Tensor,
     ) -> torch.Tensor:
         """Applies the convolution.
 
         Args:
             x: ``(batch, c_in, vertices, frames)``.
-            left: ``(vertices, hyperedges)`` from :func:`hypergraph_factors`.
-            right: ``(hyperedges, vertices)`` from :func:`hypergraph_factors`.
+            left: ``(vertices, hyperedges)`` from :func:`hypergraph_factors`, dense or sparse.
+            right: ``(hyperedges, vertices)`` from :func:`hypergraph_factors`, dense or sparse.
             weights: ``(batch, hyperedges)`` or ``(hyperedges,)``.
 
         Returns:
@@ -248,10 +264,11 @@ class HypergraphConv(nn.Module):
         weight = self.mlp.weight.view(c_out, terms, self.c_in, *self.mlp.kernel_size)
         weight = weight.transpose(0, 1).reshape(terms * c_out, self.c_in, *self.mlp.kernel_size)
         y = nn.functional.conv2d(x, weight, dilation=(1, self.dilation))
-        ys = y.view(y.shape[0], terms, c_out, *y.shape[2:])  # (batch, terms, c_out, V, t')
-        out = ys[:, self.order]
+        # Y_k, each (batch, c_out, V, t'); unbind's backward does not zero-fill per term.
+        ys = y.view(y.shape[0], terms, c_out, *y.shape[2:]).unbind(1)
+        out = ys[self.order]
         for k in range(self.order - 1, -1, -1):  # Horner: Y_0 + G (Y_1 + G (Y_2 + ..))
-            out = ys[:, k] + apply_hypergraph(out, left, right, weights)
+            out = ys[k] + apply_hypergraph(out, left, right, weights)
         assert self.mlp.bias is not None
         return self.dropout(out + self.mlp.bias[None, :, None, None])
 
@@ -267,7 +284,9 @@ class EdgeGatedTCN(nn.Module):
     b_e (W_t * x)_j + f_e sum(W_f) + bias``: the two state parts are convolved on the ``N``
     nodes and then gathered to the ``E`` edges by the scaled selectors, the same numbers as
     convolving the gathered ``(batch, 2 C + 1, E, frames)`` tensor, several times cheaper
-    (``E`` is up to ``(2 k + 1) N``).
+    (``E`` is up to ``(2 k + 1) N``). Sparse selectors (one nonzero per row) make the gather
+    one sparse product ``[H_src' H_dst'] [W_s * x; W_t * x]``, ``O(E)`` per channel and frame
+    instead of the dense ``O(E N)``.
 
     Args:
         channels: ``C``, channels of the node states.
@@ -286,15 +305,16 @@ class EdgeGatedTCN(nn.Module):
     def forward(
         self,
         x: torch.Tensor,
-        to_source: torch.Tensor,
-        to_target: torch.Tensor,
+        to_source: torch.Tensor | SparseMatrix,
+        to_target: torch.Tensor | SparseMatrix,
         feature: torch.Tensor,
     ) -> torch.Tensor:
         """Applies the gated TCN to the edge features.
 
         Args:
             x: ``(batch, C, nodes, frames)`` node states.
-            to_source: ``(E, nodes)`` the masked source selector: ``a_e`` at ``(e, i)``.
+            to_source: ``(E, nodes)`` the masked source selector: ``a_e`` at ``(e, i)``, dense
+                or sparse.
             to_target: ``(E, nodes)`` the masked target selector: ``b_e`` at ``(e, j)``.
             feature: ``(E,)`` the static edge feature ``f_e``.
 
@@ -307,15 +327,26 @@ class EdgeGatedTCN(nn.Module):
         # One convolution on the nodes for the four state parts, (batch, 4 c_out, N, t').
         weight = torch.cat([f_source, g_source, f_target, g_target], dim=0)
         y = nn.functional.conv2d(x, weight, dilation=(1, self.dilation))
-        y = y.view(y.shape[0], 2, 2 * c_out, *y.shape[2:])  # (batch, source/target, 2 c_out, N, t')
-        selectors = torch.stack([to_source, to_target])  # (2, E, N)
-        out = torch.einsum("sen,bscnt->bcet", selectors, y)  # (batch, 2 c_out, E, t')
+        b, n, t = y.shape[0], y.shape[2], y.shape[3]
+        y = y.view(b, 2, 2 * c_out, n, t)  # (batch, source/target, 2 c_out, N, t')
+        if isinstance(to_source, SparseMatrix) and isinstance(to_target, SparseMatrix):
+            selector = hstack(to_source, to_target)  # (E, 2 N): [H_src' H_dst']
+            rows = y.permute(1, 3, 0, 2, 4).reshape(2 * n, b * 2 * c_out * t)  # (2 N, b 2c t')
+            gathered = sparse_mm(selector, rows)  # (E, batch 2 c_out t')
+            out = gathered.view(-1, b, 2 * c_out, t).permute(1, 2, 0, 3)  # (b, 2 c_out, E, t')
+        else:
+            dense = [
+                m.to_dense() if isinstance(m, SparseMatrix) else m for m in (to_source, to_target)
+            ]
+            selectors = torch.stack(dense)  # (2, E, N)
+            out = torch.einsum("sen,bscnt->bcet", selectors, y)  # (batch, 2 c_out, E, t')
         assert self.filter.bias is not None and self.gate.bias is not None
         feature_weight = torch.cat([f_feature, g_feature]).sum(dim=(1, 2, 3))  # (2 c_out,)
         bias = torch.cat([self.filter.bias, self.gate.bias])  # (2 c_out,)
         constant = feature_weight[:, None] * feature[None, :] + bias[:, None]  # (2 c_out, E)
         out = out + constant[None, :, :, None]
-        return torch.tanh(out[:, :c_out]) * torch.sigmoid(out[:, c_out:])
+        filter_part, gate_part = out.chunk(2, dim=1)  # (chunk's backward does not zero-fill)
+        return torch.tanh(filter_part) * torch.sigmoid(gate_part)
 
 
 class EdgeScorer(nn.Module):
@@ -348,8 +379,8 @@ class EdgeScorer(nn.Module):
         self,
         x: torch.Tensor,
         edges: torch.Tensor,
-        left: torch.Tensor,
-        right: torch.Tensor,
+        left: torch.Tensor | SparseMatrix,
+        right: torch.Tensor | SparseMatrix,
         weights: torch.Tensor,
     ) -> torch.Tensor:
         """Scores the edges.
@@ -357,8 +388,8 @@ class EdgeScorer(nn.Module):
         Args:
             x: ``(batch, channels, nodes, frames)`` node states.
             edges: ``(E, 2)`` int64 ``(i, j)``.
-            left: ``(E, nodes)`` factor of the all-edges dual hypergraph.
-            right: ``(nodes, E)`` factor.
+            left: ``(E, nodes)`` factor of the all-edges dual hypergraph, dense or sparse.
+            right: ``(nodes, E)`` factor, dense or sparse.
             weights: ``(nodes,)`` static hyperedge weights.
 
         Returns:

@@ -55,10 +55,14 @@ non-empty (this makes one sector, or a graph with no edges, work: the hypergraph
 self-loop vertices). The dynamic graph weights use every positive entry of the adjacency, as the
 reference's ``indices``.
 
-Two computations are rearranged, with the same numbers (tested against the direct forms): the
-edge TCN convolves the node states and gathers the result to the edges
-(:class:`EdgeGatedTCN`), and the hypergraph convolution applies ``G`` after its mixing
-convolution by Horner's rule (:class:`HypergraphConv`); both avoid large edge-level tensors.
+Three computations are rearranged, with the same numbers up to float round-off (tested against
+the direct forms): the edge TCN convolves the node states and gathers the result to the edges
+(:class:`EdgeGatedTCN`); the hypergraph convolution applies ``G`` after its mixing convolution
+by Horner's rule (:class:`HypergraphConv`); and every sparse operator along the node / edge
+axis (the endpoint selectors, both hypergraphs' factors, the edge-to-node fusion, the dynamic
+supports ``P_f * S_f``, ``P_b * S_b^T``) is applied by its nonzeros, ``O(nnz)`` instead of a
+dense ``O(E N)`` or ``O(N^2)`` product (:mod:`predictors.ddstgcn.sparse`; the learnable masks
+are read at the nonzeros, ``(U V)[e, n] = U[e] . V[:, n]``). Only ``A_adp`` is dense.
 
 Deviations from the reference code, and why:
 
@@ -102,6 +106,7 @@ from predictors.ddstgcn.blocks import (
     hypergraph_operator,
 )
 from predictors.ddstgcn.config import DDSTGCNConfig
+from predictors.ddstgcn.sparse import SparseMatrix, SparsePattern, matmul_nodes
 from predictors.embedding import EmbeddedBackbone
 from predictors.graph_ops import (
     check_model_input,
@@ -211,7 +216,11 @@ class DDSTGCN(nn.Module):
     ``(N, E)``, the endpoint selectors ``edge_source`` / ``edge_target`` ``(E, N)``
     (``H_src``, ``H_dst``), the edge-to-node averaging ``edge_to_node`` ``(N, E)`` (rows of ``H^T``
     divided by their sums) and the static edge feature ``edge_feature`` ``(E,)``
-    (``1 - a_ij / max A``, 0 on self-loops).
+    (``1 - a_ij / max A``, 0 on self-loops). The sparsity patterns of these operators (the
+    graph's edges, the incidences, the selectors) are non-persistent :class:`SparsePattern`
+    submodules, rebuilt from the adjacency (no ``state_dict`` keys); the products use the
+    buffers' values at the nonzeros. ``graph_flat_forward`` / ``graph_flat_backward`` (the flat
+    ``(N, N)`` positions of the edges) are kept for the checkpoint format.
 
     Learnable structure: the adaptive adjacency ``softmax(relu(E1 E2^T))``
     (``embedding_source`` / ``embedding_target`` ``(N, embedding_dim)``, standard normal);
@@ -282,6 +291,12 @@ class DDSTGCN(nn.Module):
         )
         self.register_buffer("graph_left", graph_left)  # (E_all, N)
         self.register_buffer("graph_right", graph_right)  # (N, E_all)
+        ends, edge_index = np.nonzero(node_edge_incidence(graph_edges, n))  # M's nonzeros
+        num_all = self.num_graph_edges
+        self.graph_left_pattern = SparsePattern(edge_index, ends, (num_all, n))
+        self.graph_right_pattern = SparsePattern(ends, edge_index, (n, num_all))
+        self.forward_pattern = SparsePattern(graph_edges[:, 0], graph_edges[:, 1], (n, n))
+        self.backward_pattern = SparsePattern(graph_edges[:, 1], graph_edges[:, 0], (n, n))
 
         # The dual hypergraph of the top-k edges: vertices = edges, hyperedges = nodes.
         hyper_edges = topk_edges(adj, config.top_k)  # (E, 2)
@@ -292,7 +307,12 @@ class DDSTGCN(nn.Module):
         self.register_buffer("hyper_edges", torch.from_numpy(hyper_edges))
         self.register_buffer("hyper_left", hyper_left)  # (E, N)
         self.register_buffer("hyper_right", hyper_right)  # (N, E)
+        edge_index, ends = np.nonzero(incidence.numpy())  # H's nonzeros
+        self.hyper_left_pattern = SparsePattern(edge_index, ends, (num_e, n))
+        self.hyper_right_pattern = SparsePattern(ends, edge_index, (n, num_e))  # and to_node
         index = np.arange(num_e)
+        self.source_pattern = SparsePattern(index, hyper_edges[:, 0], (num_e, n))
+        self.target_pattern = SparsePattern(index, hyper_edges[:, 1], (num_e, n))
         source = np.zeros((num_e, n), dtype=np.float32)
         source[index, hyper_edges[:, 0]] = 1.0
         target = np.zeros((num_e, n), dtype=np.float32)
@@ -350,13 +370,31 @@ class DDSTGCN(nn.Module):
         scores = torch.relu(self.embedding_source @ self.embedding_target.T)  # (nodes, nodes)
         return torch.softmax(scores, dim=1)
 
-    def _edge_mask(self, weights: torch.Tensor, flat: torch.Tensor) -> torch.Tensor:
-        """Scatters per-edge weights ``(batch, E_all)`` into a ``(batch, N, N)`` matrix."""
-        n = self.num_nodes
-        empty = weights.new_zeros(weights.shape[0], n * n)
-        return empty.index_copy(1, flat, weights).view(-1, n, n)
+    def forward_operators(self) -> dict[str, SparseMatrix]:
+        """The hypergraph branch's operators: the buffers and masks at their nonzeros only.
 
-    def dynamic_supports(self, x: torch.Tensor, layer: int) -> list[torch.Tensor]:
+        Returns:
+            ``to_source`` / ``to_target`` ``(E, N)`` (``H_src`` / ``H_dst`` times the mask
+            ``U V``), ``to_node`` ``(N, E)`` (``edge_to_node`` times its mask), ``hyper_left``
+            ``(E, N)`` and ``hyper_right`` ``(N, E)`` (the fixed factors of ``G``).
+        """
+        n2e = (self.node_to_edge_left, self.node_to_edge_right)  # the (E, N) mask U V
+        e2n = (self.edge_to_node_left, self.edge_to_node_right)  # the (N, E) mask
+        out = {}
+        for name, pattern, buffer, mask in (
+            ("to_source", self.source_pattern, self.edge_source, n2e),
+            ("to_target", self.target_pattern, self.edge_target, n2e),
+            ("to_node", self.hyper_right_pattern, self.edge_to_node, e2n),
+            ("hyper_left", self.hyper_left_pattern, self.hyper_left, None),
+            ("hyper_right", self.hyper_right_pattern, self.hyper_right, None),
+        ):
+            values = buffer[pattern.rows, pattern.cols]  # (nnz,)
+            if mask is not None:  # (U V)[r, c] = U[r] . V[:, c], at the nonzeros only
+                values = values * (mask[0][pattern.rows] * mask[1][:, pattern.cols].T).sum(dim=1)
+            out[name] = pattern.matrix(values)
+        return out
+
+    def dynamic_operators(self, x: torch.Tensor, layer: int) -> list[torch.Tensor | SparseMatrix]:
         """The graph branch's supports of one layer: dynamic ``P_f``, ``P_b`` and ``A_adp``.
 
         Args:
@@ -364,21 +402,35 @@ class DDSTGCN(nn.Module):
             layer: Layer index.
 
         Returns:
-            ``[P_f * S_f, P_b * S_b^T, A_adp]``: two ``(batch, N, N)`` and one ``(N, N)``.
+            ``[P_f * S_f, P_b * S_b^T, A_adp]``: two sparse ``(N, N)`` matrices with values per
+            sample ``(batch, E_all)`` (nonzero on the graph's edges only), and the dense
+            ``(N, N)`` ``A_adp``. Without graph edges the first two are the (zero) dense ``P``.
         """
         p_forward, p_backward = self.supports[0], self.supports[1]
         adaptive = self.adaptive_adjacency()
         if self.num_graph_edges == 0:  # no edge to weigh: the fixed supports are all zero
             return [p_forward, p_backward, adaptive]
+        graph_left = self.graph_left_pattern.gather(self.graph_left)  # (E_all, N)
+        graph_right = self.graph_right_pattern.gather(self.graph_right)  # (N, E_all)
         s_forward = self.scorers_forward[layer](
-            x, self.graph_edges, self.graph_left, self.graph_right, self.graph_weight_forward
+            x, self.graph_edges, graph_left, graph_right, self.graph_weight_forward
         )  # (batch, E_all)
         s_backward = self.scorers_backward[layer](
-            x, self.graph_edges, self.graph_left, self.graph_right, self.graph_weight_backward
+            x, self.graph_edges, graph_left, graph_right, self.graph_weight_backward
         )  # (batch, E_all)
-        forward = p_forward * self._edge_mask(s_forward, self.graph_flat_forward)
-        backward = p_backward * self._edge_mask(s_backward, self.graph_flat_backward)
-        return [forward, backward, adaptive]
+        operators: list[torch.Tensor | SparseMatrix] = []
+        for p, s, pattern in (
+            (p_forward, s_forward, self.forward_pattern),  # P_f[i, j] s_e at (i, j)
+            (p_backward, s_backward, self.backward_pattern),  # P_b[j, i] s_e at (j, i)
+        ):
+            values = p[pattern.rows, pattern.cols] * s[:, pattern.order]  # (batch, E_all)
+            operators.append(pattern.matrix(values))
+        return [*operators, adaptive]
+
+    def dynamic_supports(self, x: torch.Tensor, layer: int) -> list[torch.Tensor]:
+        """:meth:`dynamic_operators` as dense matrices, two ``(batch, N, N)``, one ``(N, N)``."""
+        operators = self.dynamic_operators(x, layer)
+        return [m.to_dense() if isinstance(m, SparseMatrix) else m for m in operators]
 
     def hyperedge_weights(self, x: torch.Tensor, layer: int) -> torch.Tensor:
         """The dynamic hyperedge weights ``W`` of one layer: a GCN of the time-mean node state.
@@ -416,29 +468,25 @@ class DDSTGCN(nn.Module):
             h = h[..., -self.receptive_field :]  # (batch, features, nodes, receptive_field)
         h = self.start_conv(self.start_norm(h))  # (batch, residual, nodes, 13)
 
-        node_to_edge = self.node_to_edge_left @ self.node_to_edge_right  # (E, N) mask
-        to_source = self.edge_source * node_to_edge  # (E, N): H_src, masked
-        to_target = self.edge_target * node_to_edge  # (E, N): H_dst, masked
-        to_node = self.edge_to_node * (self.edge_to_node_left @ self.edge_to_node_right)  # (N, E)
-
+        ops = self.forward_operators()
         skip: torch.Tensor | None = None
         for i in range(self.config.layers):
             residual = h  # (batch, residual, nodes, frames_i)
             # Hypergraph branch: node states -> edge (= hypergraph vertex) features
             # [a_e x_i, b_e x_j, 1 - a_ij], then the gated TCN.
-            e = self.edge_tcns[i](h, to_source, to_target, self.edge_feature)
+            e = self.edge_tcns[i](h, ops["to_source"], ops["to_target"], self.edge_feature)
             # e: (batch, dilation, E, frames_i - (k - 1) d)
             weights = self.hyperedge_weights(residual, i)  # (batch, nodes)
-            e = self.hyper_convs[i](e, self.hyper_left, self.hyper_right, weights)
+            e = self.hyper_convs[i](e, ops["hyper_left"], ops["hyper_right"], weights)
             e = self.hyper_norms[i](e)  # (batch, residual / 2, E, frames_{i+1})
 
             # Graph branch: gated TCN, then diffusion over the dynamic supports.
             g = self.tcns[i](h)  # (batch, dilation, nodes, frames_i - (k - 1) d)
-            g = self.graph_convs[i](g, self.dynamic_supports(residual, i))
+            g = self.graph_convs[i](g, self.dynamic_operators(residual, i))
             g = self.graph_norms[i](g)  # (batch, residual / 2, nodes, frames_{i+1})
 
             # Fusion: edge features back to their nodes, concatenated with the graph branch.
-            back = torch.einsum("ne,bcet->bcnt", to_node, e)  # (batch, residual / 2, N, f)
+            back = matmul_nodes(ops["to_node"], e)  # (batch, residual / 2, N, f)
             h = torch.cat([g, back], dim=1)  # (batch, residual, nodes, frames_{i+1})
             h = self.norms[i](h + residual[..., -h.shape[-1] :])
             # Only the last frame of the summed skips reaches the output (the reference crops
