@@ -1,13 +1,12 @@
-"""STSGCN's block-sparse localized graph product equals the dense one, on fixed weights.
+"""STSGCN's sparse localized graph convolutions equal the dense form, on fixed weights.
 
 The references are the former ``STSGCL.forward``, ``HorizonOutputs.forward`` and
 ``STSGCN.forward``, kept verbatim: every window's ``3N`` nodes stacked (``unfold``) and
 multiplied by the dense localized adjacency ``A~ = M * P``, and the output networks' second
-layers as element-wise products. The new forward applies ``A~`` block by block (sparse
-``(N, N)`` diagonal blocks, element-wise identity links, node-major layout, window by window
-with the products recomputed in the backward pass) and the second layers as one
-block-diagonal matrix product; outputs and gradients (of the input, every weight and the
-learnable mask) agree up to float round-off.
+layers as element-wise products. The new forward applies ``A~`` as sparse CSR bands (its
+non-zero entries only, node-major layout, window by window, with the products recomputed in
+the backward pass) and the second layers as one block-diagonal matrix product; outputs and
+gradients (of the input, every weight and the learnable mask) agree up to float round-off.
 """
 
 from __future__ import annotations
@@ -107,8 +106,7 @@ def _assert_grads_close(
 
 
 def _adjacency(n: int, seed: int = 0) -> np.ndarray:
-    a = gaussian_adjacency(n, seed)  # asymmetric, zero diagonal, one all-zero row
-    return a
+    return gaussian_adjacency(n, seed)  # asymmetric, zero diagonal, one all-zero row
 
 
 # ------------------------------------------------------------------------------- components
