@@ -149,6 +149,21 @@ def _diffuse(support: torch.Tensor | SparseMatrix, x: torch.Tensor) -> torch.Ten
     return matmul_nodes(support, x)
 
 
+def _term_convs(mlp: nn.Conv2d, x: torch.Tensor, terms: int, dilation: int) -> list[torch.Tensor]:
+    """``Y_k = conv_k(X)``: the mixing convolution's ``k``-th slice of input channels on ``X``.
+
+    ``mlp`` mixes ``terms`` blocks of ``c_in`` channels; one convolution of ``x`` ``(batch,
+    c_in, V, t)`` with the weight regrouped ``(c_out, terms c_in, 1, k) -> (terms c_out, c_in,
+    1, k)`` gives every ``Y_k``, each ``(batch, c_out, V, t')``, without the bias.
+    """
+    c_out, c_in = mlp.out_channels, mlp.in_channels // terms
+    weight = mlp.weight.view(c_out, terms, c_in, *mlp.kernel_size)
+    weight = weight.transpose(0, 1).reshape(terms * c_out, c_in, *mlp.kernel_size)
+    y = nn.functional.conv2d(x, weight, dilation=(1, dilation))
+    # unbind's backward stacks the gradients (slicing's would zero-fill a full tensor per term)
+    return list(y.view(y.shape[0], terms, c_out, *y.shape[2:]).unbind(1))
+
+
 class DiffusionConv(nn.Module):
     """Diffusion graph convolution over (dynamic) supports (the reference's ``dgcn``).
 
@@ -156,6 +171,12 @@ class DiffusionConv(nn.Module):
     along every support, concatenated on the channel axis and mixed by one ``(1, kernel)``
     convolution of dilation ``dilation`` (so the output is ``(kernel - 1) dilation`` frames
     shorter), then dropout.
+
+    Computed like :class:`HypergraphConv`, without the concatenation: ``P`` acts on the node
+    axis and the convolution on channels and frames, so they commute, and the sum is
+    ``Y_0 + sum_s P_s (Y_s1 + P_s (Y_s2 + ..))`` with ``Y = conv_slice(X)`` (Horner's rule per
+    support): the same numbers, with the supports applied to ``c_out`` channels and shorter
+    frames instead of ``c_in`` channels.
 
     Args:
         c_in: Input channels.
@@ -179,6 +200,8 @@ class DiffusionConv(nn.Module):
     ) -> None:
         super().__init__()
         self.order = order
+        self.num_supports = num_supports
+        self.dilation = dilation
         self.mlp = nn.Conv2d(
             c_in * (1 + order * num_supports),
             c_out,
@@ -199,13 +222,18 @@ class DiffusionConv(nn.Module):
         Returns:
             ``(batch, c_out, nodes, frames - (kernel - 1) dilation)``.
         """
-        terms = [x]
-        for support in supports:
-            h = x
-            for _ in range(self.order):
-                h = _diffuse(support, h)  # (batch, c_in, nodes, frames): P^k X
-                terms.append(h)
-        return self.dropout(self.mlp(torch.cat(terms, dim=1)))
+        if len(supports) != self.num_supports:
+            raise ValueError(f"expected {self.num_supports} supports, got {len(supports)}")
+        k = self.order
+        ys = _term_convs(self.mlp, x, 1 + k * len(supports), self.dilation)  # (b, c_out, N, t')
+        out = ys[0]
+        for s, support in enumerate(supports):
+            h = ys[k * s + k]  # the term of P_s^K
+            for j in range(k - 1, 0, -1):  # Horner: Y_s1 + P_s (Y_s2 + P_s (..))
+                h = ys[k * s + j] + _diffuse(support, h)
+            out = out + _diffuse(support, h)
+        assert self.mlp.bias is not None
+        return self.dropout(out + self.mlp.bias[None, :, None, None])
 
 
 class HypergraphConv(nn.Module):
@@ -259,13 +287,7 @@ class HypergraphConv(nn.Module):
         Returns:
             ``(batch, c_out, vertices, frames - (kernel - 1) dilation)``.
         """
-        c_out, terms = self.mlp.out_channels, self.order + 1
-        # (c_out, terms * c_in, 1, k) -> (terms * c_out, c_in, 1, k): one conv for all Y_k.
-        weight = self.mlp.weight.view(c_out, terms, self.c_in, *self.mlp.kernel_size)
-        weight = weight.transpose(0, 1).reshape(terms * c_out, self.c_in, *self.mlp.kernel_size)
-        y = nn.functional.conv2d(x, weight, dilation=(1, self.dilation))
-        # Y_k, each (batch, c_out, V, t'); unbind's backward does not zero-fill per term.
-        ys = y.view(y.shape[0], terms, c_out, *y.shape[2:]).unbind(1)
+        ys = _term_convs(self.mlp, x, self.order + 1, self.dilation)  # (b, c_out, V, t') each
         out = ys[self.order]
         for k in range(self.order - 1, -1, -1):  # Horner: Y_0 + G (Y_1 + G (Y_2 + ..))
             out = ys[k] + apply_hypergraph(out, left, right, weights)
