@@ -421,7 +421,12 @@ class EdgeScorer(nn.Module):
         source = (h @ self.time_source) @ self.channel_source  # (batch, nodes, half)
         target = (h @ self.time_target) @ self.channel_target  # (batch, nodes, half)
         u = torch.cat([source[:, edges[:, 0]], target[:, edges[:, 1]]], dim=2)  # (b, E, 2 half)
-        u = self.out_conv(u.transpose(1, 2).unsqueeze(-1))  # (batch, channels, E, 1)
+        # The 1x1 convolutions as the matrix products they are (no im2col for one frame).
+        u = nn.functional.linear(u, self.out_conv.weight[:, :, 0, 0], self.out_conv.bias)
+        u = u.transpose(1, 2).unsqueeze(-1)  # (batch, channels, E, 1)
         gu = apply_hypergraph(u, left, right, weights)  # (batch, channels, E, 1)
-        s = self.dropout(self.mlp(torch.cat([u, gu], dim=1)))  # (batch, 1, E, 1)
+        w_u, w_gu = self.mlp.weight[0, :, 0, 0].chunk(2)  # (channels,) each: conv([u, G u])
+        assert self.mlp.bias is not None
+        s = torch.einsum("c,bce->be", w_u, u[..., 0]) + torch.einsum("c,bce->be", w_gu, gu[..., 0])
+        s = self.dropout((s + self.mlp.bias)[:, None, :, None])  # (batch, 1, E, 1)
         return torch.sigmoid(s[:, 0, :, 0])  # (batch, E)

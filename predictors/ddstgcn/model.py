@@ -394,6 +394,15 @@ class DDSTGCN(nn.Module):
             out[name] = pattern.matrix(values)
         return out
 
+    def fixed_supports(self) -> list[torch.Tensor | SparseMatrix]:
+        """``[P_f, P_b]`` as sparse ``(N, N)`` matrices on the graph's edges (dense without)."""
+        if self.num_graph_edges == 0:
+            return [self.supports[0], self.supports[1]]
+        return [
+            self.forward_pattern.gather(self.supports[0]),  # P_f[i, j] at (i, j)
+            self.backward_pattern.gather(self.supports[1]),  # P_b[j, i] at (j, i)
+        ]
+
     def dynamic_operators(self, x: torch.Tensor, layer: int) -> list[torch.Tensor | SparseMatrix]:
         """The graph branch's supports of one layer: dynamic ``P_f``, ``P_b`` and ``A_adp``.
 
@@ -406,26 +415,22 @@ class DDSTGCN(nn.Module):
             sample ``(batch, E_all)`` (nonzero on the graph's edges only), and the dense
             ``(N, N)`` ``A_adp``. Without graph edges the first two are the (zero) dense ``P``.
         """
-        p_forward, p_backward = self.supports[0], self.supports[1]
         adaptive = self.adaptive_adjacency()
+        fixed = self.fixed_supports()
         if self.num_graph_edges == 0:  # no edge to weigh: the fixed supports are all zero
-            return [p_forward, p_backward, adaptive]
+            return [*fixed, adaptive]
         graph_left = self.graph_left_pattern.gather(self.graph_left)  # (E_all, N)
         graph_right = self.graph_right_pattern.gather(self.graph_right)  # (N, E_all)
-        s_forward = self.scorers_forward[layer](
-            x, self.graph_edges, graph_left, graph_right, self.graph_weight_forward
-        )  # (batch, E_all)
-        s_backward = self.scorers_backward[layer](
-            x, self.graph_edges, graph_left, graph_right, self.graph_weight_backward
-        )  # (batch, E_all)
-        operators: list[torch.Tensor | SparseMatrix] = []
-        for p, s, pattern in (
-            (p_forward, s_forward, self.forward_pattern),  # P_f[i, j] s_e at (i, j)
-            (p_backward, s_backward, self.backward_pattern),  # P_b[j, i] s_e at (j, i)
+        out: list[torch.Tensor | SparseMatrix] = []
+        for p, scorers, weight, pattern in (
+            (fixed[0], self.scorers_forward, self.graph_weight_forward, self.forward_pattern),
+            (fixed[1], self.scorers_backward, self.graph_weight_backward, self.backward_pattern),
         ):
-            values = p[pattern.rows, pattern.cols] * s[:, pattern.order]  # (batch, E_all)
-            operators.append(pattern.matrix(values))
-        return [*operators, adaptive]
+            assert isinstance(p, SparseMatrix)
+            s = scorers[layer](x, self.graph_edges, graph_left, graph_right, weight)  # (b, E_all)
+            # P_f[i, j] s_e at (i, j), P_b[j, i] s_e at (j, i): values (batch, E_all)
+            out.append(p._replace(values=p.values * s[:, pattern.order]))
+        return [*out, adaptive]
 
     def dynamic_supports(self, x: torch.Tensor, layer: int) -> list[torch.Tensor]:
         """:meth:`dynamic_operators` as dense matrices, two ``(batch, N, N)``, one ``(N, N)``."""
@@ -443,7 +448,7 @@ class DDSTGCN(nn.Module):
             ``(batch, nodes)``: one weight per hyperedge (= sector) and sample.
         """
         m = x.mean(dim=-1)  # (batch, residual, nodes)
-        terms = [m] + [torch.einsum("ij,bcj->bci", s, m) for s in self.supports]
+        terms = [m] + [matmul_nodes(s, m[..., None])[..., 0] for s in self.fixed_supports()]
         w = self.weight_dropout(self.weight_convs[layer](torch.cat(terms, dim=1)))
         return w[:, 0]  # (batch, nodes)
 
