@@ -1,7 +1,5 @@
 """The parts of D2STGNN (Shao et al., VLDB 2022), each usable and testable on its own.
 
-* :func:`graph_powers`: the masked powers ``P^k ⊙ (1 - I)``, ``k = 1 .. k_s``, of a transition
-  matrix (a static ``(N, N)`` one or a per-sample ``(B, N, N)`` one).
 * :class:`EstimationGate`: the estimation gate, splitting ``X = X_dif + X_inh`` per node and
   frame from the node and time embeddings (the paper's decoupling framework).
 * :func:`residual_decomposition`: ``LayerNorm(X - ReLU(backcast))`` (decoupling framework).
@@ -10,7 +8,8 @@
 * :class:`DiffusionBlock`: that convolution with its forecast and backcast branches.
 * :class:`InherentBlock`: GRU + multi-head self-attention with positional encoding, with its
   forecast and backcast branches (the paper's inherent model).
-* :class:`DynamicGraphLearner`: the per-sample dynamic transition matrices (dynamic graph learning).
+* Re-exported from :mod:`predictors.d2stgnn.graphs`: :func:`graph_powers` (the masked powers
+  ``P^k ⊙ (1 - I)``, formed) and :class:`DynamicGraphLearner` (the per-sample dynamic graphs).
 
 Every tensor inside is laid out ``(batch, frames, nodes, channels)`` unless said otherwise.
 """
@@ -22,6 +21,9 @@ import math
 import torch
 from torch import nn
 
+from predictors.d2stgnn.attention import attend_new_key, attend_sequence
+from predictors.d2stgnn.graphs import DiffusionGraphs, DynamicGraphLearner, graph_powers
+
 __all__ = [
     "DiffusionBlock",
     "DynamicGraphLearner",
@@ -32,31 +34,6 @@ __all__ = [
     "graph_powers",
     "residual_decomposition",
 ]
-
-
-def graph_powers(graph: torch.Tensor, order: int) -> list[torch.Tensor]:
-    """The masked powers ``P^k ⊙ (1 - I)`` for ``k = 1 .. order``.
-
-    As in the reference, each power is taken of the unmasked matrix and then its diagonal is
-    zeroed: the diffusion model only carries what arrives from *other* nodes, a node's own
-    history being the inherent model's business.
-
-    Args:
-        graph: ``(N, N)`` or ``(batch, N, N)`` transition matrix.
-        order: ``k_s >= 1``.
-
-    Returns:
-        ``order`` tensors of the shape of ``graph``.
-    """
-    n = graph.shape[-1]
-    mask = 1.0 - torch.eye(n, device=graph.device, dtype=graph.dtype)  # (N, N)
-    powers = []
-    power = graph
-    for k in range(order):
-        if k > 0:
-            power = power @ graph
-        powers.append(power * mask)
-    return powers
 
 
 def residual_decomposition(
@@ -80,7 +57,9 @@ class EstimationGate(nn.Module):
 
     ``gate = sigmoid(FC_2(ReLU(FC_1(T^D_t || T^W_t || E_u || E_d))))``, one value in ``(0, 1)``
     per sample, frame and node, shared by all hidden channels; ``X_dif = gate * X`` goes to the
-    diffusion block and ``X_inh = X - X_dif = (1 - gate) * X`` is the inherent rest.
+    diffusion block and ``X_inh = X - X_dif = (1 - gate) * X`` is the inherent rest. ``FC_1``
+    is applied as ``W_T (T^D_t || T^W_t) + (W_E (E_u || E_d) + b)``, the node part once per
+    call rather than once per sample and frame.
 
     Args:
         node_dim: Size of each node embedding.
@@ -114,12 +93,16 @@ class EstimationGate(nn.Module):
         Returns:
             # (batch, frames, nodes, 1), in (0, 1)
         """
-        n = source.shape[0]
         nodes = torch.cat([source, target], dim=-1)  # (nodes, 2 node_dim)
-        feats = nodes.expand(batch, frames, n, nodes.shape[-1])
-        if time_emb is not None:
-            feats = torch.cat([time_emb, feats], dim=-1)  # (batch, frames, nodes, in)
-        return torch.sigmoid(self.fc_2(torch.relu(self.fc_1(feats))))
+        weight = self.fc_1.weight  # (hidden, time_dim + 2 node_dim): time columns first
+        time_dim = weight.shape[1] - nodes.shape[1]
+        pre = nn.functional.linear(nodes, weight[:, time_dim:], self.fc_1.bias)  # (nodes, hidden)
+        if time_emb is None:
+            pre = pre.expand(batch, frames, *pre.shape)
+        else:
+            time_part = nn.functional.linear(time_emb, weight[:, :time_dim])
+            pre = time_part + pre  # (batch, frames, nodes, hidden)
+        return torch.sigmoid(self.fc_2(torch.relu(pre)))
 
     def forward(
         self,
@@ -156,7 +139,9 @@ class LocalizedSTConv(nn.Module):
     ``sum_j P H_j`` is the reference's product of the localized spatial-temporal matrix
     ``[P, .., P]`` (``N x k_t N``, the same masked power for every frame of the window) with
     the window stacked on the node axis; it is computed here as ``P (sum_j H_j)``, the same
-    number. The sequence gets ``k_t - 1`` frames shorter.
+    number. With :class:`~predictors.d2stgnn.graphs.DiffusionGraphs` the masked powers are
+    applied without being formed (``P (P^{k-1} X)`` less the diagonal's share); a list of
+    formed matrices is applied one by one. The sequence gets ``k_t - 1`` frames shorter.
 
     Args:
         hidden: Channels in and out.
@@ -172,13 +157,16 @@ class LocalizedSTConv(nn.Module):
         self.mix = nn.Linear(hidden * (1 + num_supports), hidden)
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, x: torch.Tensor, supports: list[torch.Tensor]) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, supports: DiffusionGraphs | list[torch.Tensor]
+    ) -> torch.Tensor:
         """Applies the convolution.
 
         Args:
             x: ``(batch, frames, nodes, hidden)``, ``frames >= k_t``.
-            supports: Masked transition-matrix powers, each ``(nodes, nodes)`` (static) or
-                ``(batch, nodes, nodes)`` (dynamic, per sample).
+            supports: The graphs of the pass, or the masked transition-matrix powers
+                themselves, each ``(nodes, nodes)`` (static) or ``(batch, nodes, nodes)``
+                (dynamic, per sample).
 
         Returns:
             ``(batch, frames - k_t + 1, nodes, hidden)``.
@@ -191,11 +179,14 @@ class LocalizedSTConv(nn.Module):
         h = torch.relu(self.temporal(windows)).view(b, t_out, n, k, d)
         terms = [h.mean(dim=3)]  # (batch, t', nodes, hidden): X_0
         total = h.sum(dim=3)  # (batch, t', nodes, hidden): sum over the window
-        for support in supports:
-            if support.dim() == 2:
-                terms.append(torch.einsum("ij,btjd->btid", support, total))
-            else:
-                terms.append(torch.einsum("bij,btjd->btid", support, total))
+        if isinstance(supports, DiffusionGraphs):
+            terms.extend(supports.diffuse(total))
+        else:
+            for support in supports:
+                if support.dim() == 2:
+                    terms.append(torch.einsum("ij,btjd->btid", support, total))
+                else:
+                    terms.append(torch.einsum("bij,btjd->btid", support, total))
         out = self.mix(torch.cat(terms, dim=-1))  # (batch, t', nodes, hidden)
         return self.dropout(out)
 
@@ -239,7 +230,10 @@ class DiffusionBlock(nn.Module):
         self.norm = nn.LayerNorm(hidden)
 
     def forward(
-        self, x: torch.Tensor, x_dif: torch.Tensor, supports: list[torch.Tensor]
+        self,
+        x: torch.Tensor,
+        x_dif: torch.Tensor,
+        supports: DiffusionGraphs | list[torch.Tensor],
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Runs the block.
 
@@ -253,6 +247,26 @@ class DiffusionBlock(nn.Module):
             ``(batch, frames - k_t + 1, nodes, hidden)`` and the forecast states
             ``(batch, steps, nodes, forecast_dim)``.
         """
+        rest, states = self.states(x, x_dif, supports)
+        return rest, self.forecast_fc(states)  # (batch, steps, nodes, forecast_dim)
+
+    def states(
+        self,
+        x: torch.Tensor,
+        x_dif: torch.Tensor,
+        supports: DiffusionGraphs | list[torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`forward` without the forecast projection ``forecast_fc``.
+
+        Args:
+            x: The layer input. # (batch, frames, nodes, hidden)
+            x_dif: Its gated diffusion part. # (batch, frames, nodes, hidden)
+            supports: See :meth:`LocalizedSTConv.forward`.
+
+        Returns:
+            ``(rest, states)``: the rest as in :meth:`forward` and the forecast states in the
+            hidden space ``(batch, steps, nodes, hidden)``.
+        """
         hidden = self.conv(x_dif, supports)  # (batch, frames', nodes, hidden)
         states = [hidden[:, -1:]]  # (batch, 1, nodes, hidden) each
         for _ in range(self.steps - 1):
@@ -261,10 +275,9 @@ class DiffusionBlock(nn.Module):
             if missing > 0:
                 recent = [x_dif[:, x_dif.shape[1] - missing :], *recent]
             states.append(self.conv(torch.cat(recent, dim=1), supports))
-        forecast = self.forecast_fc(torch.cat(states, dim=1))  # (batch, steps, nodes, fc)
         backcast = self.backcast_fc(hidden)  # (batch, frames', nodes, hidden)
         rest = residual_decomposition(x[:, x.shape[1] - hidden.shape[1] :], backcast, self.norm)
-        return rest, forecast
+        return rest, torch.cat(states, dim=1)
 
 
 class PositionalEncoding(nn.Module):
@@ -308,8 +321,9 @@ class InherentBlock(nn.Module):
     multi-head self-attention over the frames gives ``Z``. Forecast branch (auto-regressive, as
     in the reference): the first state is ``Z`` of the last frame; each next one feeds the last
     state to the GRU cell, encodes the new GRU state at its position, appends it to the keys and
-    attends from it. Backcast: an FC of ``Z``, removed from the input by the residual
-    decomposition (not built for the last layer, whose rest would feed nothing).
+    attends from it (every key and value is projected once and kept, see
+    :mod:`predictors.d2stgnn.attention`). Backcast: an FC of ``Z``, removed from the input by
+    the residual decomposition (not built for the last layer, whose rest would feed nothing).
 
     Args:
         hidden: Hidden channels.
@@ -345,11 +359,6 @@ class InherentBlock(nn.Module):
         self.backcast_fc = nn.Linear(hidden, hidden) if backcast else None
         self.norm = nn.LayerNorm(hidden) if backcast else None
 
-    def _attend(self, query: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
-        """Self-attention ``(q_len, rows, hidden)`` over ``(k_len, rows, hidden)``, dropped out."""
-        out = self.attention(query, keys, keys, need_weights=False)[0]
-        return self.attention_dropout(out)
-
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
         """Runs the block.
 
@@ -361,6 +370,19 @@ class InherentBlock(nn.Module):
             (None without the backcast branch) and the forecast states
             ``(batch, steps, nodes, forecast_dim)``.
         """
+        rest, states = self.states(x)
+        return rest, self.forecast_fc(states)  # (batch, steps, nodes, forecast_dim)
+
+    def states(self, x: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
+        """:meth:`forward` without the forecast projection ``forecast_fc``.
+
+        Args:
+            x: The inherent signal. # (batch, frames, nodes, hidden)
+
+        Returns:
+            ``(rest, states)``: the rest as in :meth:`forward` and the forecast states in the
+            hidden space ``(batch, steps, nodes, hidden)`` (a strided view).
+        """
         b, t, n, d = x.shape
         seq = x.permute(1, 0, 2, 3).reshape(t, b * n, d)  # (frames, batch * nodes, hidden)
         state = seq.new_zeros(b * n, d)
@@ -369,89 +391,16 @@ class InherentBlock(nn.Module):
             state = self.gru(seq[i], state)
             states.append(state)
         keys = self.position(self.rnn_dropout(torch.stack(states)))  # (frames, b n, hidden)
-        z = self._attend(keys, keys)  # (frames, batch * nodes, hidden)
+        z, cache = attend_sequence(self.attention, keys)
+        z = self.attention_dropout(z)  # (frames, batch * nodes, hidden)
         outputs = [z[-1:]]
         for step in range(1, self.steps):
             state = self.gru(outputs[-1][0], state)
             new_key = self.position(self.rnn_dropout(state[None]), offset=t + step - 1)
-            keys = torch.cat([keys, new_key], dim=0)
-            outputs.append(self._attend(new_key, keys))
+            out, cache = attend_new_key(self.attention, new_key, cache)  # keys so far + new
+            outputs.append(self.attention_dropout(out))  # (1, batch * nodes, hidden)
         forecast = torch.cat(outputs, dim=0).reshape(self.steps, b, n, d).transpose(0, 1)
-        forecast = self.forecast_fc(forecast)  # (batch, steps, nodes, forecast_dim)
         if self.backcast_fc is None or self.norm is None:
             return None, forecast
         backcast = self.backcast_fc(z.reshape(t, b, n, d).transpose(0, 1))
         return residual_decomposition(x, backcast, self.norm), forecast
-
-
-class DynamicGraphLearner(nn.Module):
-    """The dynamic graph learning module: per-sample transition matrices.
-
-    For each sample, a node's feature is ``FC(history of its counts) || T^D || T^W || E``
-    (the time embeddings of the last input frame; ``E = E_d`` for the forward and ``E_u`` for
-    the backward graph). The scores ``softmax(Q K^T / sqrt(d))`` (shared ``W_Q``, ``W_K``) are
-    multiplied element-wise by the static transition matrix plus ``1e-7`` (the mask of the
-    paper: the dynamic graph keeps the static one's support), row-normalised, and raised to the
-    masked powers ``1 .. k_s``.
-
-    Args:
-        frames: Input frames ``T`` (the history FC's input size).
-        hidden: ``d``.
-        node_dim: Node embedding size.
-        time_dim: Total time-embedding size of a frame (0 without time features).
-        order: ``k_s``.
-        dropout: Dropout probability in the history FC.
-    """
-
-    def __init__(
-        self, frames: int, hidden: int, node_dim: int, time_dim: int, order: int, dropout: float
-    ) -> None:
-        super().__init__()
-        self.hidden = hidden
-        self.order = order
-        self.history_fc_1 = nn.Linear(frames, 2 * hidden)
-        self.history_norm = nn.LayerNorm(2 * hidden)
-        self.history_dropout = nn.Dropout(dropout)
-        self.history_fc_2 = nn.Linear(2 * hidden, hidden)
-        features = hidden + time_dim + node_dim
-        self.query = nn.Linear(features, hidden, bias=False)
-        self.key = nn.Linear(features, hidden, bias=False)
-
-    def scores(self, feats: torch.Tensor) -> torch.Tensor:
-        """``softmax(Q K^T / sqrt(d))`` # (batch, nodes, features) -> (batch, nodes, nodes)."""
-        q, k = self.query(feats), self.key(feats)  # (batch, nodes, hidden)
-        return torch.softmax(q @ k.transpose(1, 2) / math.sqrt(self.hidden), dim=-1)
-
-    def forward(
-        self,
-        counts: torch.Tensor,
-        source: torch.Tensor,
-        target: torch.Tensor,
-        time_last: torch.Tensor | None,
-        masks: torch.Tensor,
-    ) -> list[torch.Tensor]:
-        """Builds the dynamic graphs.
-
-        Args:
-            counts: The scaled count history. # (batch, frames, nodes)
-            source: ``E_u``. # (nodes, node_dim)
-            target: ``E_d``. # (nodes, node_dim)
-            time_last: Time embeddings of the last frame or None. # (batch, nodes, time_dim)
-            masks: Forward and backward transition matrices. # (2, nodes, nodes)
-
-        Returns:
-            ``2 k_s`` matrices ``(batch, nodes, nodes)``: the masked powers of the forward
-            graph, then of the backward one.
-        """
-        b = counts.shape[0]
-        h = torch.relu(self.history_fc_1(counts.transpose(1, 2)))  # (batch, nodes, 2 hidden)
-        h = self.history_fc_2(self.history_dropout(self.history_norm(h)))  # (batch, nodes, d)
-        parts = [h] if time_last is None else [h, time_last]
-        graphs: list[torch.Tensor] = []
-        for emb, mask in ((target, masks[0]), (source, masks[1])):
-            feats = torch.cat([*parts, emb.expand(b, *emb.shape)], dim=-1)
-            graph = self.scores(feats) * (mask + 1e-7)  # (batch, nodes, nodes)
-            degree = graph.sum(dim=-1, keepdim=True)
-            graph = graph / torch.where(degree > 0, degree, torch.ones_like(degree))
-            graphs.extend(graph_powers(graph, self.order))
-        return graphs

@@ -16,6 +16,7 @@ Architecture (the paper's overview figure)::
                                                     rest = LN(X - ReLU(backcast))  (k_t-1 shorter)
            X, f_inh    = inherent block(rest)       GRU + MSA; forecast / backcast
       -> sum of all f_dif and f_inh         (batch, steps, nodes, forecast_dim)
+         (one product of all blocks' states side by side with their forecast_fc weights)
       -> ReLU -> FC (output_hidden) -> ReLU -> FC (gap)   each state gives ``gap`` frames
       -> (batch, steps * gap, nodes), the first ``horizon`` frames -> (batch, horizon, nodes)
 
@@ -48,6 +49,19 @@ Deviations from the reference, and why:
   same number as the reference's ``N x k_t N`` matrix product, with less memory).
 * The last layer's inherent block has no backcast branch / residual decomposition: only the
   forecast branches reach the output, so the reference's are unused weights (``d^2 + 3d``).
+
+How the products are computed (the same numbers as the direct forms up to float round-off;
+``tests/predictors/test_d2stgnn_equivalence.py`` keeps the direct forms and compares them):
+
+* No power of a graph is formed: ``(P^k ⊙ (1 - I)) X = P (P^{k-1} X) - diag(P^k) ⊙ X``
+  (:class:`~predictors.d2stgnn.graphs.DiffusionGraphs`); the forward and backward dynamic
+  graphs are applied in one batched product, the static ones in one; the graphs' gradient is
+  formed once from all products of the pass (:mod:`predictors.d2stgnn.products`).
+  :meth:`D2STGNN.supports` still returns the formed masked powers, for inspection.
+* The dynamic graph ``softmax(S) ⊙ (M + 1e-7)``, row-normalised, is ``softmax(S + log(M +
+  1e-7))``: one softmax.
+* The inherent block's attention projects each key and value once
+  (:mod:`predictors.d2stgnn.attention`) instead of all of them at every forecast step.
 """
 
 from __future__ import annotations
@@ -66,6 +80,7 @@ from predictors.d2stgnn.blocks import (
     graph_powers,
 )
 from predictors.d2stgnn.config import D2STGNNConfig
+from predictors.d2stgnn.graphs import DiffusionGraphs
 from predictors.embedding import EmbeddedBackbone
 from predictors.graph_ops import check_model_input, check_model_sizes, transition_matrices
 
@@ -111,7 +126,7 @@ class DecoupledLayer(nn.Module):
     def forward(
         self,
         x: torch.Tensor,
-        supports: list[torch.Tensor],
+        supports: DiffusionGraphs | list[torch.Tensor],
         source: torch.Tensor,
         target: torch.Tensor,
         time_emb: torch.Tensor | None,
@@ -120,7 +135,7 @@ class DecoupledLayer(nn.Module):
 
         Args:
             x: ``(batch, frames, nodes, hidden)``.
-            supports: Masked transition-matrix powers (static and per-sample).
+            supports: The graphs of the pass (or their masked powers, formed).
             source: ``E_u``. # (nodes, node_dim)
             target: ``E_d``. # (nodes, node_dim)
             time_emb: Time embeddings of the whole (padded) input or None.
@@ -131,12 +146,41 @@ class DecoupledLayer(nn.Module):
             diffusion forecast, inherent forecast)``, the forecasts
             ``(batch, steps, nodes, forecast_dim)``.
         """
+        out, states_dif, states_inh = self.states(x, supports, source, target, time_emb)
+        forecast_dif = self.diffusion.forecast_fc(states_dif)
+        return out, forecast_dif, self.inherent.forecast_fc(states_inh)
+
+    def forecast_heads(self) -> tuple[nn.Linear, nn.Linear]:
+        """The forecast projections of the diffusion and inherent blocks, in that order."""
+        return self.diffusion.forecast_fc, self.inherent.forecast_fc
+
+    def states(
+        self,
+        x: torch.Tensor,
+        supports: DiffusionGraphs | list[torch.Tensor],
+        source: torch.Tensor,
+        target: torch.Tensor,
+        time_emb: torch.Tensor | None,
+    ) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:
+        """:meth:`forward` without the blocks' forecast projections.
+
+        Args:
+            x: ``(batch, frames, nodes, hidden)``.
+            supports: See :meth:`forward`.
+            source: ``E_u``. # (nodes, node_dim)
+            target: ``E_d``. # (nodes, node_dim)
+            time_emb: See :meth:`forward`.
+
+        Returns:
+            ``(next input or None, diffusion states, inherent states)``, the states
+            ``(batch, steps, nodes, hidden)``.
+        """
         t = x.shape[1]
         frames_emb = None if time_emb is None else time_emb[:, time_emb.shape[1] - t :]
         x_dif, _ = self.gate(x, source, target, frames_emb)
-        rest, forecast_dif = self.diffusion(x, x_dif, supports)
-        out, forecast_inh = self.inherent(rest)
-        return out, forecast_dif, forecast_inh
+        rest, states_dif = self.diffusion.states(x, x_dif, supports)
+        out, states_inh = self.inherent.states(rest)
+        return out, states_dif, states_inh
 
 
 class D2STGNN(nn.Module):
@@ -267,7 +311,10 @@ class D2STGNN(nn.Module):
         return torch.cat(parts, dim=-1) if parts else None
 
     def supports(self, x: torch.Tensor, time_emb: torch.Tensor | None) -> list[torch.Tensor]:
-        """All masked transition-matrix powers of this forward pass.
+        """All masked transition-matrix powers of this forward pass, formed.
+
+        :meth:`forward` applies the same supports without forming them
+        (:meth:`diffusion_graphs`); this is for inspection.
 
         Args:
             x: The padded input. # (batch, frames, nodes, features)
@@ -296,6 +343,36 @@ class D2STGNN(nn.Module):
             supports.extend(graph_powers(self.transitions[1], order))
         return supports
 
+    def diffusion_graphs(self, x: torch.Tensor, time_emb: torch.Tensor | None) -> DiffusionGraphs:
+        """The transition matrices of this forward pass, applied without forming powers.
+
+        The same supports, in the same order, as :meth:`supports`.
+
+        Args:
+            x: The padded input. # (batch, frames, nodes, features)
+            time_emb: Its time embeddings or None. # (batch, frames, nodes, time_dim)
+
+        Returns:
+            The dynamic graphs ``(batch, 2, nodes, nodes)`` and the static ones (the adaptive
+            graph, then the pre-defined forward and backward matrices, as enabled).
+        """
+        dynamic = None
+        if self.graph_learner is not None:
+            dynamic = self.graph_learner.graphs(
+                x[..., 0],
+                self.node_embedding_source,
+                self.node_embedding_target,
+                None if time_emb is None else time_emb[:, -1],
+                self.transitions,
+            )
+        static = []
+        if self.config.adaptive_graph:
+            static.append(self.adaptive_graph()[None])
+        if self.config.predefined_graph:
+            static.append(self.transitions)
+        stacked = None if not static else static[0] if len(static) == 1 else torch.cat(static)
+        return DiffusionGraphs(self.config.spatial_order, dynamic, stacked)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Predicts the next ``horizon`` frames.
 
@@ -311,17 +388,21 @@ class D2STGNN(nn.Module):
         check_model_input(x, self.input_frames, self.num_nodes, self.in_features)
         x = self._pad(x)  # (batch, frames, nodes, features)
         time_emb = self.time_embeddings(x)
-        supports = self.supports(x, time_emb)
+        supports = self.diffusion_graphs(x, time_emb)
         h: torch.Tensor | None = self.start(x[..., self.signal_features])  # (b, t, n, hidden)
-        forecast: torch.Tensor | None = None
-        for layer in self.layers:
+        layers = [layer for layer in self.layers if isinstance(layer, DecoupledLayer)]
+        states: list[torch.Tensor] = []
+        for layer in layers:
             assert h is not None  # only the last layer returns None
-            h, f_dif, f_inh = layer(
+            h, s_dif, s_inh = layer.states(
                 h, supports, self.node_embedding_source, self.node_embedding_target, time_emb
             )
-            f = f_dif + f_inh  # (batch, steps, nodes, forecast_dim)
-            forecast = f if forecast is None else forecast + f
-        assert forecast is not None  # num_layers >= 1
+            states.extend([s_dif, s_inh])  # (batch, steps, nodes, hidden) each
+        # The sum over blocks of forecast_fc(states): one product of all states side by side.
+        heads = [fc for layer in layers for fc in layer.forecast_heads()]
+        weight = torch.cat([fc.weight for fc in heads], dim=1)  # (forecast_dim, 2 L hidden)
+        bias = torch.stack([fc.bias for fc in heads]).sum(dim=0)  # (forecast_dim,)
+        forecast = nn.functional.linear(torch.cat(states, dim=-1), weight, bias)  # (b, s, n, fc)
         out = self.out_fc_2(torch.relu(self.out_fc_1(torch.relu(forecast))))  # (b, s, n, gap)
         b, s, n, g = out.shape
         out = out.permute(0, 1, 3, 2).reshape(b, s * g, n)  # frame s * gap + g
