@@ -1,15 +1,17 @@
 """The sparse DDSTGCN products equal the dense formulation they replaced, on fixed weights.
 
-Each reference below is the code the model ran before the CPU speed-up (every operator along
+Each reference below is the code the model ran before the CPU speed-ups (every operator along
 the node / edge axis a dense ``(E, N)``, ``(N, E)`` or ``(batch, N, N)`` matrix multiplied by
-``einsum``), kept here verbatim but for the names of the replaced helpers (``reference_*``), so
-that the new forward can be compared with it: same weights, same seed, same outputs and
-gradients up to float round-off.
+``einsum``; the diffusion terms concatenated before their mixing convolution; the edge scorer's
+1x1 convolutions), kept here verbatim but for the names of the replaced helpers
+(``reference_*``), so that the new forward can be compared with it: same weights, same seed,
+same outputs and gradients up to float round-off.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
@@ -238,10 +240,10 @@ def _model(
     n: int,
     adjacency: np.ndarray | None = None,
     dtype: torch.dtype = torch.float32,
-    **options: object,
+    **options: Any,
 ) -> DDSTGCN:
     torch.manual_seed(0)
-    config = dataclasses.replace(DDSTGCNConfig(), **options)  # type: ignore[arg-type]
+    config = dataclasses.replace(DDSTGCNConfig(), **options)
     a = _adjacency(n) if adjacency is None else adjacency
     model = DDSTGCN(config, n, 2, 12, 3, a)
     g = torch.Generator().manual_seed(3)
@@ -365,6 +367,7 @@ def test_edge_tcn__sparse_selectors_equal_the_dense_einsum(dtype: torch.dtype) -
     dense, sparse = _dense_operators(model), model.forward_operators()
     x = torch.randn(3, 40, 17, 13, dtype=dtype, requires_grad=True)
     tcn = model.edge_tcns[0]
+    assert isinstance(tcn, EdgeGatedTCN)
     inputs = [x, model.node_to_edge_left, model.node_to_edge_right, *tcn.parameters()]
     feature = model.edge_feature
     old = reference_edge_tcn(tcn, x, dense["to_source"], dense["to_target"], feature)
@@ -385,6 +388,7 @@ def test_hypergraph_conv_and_fusion__sparse_equal_the_dense_products(dtype: torc
     e = torch.randn(3, 40, model.num_hyper_edges, 11, dtype=dtype, requires_grad=True)
     weights = torch.rand(3, 17, dtype=dtype, requires_grad=True)
     conv = model.hyper_convs[0]
+    assert isinstance(conv, HypergraphConv)
     new = conv(e, sparse["hyper_left"], sparse["hyper_right"], weights)
     old = reference_hypergraph_conv(conv, e, dense["hyper_left"], dense["hyper_right"], weights)
     _close(new, old, atol, rtol)
@@ -410,14 +414,16 @@ def test_dynamic_supports_and_diffusion__sparse_equal_the_dense_supports(
     h = torch.randn(3, 40, 17, 7, dtype=dtype, requires_grad=True)
     scorers = [*model.scorers_forward[1].parameters(), *model.scorers_backward[1].parameters()]
     weights = [model.graph_weight_forward, model.graph_weight_backward]
-    inputs = [x, h, model.embedding_source, *weights, *scorers, *model.graph_convs[1].parameters()]
+    graph_conv = model.graph_convs[1]
+    assert isinstance(graph_conv, DiffusionConv)
+    inputs = [x, h, model.embedding_source, *weights, *scorers, *graph_conv.parameters()]
     new_ops = model.dynamic_operators(x, 1)
     assert isinstance(new_ops[0], SparseMatrix) and isinstance(new_ops[1], SparseMatrix)
     old_supports = reference_dynamic_supports(model, x, 1)
     for new_support, old_support in zip(model.dynamic_supports(x, 1), old_supports, strict=True):
         _close(new_support, old_support, atol, rtol)
-    new = model.graph_convs[1](h, new_ops)
-    old = reference_diffusion_conv(model.graph_convs[1], h, old_supports)
+    new = graph_conv(h, new_ops)
+    old = reference_diffusion_conv(graph_conv, h, old_supports)
     _close(new, old, atol, rtol)
     for a, b in zip(_grads(new, *inputs), _grads(old, *inputs), strict=True):
         _close(a, b, atol, rtol)
@@ -451,7 +457,7 @@ def test_ddstgcn__forward_and_gradients_equal_the_former_implementation(
     train: bool,
     n: int,
     adjacency: np.ndarray | None,
-    options: dict[str, object],
+    options: dict[str, Any],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     model = _model(n, adjacency, **options).train(train)
