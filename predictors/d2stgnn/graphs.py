@@ -16,8 +16,7 @@
   ``P @ P`` and its gradient was about 15 % of the diffusion's arithmetic at 700 nodes, and
   the masked copies as much memory as the graphs themselves). The per-sample graphs of both
   directions are applied in one batched product (``[P_f; P_b] X``), the static ones in one
-  ``(S N, N) @ (N, B T d)`` product; the graphs' gradient is formed once for all products of
-  the pass (:mod:`predictors.d2stgnn.products`).
+  ``(S N, N) @ (N, B T d)`` product (:mod:`predictors.d2stgnn.products`).
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ import math
 import torch
 from torch import nn
 
-from predictors.d2stgnn.products import GraphGradient, product, shared_product, track
+from predictors.d2stgnn.products import product, shared_product
 
 __all__ = ["DiffusionGraphs", "DynamicGraphLearner", "graph_powers", "power_diagonals"]
 
@@ -86,8 +85,7 @@ class DiffusionGraphs:
 
     The supports, in the order of the convolution's mixing weights: for every dynamic graph
     its masked powers ``k = 1 .. order``, then the same for every static graph. Build one per
-    forward pass: the graphs' gradient is gathered over all their products in it (see
-    :mod:`predictors.d2stgnn.products`).
+    forward pass.
 
     Args:
         order: ``k_s >= 1``.
@@ -110,10 +108,8 @@ class DiffusionGraphs:
         self.static = static
         self.dynamic_diagonals = None if dynamic is None else power_diagonals(dynamic, order)
         self.static_diagonals = None if static is None else power_diagonals(static, order)
-        self._dynamic_gradient = GraphGradient()
-        self._static_gradient = GraphGradient()
-        self._dynamic = None if dynamic is None else track(dynamic, self._dynamic_gradient)
-        self._static = None if static is None else track(static, self._static_gradient)
+        self._dynamic = dynamic
+        self._static = static
 
     def __len__(self) -> int:
         """The number of supports (masked powers)."""
@@ -136,12 +132,11 @@ class DiffusionGraphs:
         if self._dynamic is not None and self.dynamic_diagonals is not None:
             g = self._dynamic.shape[1]
             x = signal.transpose(1, 2).reshape(b, n, c)  # (batch, nodes, t d)
-            store = self._dynamic_gradient
-            power = shared_product(self._dynamic, x, store)  # P_i X, (batch G, nodes, t d)
+            power = shared_product(self._dynamic, x)  # P_i X, (batch G, nodes, t d)
             orders = []
             for k in range(self.order):
                 if k > 0:
-                    power = product(self._dynamic, power, store)  # P_i^{k+1} X
+                    power = product(self._dynamic, power)  # P_i^{k+1} X
                 diagonal = self.dynamic_diagonals[:, :, k, :, None]  # (batch, G, nodes, 1)
                 masked = torch.addcmul(power.view(b, g, n, c), diagonal, x[:, None], value=-1.0)
                 orders.append(masked)  # (batch, G, nodes, t d)
@@ -150,12 +145,11 @@ class DiffusionGraphs:
         if self._static is not None and self.static_diagonals is not None:
             s = self._static.shape[0]
             x = signal.permute(2, 0, 1, 3).reshape(1, n, b * c)  # (1, nodes, batch t d)
-            store = self._static_gradient
-            power = shared_product(self._static, x, store)  # P_i X, (S, nodes, batch t d)
+            power = shared_product(self._static, x)  # P_i X, (S, nodes, batch t d)
             orders = []
             for k in range(self.order):
                 if k > 0:
-                    power = product(self._static, power, store)
+                    power = product(self._static, power)
                 diagonal = self.static_diagonals[:, k, :, None]  # (S, nodes, 1)
                 orders.append(torch.addcmul(power, diagonal, x, value=-1.0))  # (S, n, b t d)
             for i in range(s):

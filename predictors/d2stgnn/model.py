@@ -55,8 +55,8 @@ How the products are computed (the same numbers as the direct forms up to float 
 
 * No power of a graph is formed: ``(P^k ⊙ (1 - I)) X = P (P^{k-1} X) - diag(P^k) ⊙ X``
   (:class:`~predictors.d2stgnn.graphs.DiffusionGraphs`); the forward and backward dynamic
-  graphs are applied in one batched product, the static ones in one; the graphs' gradient is
-  formed once from all products of the pass (:mod:`predictors.d2stgnn.products`).
+  graphs are applied in one batched product, the static ones in one
+  (:mod:`predictors.d2stgnn.products`).
   :meth:`D2STGNN.supports` still returns the formed masked powers, for inspection.
 * The dynamic graph ``softmax(S) ⊙ (M + 1e-7)``, row-normalised, is ``softmax(S + log(M +
   1e-7))``: one softmax.

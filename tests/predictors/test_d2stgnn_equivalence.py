@@ -563,7 +563,7 @@ def test_decoupled_layer__equals_the_former_one(train: bool) -> None:
 
 
 # ------------------------------------------------------------------------------- products
-def test_deferred_graph_gradient__survives_repeated_and_partial_backward_passes() -> None:
+def test_diffusion_graphs__repeated_and_partial_backward_passes_give_the_formed_gradients() -> None:
     dyn, sta = _graph_set(2, 6, 2, 1)
     assert dyn is not None and sta is not None
     signal = torch.randn(2, 3, 6, 4, requires_grad=True)
@@ -579,10 +579,9 @@ def test_deferred_graph_gradient__survives_repeated_and_partial_backward_passes(
     )  # the same loss through the formed powers
     _close(list(want), [formed[0]])
     out = loss(DiffusionGraphs(2, dyn, sta))
-    # A pass reaching the products but not the graphs leaves nothing behind ...
+    # A pass reaching the products but not the graphs, then complete passes.
     (only_signal,) = torch.autograd.grad(out, [signal], retain_graph=True)
     _close(only_signal, formed[0])
-    # ... for the next passes, each complete.
     for _ in range(2):
         grads = torch.autograd.grad(out, [signal, dyn, sta], retain_graph=True)
         _close(list(grads), list(formed))
