@@ -2,10 +2,10 @@
 
 :func:`batched_outputs` is what ``NeuralPredictor.predict_at`` / ``forecasts_at`` run: the
 features of the frames' span computed once, the input windows gathered from them, and the model
-called on passes of :func:`eval_batch` windows. A pass holds at most as many (window, sector)
-pairs as 512 windows of 24 sectors (the profiles' size, at which every model forecasts in well
-under 3 GB): the whole 512 windows up to 24 sectors, fewer beyond, so that a 700-sector model
-forecasts within the memory it trains in.
+called on passes of :func:`eval_batch` windows: 512 up to :data:`EXACT_EVAL_SECTORS` sectors
+(every preset and profile, as before), and beyond that as many as a training micro-batch holds
+(:mod:`predictors.micro_batch`: the windows whose saved activations fit the training budget),
+so that a 700-sector model forecasts within the memory it trains in.
 """
 
 from __future__ import annotations
@@ -17,18 +17,27 @@ import torch
 from torch import nn
 
 from predictors.data import FeatureSpec, Scaler, frame_features
+from predictors.micro_batch import choose_micro_batch, saved_bytes_per_window
 from predictors.train import ModelOutput, as_output
 from warehouse_env.datasets import TaskFlowDataset
 
-__all__ = ["batched_outputs", "eval_batch"]
+__all__ = ["EXACT_EVAL_SECTORS", "batched_outputs", "eval_batch"]
 
 _EVAL_BATCH = 512
-_EVAL_SECTOR_WINDOWS = _EVAL_BATCH * 24
+# Up to this many sectors a forecast pass takes 512 windows whatever the model: every preset
+# (<= 29 sectors) and profile (24) forecasts as it always has.
+EXACT_EVAL_SECTORS = 32
 
 
-def eval_batch(num_sectors: int) -> int:
-    """Windows per forecast pass for ``num_sectors`` sectors (512 up to 24, then fewer, >= 1)."""
-    return max(1, min(_EVAL_BATCH, _EVAL_SECTOR_WINDOWS // max(num_sectors, 1)))
+def eval_batch(
+    model: nn.Module, window: torch.Tensor, num_sectors: int, budget_mb: float | None
+) -> int:
+    """Windows per forecast pass: 512 up to :data:`EXACT_EVAL_SECTORS` sectors or without a
+    budget, else the training micro-batch of ``budget_mb`` (measured on ``model`` with
+    ``window``, one ``(I, N, F)`` input), at most 512 and at least 1."""
+    if num_sectors <= EXACT_EVAL_SECTORS or budget_mb is None:
+        return _EVAL_BATCH
+    return choose_micro_batch(_EVAL_BATCH, saved_bytes_per_window(model, [window]), budget_mb)
 
 
 def batched_outputs(
@@ -42,6 +51,7 @@ def batched_outputs(
     scaler: Scaler,
     device: torch.device,
     name: str,
+    chunk: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None]:
     """Eval-mode means and model stds at ``frames``, on the count scale.
 
@@ -56,6 +66,7 @@ def batched_outputs(
         scaler: The fitted scaler.
         device: Where the model lives.
         name: The predictor's name, for errors.
+        chunk: Windows per pass (None: 512).
 
     Returns:
         ``(mean, std)``, each ``(W, horizon, N)`` float64 counts; ``std`` is None when the
@@ -80,7 +91,7 @@ def batched_outputs(
     stds: list[np.ndarray] = []
     model.eval()
     with torch.no_grad():
-        chunk = eval_batch(dataset.num_sectors)
+        chunk = chunk or _EVAL_BATCH
         for i in range(0, len(f), chunk):
             starts = torch.from_numpy(f[i : i + chunk] - input_frames - lo)
             x = feats[starts[:, None] + offsets[None, :]]  # (B, I, N, F)

@@ -74,7 +74,7 @@ from predictors.data import (
     subsample_evenly,
 )
 from predictors.graph_ops import default_adjacency, num_parameters
-from predictors.inference import batched_outputs
+from predictors.inference import batched_outputs, eval_batch
 from predictors.train import TrainConfig, as_output, train_model
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.types import Forecast
@@ -136,6 +136,7 @@ class NeuralPredictor(Predictor):
         self.horizon = horizon
         self.spec = FeatureSpec(0, bool(time_of_day), bool(day_of_week))
         self.model: nn.Module | None = None
+        self._eval_chunk: int | None = None  # windows per forecast pass, measured once
         self.scaler: Scaler | None = None
         self.adjacency: np.ndarray | None = None
         self._resid: np.ndarray | None = None  # (num_sectors, horizon)
@@ -242,6 +243,7 @@ class NeuralPredictor(Predictor):
         model = self._build_model(dataset.num_sectors, data.spec.in_features, adjacency)
         self._check_output(model, data)
         self.model, self.scaler, self.adjacency = model, data.scaler, adjacency
+        self._eval_chunk = None
         self.signature = DatasetSignature(
             num_sectors=dataset.num_sectors,
             in_features=data.spec.in_features,
@@ -411,6 +413,11 @@ class NeuralPredictor(Predictor):
         """Eval-mode means and model stds (counts; None without one) # (W, horizon, N) each."""
         self._check(dataset)
         assert self.model is not None and self.scaler is not None
+        if self._eval_chunk is None:
+            first = frame_features(dataset, 0, self.input_frames, self.spec, self.scaler)
+            window = torch.from_numpy(first).to(self._device())  # (I, N, F)
+            budget = self.train_config.activation_budget_mb
+            self._eval_chunk = eval_batch(self.model, window, dataset.num_sectors, budget)
         return batched_outputs(
             self.model,
             dataset,
@@ -421,6 +428,7 @@ class NeuralPredictor(Predictor):
             scaler=self.scaler,
             device=self._device(),
             name=self.name,
+            chunk=self._eval_chunk,
         )
 
     # ------------------------------------------------------------------ persistence
@@ -501,6 +509,7 @@ class NeuralPredictor(Predictor):
             ) from err
         model.eval()
         self.model, self.scaler, self.adjacency = model, scaler, adjacency
+        self._eval_chunk = None
         resid = state.get("resid")
         self._resid = None if resid is None else np.asarray(resid, dtype=np.float64)
         std_scale = state.get("std_scale")

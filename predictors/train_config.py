@@ -32,9 +32,10 @@ class TrainConfig:
             gradients summed (``None``: chosen from ``activation_budget_mb``).
         activation_budget_mb: MiB of activations one pass may save for its backward pass,
             measured on the model (:mod:`predictors.micro_batch`); a batch that would save more
-            is split into micro-batches that fit (``None``: never split). The default keeps
-            every preset and profile data set in one pass (bit for bit as without it) and a
-            700-sector model under about 3 GB of peak memory.
+            is split into micro-batches that fit (``None``: never split). The default, 640,
+            keeps every preset and profile data set in one pass (the largest, D2STGNN on 29
+            sectors, saves 576 MiB a batch: bit for bit as without a budget) and every model
+            on 700 sectors under 3 GB of peak memory (1,024 let three of them reach 3.4 GB).
         grad_clip: Max gradient norm (``None``: no clipping).
         patience: Epochs without validation improvement before stopping.
         time_budget_s: Wall seconds of training after which no new epoch starts (``None``: no
@@ -56,7 +57,7 @@ class TrainConfig:
     epochs: int = 20
     batch_size: int = 64
     micro_batch_size: int | None = None
-    activation_budget_mb: float | None = 1024.0
+    activation_budget_mb: float | None = 640.0
     grad_clip: float | None = 5.0
     patience: int = 5
     time_budget_s: float | None = None

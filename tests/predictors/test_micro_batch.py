@@ -112,9 +112,12 @@ def test_train__budget_splits_the_batch_by_the_measured_bytes(small_data) -> Non
     assert np.isfinite(report.train_loss).all()
 
 
-def test_eval_batch__512_windows_up_to_24_sectors_then_the_same_sector_windows() -> None:
-    from predictors.inference import eval_batch
+def test_eval_batch__512_windows_up_to_32_sectors_then_a_training_micro_batch() -> None:
+    from predictors.inference import EXACT_EVAL_SECTORS, eval_batch
 
-    assert eval_batch(6) == eval_batch(24) == 512
-    assert eval_batch(700) == 512 * 24 // 700 == 17
-    assert eval_batch(100_000) == 1
+    model = _linear_tanh()  # 32 bytes per window (by hand above)
+    window = torch.randn(3)
+    assert eval_batch(model, window, EXACT_EVAL_SECTORS, 1e-6) == 512  # presets: as before
+    assert eval_batch(model, window, 700, None) == 512  # no budget
+    assert eval_batch(model, window, 700, 320 / 2**20) == 10  # 320 bytes / 32 per window
+    assert eval_batch(model, window, 700, 1.0) == 512  # never above 512
