@@ -121,3 +121,23 @@ def test_eval_batch__512_windows_up_to_32_sectors_then_a_training_micro_batch() 
     assert eval_batch(model, window, 700, None) == 512  # no budget
     assert eval_batch(model, window, 700, 320 / 2**20) == 10  # 320 bytes / 32 per window
     assert eval_batch(model, window, 700, 1.0) == 512  # never above 512
+
+
+@pytest.mark.parametrize(
+    "name", ["stgcn", "graph-wavenet", "ddstgcn", "stsgcn", "d2stgnn", "tdtgcn"]
+)
+def test_default_budget__keeps_a_29_sector_batch_of_64_in_one_pass(name) -> None:
+    # The largest preset has 29 sectors: its batches must not be split (bit for bit as before).
+    from benchmarks.perf_predictors import random_dataset
+    from predictors.data import prepare
+
+    dataset = random_dataset(29, 300, 30.0, 6, 0)
+    predictor = predictors.make(name, device="cpu", progress=False)
+    data = prepare(dataset, input_frames=predictor.input_frames, horizon=predictor.horizon)
+    torch.manual_seed(0)
+    model = predictor._build_model(29, data.spec.in_features, dataset.adjacency)
+    windows = data.windows("train")
+    per_window = saved_bytes_per_window(model, [windows[i][0] for i in range(4)])
+    budget = TrainConfig().activation_budget_mb
+    assert budget is not None
+    assert choose_micro_batch(64, per_window, budget) == 64
