@@ -7,7 +7,7 @@ sums their gradients (gradient accumulation) when the batch's activations would 
 so peak memory follows the micro-batch while each optimiser step still sees the whole batch.
 
 The size is **measured, not guessed**: :func:`saved_bytes_per_window` runs a training-mode
-forward of a copy of the model on 2 and on 4 real windows with a
+forward of a copy of the model on 1 and on 2 real windows (2 and 4 for one sector) with a
 ``torch.autograd.graph.saved_tensors_hooks`` that adds up the bytes of every distinct storage
 autograd saves for the backward pass (parameters and buffers excluded), and takes the
 difference per window. The copy and a forked RNG keep the probe from touching the model (batch-norm
@@ -26,9 +26,11 @@ from torch import nn
 
 __all__ = ["choose_micro_batch", "saved_bytes", "saved_bytes_per_window"]
 
-# The probe's two batch sizes: 2 and 4 rather than 1 and 2, so that layers whose batch
-# statistics need more than one value per channel (batch norm on one frame) can run.
-_PROBE_SIZES = (2, 4)
+# The probe's two batch sizes: 1 and 2 windows (the probe's own memory is then at most two
+# windows' activations: 0.4 GB for D2STGNN on 700 sectors); 2 and 4 for a single sector, so
+# that batch norm on one frame still has more than one value per channel.
+_PROBE_SIZES = (1, 2)
+_PROBE_SIZES_ONE_SECTOR = (2, 4)
 
 
 def saved_bytes(model: nn.Module, x: torch.Tensor) -> int:
@@ -79,17 +81,20 @@ def saved_bytes_per_window(model: nn.Module, windows: Sequence[torch.Tensor]) ->
     """
     if not windows:
         raise ValueError("saved_bytes_per_window needs at least one window")
+    sizes = (
+        _PROBE_SIZES if windows[0].dim() < 2 or windows[0].shape[1] > 1 else _PROBE_SIZES_ONE_SECTOR
+    )
     probe = copy.deepcopy(model)
     probe.train()
-    stack = torch.stack([windows[i % len(windows)] for i in range(_PROBE_SIZES[-1])])
+    stack = torch.stack([windows[i % len(windows)] for i in range(sizes[-1])])
     device = next((p.device for p in probe.parameters()), torch.device("cpu"))
     stack = stack.to(device)
     devices = [device] if device.type == "cuda" else []
     with torch.random.fork_rng(devices=devices):
-        small, large = (saved_bytes(probe, stack[:n].clone()) for n in _PROBE_SIZES)
-    per_window = (large - small) / (_PROBE_SIZES[1] - _PROBE_SIZES[0])
+        small, large = (saved_bytes(probe, stack[:n].clone()) for n in sizes)
+    per_window = (large - small) / (sizes[1] - sizes[0])
     if per_window <= 0:  # nothing grows with the batch: charge the whole probe to one window
-        per_window = large / _PROBE_SIZES[1]
+        per_window = large / sizes[1]
     return max(float(per_window), 1.0)
 
 

@@ -74,7 +74,7 @@ from predictors.data import (
     subsample_evenly,
 )
 from predictors.graph_ops import default_adjacency, num_parameters
-from predictors.inference import batched_outputs, eval_batch
+from predictors.inference import EXACT_EVAL_SECTORS, batched_outputs, eval_batch
 from predictors.train import TrainConfig, as_output, train_model
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.types import Forecast
@@ -269,6 +269,9 @@ class NeuralPredictor(Predictor):
             resume=resume,
             label=self.name,
         )
+        if dataset.num_sectors > EXACT_EVAL_SECTORS and cfg.activation_budget_mb is not None:
+            # The forecast passes hold a training micro-batch: measured already, not again.
+            self._eval_chunk = min(result.micro_batch_size, cfg.batch_size)
         self._resid = residual_std(self, dataset, "val")
         self._std_scale = self._calibrate_std(dataset)
         if cfg.checkpoint_dir is not None:
