@@ -4,7 +4,10 @@ At a few dozen sectors a whole batch of 64 windows is a few MB of activations; a
 the same batch is gigabytes (every layer keeps a ``(batch, channels, nodes, frames)`` tensor per
 saved input for the backward pass). The trainer therefore splits a batch into micro-batches and
 sums their gradients (gradient accumulation) when the batch's activations would exceed a budget,
-so peak memory follows the micro-batch while each optimiser step still sees the whole batch.
+so peak memory follows the micro-batch while each optimiser step still takes the whole batch's
+gradient. Two things do differ from an unsplit batch: batch-norm layers (Graph WaveNet, TDTGCN,
+DDSTGCN, D2STGNN) normalise each micro-batch by its own statistics and update their running
+statistics once per micro-batch, and dropout draws its masks micro-batch by micro-batch.
 
 The size is **measured, not guessed**: :func:`saved_bytes_per_window` runs a training-mode
 forward of a copy of the model on 1 and on 2 real windows (2 and 4 for one sector) with a

@@ -19,7 +19,8 @@ run's identity: predictor name, config, scaler, data-set signature and a hash of
 from ``last.pt`` and ends with the same weights as an uninterrupted run; a ``last.pt`` of another
 run (other data, model, config or signature) is refused with a message naming the file and what
 differs. ``epochs``, ``patience``, ``time_budget_s``, ``device``, ``progress``, ``mc_samples``
-and ``checkpoint_dir`` may change between the interrupted and the resumed run.
+``checkpoint_dir``, ``activation_budget_mb`` and ``micro_batch_size`` may change between the
+interrupted and the resumed run (a ``last.pt`` written before the last two existed resumes).
 
 Model outputs: a model returns either the ``(batch, H, N)`` tensor of scaled counts or a
 :class:`ModelOutput` (or a dict with the same keys): ``mean`` (that tensor), optional ``std``
@@ -61,8 +62,6 @@ __all__ = [
     "resolve_device",
     "train_model",
 ]
-
-# Fields that may differ between an interrupted run and its resumption.
 
 
 class ModelOutput(NamedTuple):
@@ -207,7 +206,9 @@ def _backward(
     """Forward and backward of one (micro-)batch, its gradients added to the parameters'.
 
     The loss is weighted by ``len(y) / batch``, so the gradients of a batch's micro-batches
-    sum to the gradient of the batch's mean loss. Returns the unweighted main loss.
+    sum to the gradient of the batch's mean loss (for a model without batch statistics:
+    batch-norm layers normalise each micro-batch by its own statistics and update their running
+    statistics once per micro-batch). Returns the unweighted main loss.
     """
     out = as_output(model(x))
     main = loss_fn(out.mean, y)

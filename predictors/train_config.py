@@ -13,8 +13,20 @@ from typing import Any
 __all__ = ["RESUMABLE_FIELDS", "TrainConfig"]
 
 # Fields that may differ between an interrupted run and its resumption (see predictors.train).
+# The memory settings are among them: a run saved before they existed resumes, and a resumed
+# run may split its batches otherwise (as a new device may round otherwise).
 RESUMABLE_FIELDS = frozenset(
-    {"epochs", "patience", "time_budget_s", "device", "progress", "mc_samples", "checkpoint_dir"}
+    {
+        "epochs",
+        "patience",
+        "time_budget_s",
+        "device",
+        "progress",
+        "mc_samples",
+        "checkpoint_dir",
+        "activation_budget_mb",
+        "micro_batch_size",
+    }
 )
 _DEVICE_PREFIXES = ("auto", "cpu", "cuda", "mps")
 

@@ -129,6 +129,23 @@ def test_train__resume_ends_with_the_weights_of_an_uninterrupted_run(small_data,
     np.testing.assert_array_equal(full.predict(small_data).mean, resumed.predict(small_data).mean)
 
 
+def test_train__resume_accepts_a_checkpoint_from_before_the_memory_settings(
+    small_data, tmp_path
+) -> None:
+    predictors.make("tiny", epochs=1, checkpoint_dir=str(tmp_path), **FAST).fit(small_data)
+    last = tmp_path / "last.pt"
+    saved = torch.load(last, weights_only=True)
+    assert "activation_budget_mb" in saved["identity"]["config"]
+    for part in (saved["identity"]["config"], saved["config"]):
+        part.pop("activation_budget_mb", None)  # as written before these settings existed
+        part.pop("micro_batch_size", None)
+    torch.save(saved, last)
+    resumed = predictors.make(
+        "tiny", epochs=2, checkpoint_dir=str(tmp_path), activation_budget_mb=512.0, **FAST
+    )
+    assert resumed.fit(small_data, resume=True).resumed_from == 1
+
+
 def test_train__resume_refuses_another_runs_checkpoint(small_data, tmp_path) -> None:
     predictors.make("tiny", epochs=1, checkpoint_dir=str(tmp_path), **FAST).fit(small_data)
     other = predictors.make("tiny", epochs=2, lr=1e-3, checkpoint_dir=str(tmp_path), **FAST)
