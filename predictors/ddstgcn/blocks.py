@@ -135,20 +135,6 @@ class BatchNorm(nn.BatchNorm2d):
         return super().forward(input)
 
 
-def _diffuse(support: torch.Tensor | SparseMatrix, x: torch.Tensor) -> torch.Tensor:
-    """``P X`` with ``P`` ``(nodes, nodes)`` or per sample ``(batch, nodes, nodes)``.
-
-    Args:
-        support: Row ``i`` weights node ``i``'s neighbours; dense, or sparse with values
-            ``(nnz,)`` or per sample ``(batch, nnz)``.
-        x: ``(batch, channels, nodes, frames)``.
-
-    Returns:
-        ``(batch, channels, nodes, frames)``.
-    """
-    return matmul_nodes(support, x)
-
-
 def _term_convs(mlp: nn.Conv2d, x: torch.Tensor, terms: int, dilation: int) -> list[torch.Tensor]:
     """``Y_k = conv_k(X)``: the mixing convolution's ``k``-th slice of input channels on ``X``.
 
@@ -230,8 +216,8 @@ class DiffusionConv(nn.Module):
         for s, support in enumerate(supports):
             h = ys[k * s + k]  # the term of P_s^K
             for j in range(k - 1, 0, -1):  # Horner: Y_s1 + P_s (Y_s2 + P_s (..))
-                h = ys[k * s + j] + _diffuse(support, h)
-            out = out + _diffuse(support, h)
+                h = ys[k * s + j] + matmul_nodes(support, h)
+            out = out + matmul_nodes(support, h)
         assert self.mlp.bias is not None
         return self.dropout(out + self.mlp.bias[None, :, None, None])
 
