@@ -291,12 +291,6 @@ class DDSTGCN(nn.Module):
         )
         self.register_buffer("graph_left", graph_left)  # (E_all, N)
         self.register_buffer("graph_right", graph_right)  # (N, E_all)
-        ends, edge_index = np.nonzero(node_edge_incidence(graph_edges, n))  # M's nonzeros
-        num_all = self.num_graph_edges
-        self.graph_left_pattern = SparsePattern(edge_index, ends, (num_all, n))
-        self.graph_right_pattern = SparsePattern(ends, edge_index, (n, num_all))
-        self.forward_pattern = SparsePattern(graph_edges[:, 0], graph_edges[:, 1], (n, n))
-        self.backward_pattern = SparsePattern(graph_edges[:, 1], graph_edges[:, 0], (n, n))
 
         # The dual hypergraph of the top-k edges: vertices = edges, hyperedges = nodes.
         hyper_edges = topk_edges(adj, config.top_k)  # (E, 2)
@@ -307,12 +301,10 @@ class DDSTGCN(nn.Module):
         self.register_buffer("hyper_edges", torch.from_numpy(hyper_edges))
         self.register_buffer("hyper_left", hyper_left)  # (E, N)
         self.register_buffer("hyper_right", hyper_right)  # (N, E)
-        edge_index, ends = np.nonzero(incidence.numpy())  # H's nonzeros
-        self.hyper_left_pattern = SparsePattern(edge_index, ends, (num_e, n))
-        self.hyper_right_pattern = SparsePattern(ends, edge_index, (n, num_e))  # and to_node
+        self._build_patterns(graph_edges, hyper_edges)
+        # Loaded weights of another graph (same sizes) bring other edges: the patterns follow.
+        self.register_load_state_dict_post_hook(_rebuild_patterns)
         index = np.arange(num_e)
-        self.source_pattern = SparsePattern(index, hyper_edges[:, 0], (num_e, n))
-        self.target_pattern = SparsePattern(index, hyper_edges[:, 1], (num_e, n))
         source = np.zeros((num_e, n), dtype=np.float32)
         source[index, hyper_edges[:, 0]] = 1.0
         target = np.zeros((num_e, n), dtype=np.float32)
@@ -437,6 +429,22 @@ class DDSTGCN(nn.Module):
         operators = self.dynamic_operators(x, layer)
         return [m.to_dense() if isinstance(m, SparseMatrix) else m for m in operators]
 
+    def _build_patterns(self, graph_edges: np.ndarray, hyper_edges: np.ndarray) -> None:
+        """The sparse patterns of the graph's edges ``(E_all, 2)`` and the top-k ``(E, 2)``."""
+        n = self.num_nodes
+        num_all, num_e = len(graph_edges), len(hyper_edges)
+        ends, edge_index = np.nonzero(node_edge_incidence(graph_edges, n))  # M's nonzeros
+        self.graph_left_pattern = SparsePattern(edge_index, ends, (num_all, n))
+        self.graph_right_pattern = SparsePattern(ends, edge_index, (n, num_all))
+        self.forward_pattern = SparsePattern(graph_edges[:, 0], graph_edges[:, 1], (n, n))
+        self.backward_pattern = SparsePattern(graph_edges[:, 1], graph_edges[:, 0], (n, n))
+        edge_index, ends = np.nonzero(node_edge_incidence(hyper_edges, n).T)  # H's nonzeros
+        self.hyper_left_pattern = SparsePattern(edge_index, ends, (num_e, n))
+        self.hyper_right_pattern = SparsePattern(ends, edge_index, (n, num_e))  # and to_node
+        index = np.arange(num_e)
+        self.source_pattern = SparsePattern(index, hyper_edges[:, 0], (num_e, n))
+        self.target_pattern = SparsePattern(index, hyper_edges[:, 1], (num_e, n))
+
     def hyperedge_weights(self, x: torch.Tensor, layer: int) -> torch.Tensor:
         """The dynamic hyperedge weights ``W`` of one layer: a GCN of the time-mean node state.
 
@@ -502,6 +510,12 @@ class DDSTGCN(nn.Module):
         out = nn.functional.leaky_relu(skip)  # (batch, skip, nodes, 1)
         out = nn.functional.leaky_relu(self.end_conv_1(out))  # (batch, end, nodes, 1)
         return self.end_conv_2(out).squeeze(-1)  # (batch, horizon, nodes)
+
+
+def _rebuild_patterns(module: nn.Module, incompatible: object) -> None:
+    """``load_state_dict`` post-hook of :class:`DDSTGCN`: patterns from the loaded edges."""
+    assert isinstance(module, DDSTGCN)
+    module._build_patterns(module.graph_edges.cpu().numpy(), module.hyper_edges.cpu().numpy())
 
 
 class EmbeddedDDSTGCN(EmbeddedBackbone):

@@ -477,3 +477,21 @@ def test_ddstgcn__state_dict_keys_are_unchanged() -> None:
     assert {"graph_flat_forward", "graph_flat_backward", "supports"} <= keys
     fresh = DDSTGCN(model.config, 9, 2, 12, 3, _adjacency(9))
     fresh.load_state_dict(model.state_dict())  # strict: the same keys
+
+
+def test_ddstgcn__weights_of_another_graph_load_with_their_own_edges() -> None:
+    # The sparse patterns are derived from the edge buffers: loading another graph's weights
+    # (same sizes) must give that graph's model, not this one's edges with its values.
+    from predictors.ddstgcn import DDSTGCN, DDSTGCNConfig
+    from tests.predictors.helpers import gaussian_adjacency
+
+    n = 9
+    adjacency = gaussian_adjacency(n, seed=1)
+    order = np.random.default_rng(2).permutation(n)
+    permuted = adjacency[np.ix_(order, order)]
+    torch.manual_seed(0)
+    source = DDSTGCN(DDSTGCNConfig(), n, 3, 12, 15, permuted).eval()
+    target = DDSTGCN(DDSTGCNConfig(), n, 3, 12, 15, adjacency).eval()
+    target.load_state_dict(source.state_dict())
+    x = torch.randn(2, 12, n, 3)
+    torch.testing.assert_close(target(x), source(x), rtol=0, atol=0)
