@@ -210,19 +210,20 @@ def match_or_stay(
 
 def _clamped_matching(cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`match_or_stay` without the stay block: costs clamped at 0, rows and columns with
-    nothing below 0 left out (they stay, they are not taken), zero columns padded in so that
-    every row can stay. A full matching of that matrix is an optimal partial one of the original
-    (its pairs below 0; a pair at or above 0 is never better than staying)."""
+    nothing below 0 left out (they stay, they are not taken). A matching of that matrix covering
+    its shorter side is an optimal partial one of the original: its pairs below 0 (a pair at or
+    above 0 is never better than staying), and with every cost at most 0 any partial matching
+    grows into one covering the shorter side at no extra cost. With more rows than columns the
+    assignment is solved that way round (the columns matched), never padded with stay columns:
+    identical zero columns made it about 3x slower at 500 robots."""
     negative = cost < 0
     rows = np.flatnonzero(negative.any(axis=1))
     cols = np.flatnonzero(negative.any(axis=0))
     if rows.size == 0:
         return rows, cols[:0]
     sub = np.minimum(cost[np.ix_(rows, cols)], 0.0)
-    if rows.size > cols.size:
-        sub = np.concatenate([sub, np.zeros((rows.size, rows.size - cols.size))], axis=1)
-    r, c = linear_sum_assignment(sub)
-    keep = (c < cols.size) & (sub[r, c] < 0)
+    r, c = linear_sum_assignment(sub)  # rows ascending, as match_or_stay returns them
+    keep = sub[r, c] < 0
     return rows[r[keep]], cols[c[keep]]
 
 

@@ -69,6 +69,17 @@ def test_match_or_stay__forbidden_pairs_and_staying_rows_are_left_out() -> None:
     assert empty_rows.size == 0 and empty_cols.size == 0
 
 
+def test_match_or_stay__reduced_form_with_more_robots_than_columns() -> None:
+    # Four robots, two slots (no real task): the reduced form solves it with the columns matched
+    # (no stay columns padded in). Robots 1 and 2 tie for slot 0 at -2; robot 3 is best for
+    # slot 1 (-4); robot 0 only likes slot 1. Optimum -6; robot 0 and one of 1, 2 stay.
+    cost = np.array([[BIG, -1.0], [-2.0, -0.5], [-2.0, 0.5], [3.0, -4.0]])
+    for limit in (EXACT, REDUCED):
+        rows, cols = match_or_stay(cost, exact_ties_up_to=limit)
+        assert total(cost, rows, cols) == -6.0
+        assert cols[rows == 3].tolist() == [1] and rows.size == 2 and 0 not in rows
+
+
 @settings(max_examples=120, deadline=None, derandomize=True)
 @given(
     st.integers(1, 4),
