@@ -29,6 +29,7 @@ class HybridKMConfig:
         stay_cost: The v0 gate.
         misguide_weight: ``kappa``: metres of misguided trip counted per metre saved.
         slack_weight: ``tau``: cost per metre-equivalent a robot would arrive early.
+        travel_weight: ``t_w``: cost per metre a robot drives farther than one from the stations.
         leave_weight: A held robot taking a real task outside its sector pays this times the
             sector's station distance (normalised).
         hysteresis: Discount of a robot's current choice (normalised distance units).
@@ -87,6 +88,7 @@ class HybridKMConfig:
             "real_task_bonus",
             "misguide_weight",
             "slack_weight",
+            "travel_weight",
             "leave_weight",
             "age_weight",
         ):

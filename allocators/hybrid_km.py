@@ -77,6 +77,7 @@ from allocators.hybrid_terms import (
     confidence_term,
     entropy_score,
     expected_saving,
+    saving_reach_m,
     uncertainty_cost,
 )
 from allocators.registry import register
@@ -179,6 +180,13 @@ class HybridKMAllocator:
                 self._residual = _centre_residual(warehouse, anchors)[:, None]
             else:
                 self._nodes, self._residual = anchors.nodes, anchors.residual_m
+            # Distances from every node to the slots' nodes, node by node (one row of a few
+            # hundred bytes per robot instead of a read per robot from each target's row of a
+            # table that may hold gigabytes); the same values as the table's.
+            self._slot_nodes = np.unique(self._nodes)
+            every_node = np.arange(warehouse.roadmap.num_nodes)
+            to_slot_nodes = warehouse.distances.matrix(every_node, self._slot_nodes)
+            self._to_slot_nodes = np.ascontiguousarray(to_slot_nodes)  # (num_nodes, slot nodes)
             self._anchors_for = warehouse
 
     # ------------------------------------------------------------------ forecasts
@@ -346,34 +354,42 @@ class HybridKMAllocator:
         # Slots.
         if n_slot:
             uniq, where = np.unique(slots.node, return_inverse=True)
-            d_slot = (view.warehouse.distances.matrix(node, uniq) + delay_m[:, None])[:, where]
+            d_node = self._distances_to(view, node, uniq) + delay_m[:, None]  # (robots, nodes)
             u, confidence = self.slot_terms(slots)
-            block = cfg.alpha * u[None, :] + cfg.sigma * eta[slots.sector][None, :]
+            column = cfg.alpha * u + cfg.sigma * eta[slots.sector]  # (slots,)
+            station = self._station_m[slots.sector]  # (slots,)
             if cfg.saving_gate:
-                arrival = d_slot / speed
+                # Only the pairs near enough to save anything are computed (about 1 in 7 at
+                # 500 robots); the others are forbidden, as they would be once computed.
+                block = np.full((n_rob, n_slot), BIG)
+                d_slot = np.take(d_node, where, axis=1)  # (robots, slots)
+                pair = np.flatnonzero(d_slot < self._reach(view, d_node, slots, confidence))
+                d, k = np.take(d_slot, pair), pair % n_slot  # (pairs,) each
+                arrival = d / speed
                 arrival += view.now_s
                 saving = expected_saving(
-                    d_slot,
+                    d,
                     arrival,
-                    slots.due_s,
-                    self._station_m[slots.sector],
-                    slots.residual_m,
-                    confidence,
+                    slots.due_s[k],
+                    station[k],
+                    slots.residual_m[k],
+                    confidence[k],
                     speed,
                     cfg.misguide_weight,
                     cfg.slack_weight,
                 )
                 # In place, each operation as in: saving -= t_w * (d - D_S);
-                # block = where(saving > 0, block - beta * saving / scale, BIG).
-                extra = np.subtract(d_slot, self._station_m[slots.sector][None, :], out=arrival)
+                # cost = where(saving > 0, alpha * u + sigma * eta - beta * saving / scale, BIG).
+                extra = np.subtract(d, station[k], out=arrival)
                 extra *= cfg.travel_weight
                 saving -= extra
                 gain = np.multiply(saving, cfg.beta, out=extra)
                 gain /= scale
-                block = np.subtract(block, gain, out=gain)
-                block[~(saving > 0)] = BIG
+                value = np.subtract(column[k], gain, out=gain)
+                sent = saving > 0
+                np.put(block, pair[sent], value[sent])
             else:
-                block = block + cfg.beta * d_slot / scale
+                block = column[None, :] + cfg.beta * np.take(d_node, where, axis=1) / scale
                 block = np.where(block < cfg.stay_cost, block - cfg.stay_cost, BIG)
             if holding.any():
                 rows = np.flatnonzero(holding)
@@ -392,6 +408,42 @@ class HybridKMAllocator:
                 block[rows] -= np.where(here, cfg.hysteresis, 0.0)
             cost[:, n_real:] = block
         return cost, real_tasks
+
+    def _distances_to(
+        self, view: AllocationView, node: np.ndarray, targets: np.ndarray
+    ) -> np.ndarray:
+        """``distances.matrix(node, targets)``, read from the slot nodes' table when ``targets``
+        (ascending) are all slot nodes (clairvoyant-km's pickups are not). # (nodes, targets)"""
+        col = np.searchsorted(self._slot_nodes, targets)
+        col = np.minimum(col, self._slot_nodes.size - 1)
+        if self._slot_nodes.size and (self._slot_nodes[col] == targets).all():
+            return np.take(self._to_slot_nodes[node], col, axis=1)
+        return view.warehouse.distances.matrix(node, targets)
+
+    def _reach(
+        self, view: AllocationView, d_node: np.ndarray, slots: Slots, confidence: np.ndarray
+    ) -> np.ndarray:
+        """:func:`~allocators.hybrid_terms.saving_reach_m` of each slot, with a tolerance a
+        billion times the rounding of the saving's terms. # (slots,)"""
+        cfg = self.config
+        station = self._station_m[slots.sector]
+        finite = d_node[np.isfinite(d_node)]
+        farthest = float(finite.max()) if finite.size else 0.0
+        magnitude = 1.0 + np.abs(station - slots.residual_m) + station + farthest
+        magnitude += np.abs(slots.due_s - view.now_s) * view.speed_mps
+        weights = 1.0 + cfg.misguide_weight + cfg.slack_weight + cfg.travel_weight
+        return saving_reach_m(
+            slots.due_s,
+            view.now_s,
+            view.speed_mps,
+            station,
+            slots.residual_m,
+            confidence,
+            cfg.misguide_weight,
+            cfg.slack_weight,
+            cfg.travel_weight,
+            1e-9 * weights * magnitude,
+        )
 
     def _to_assignment(
         self,

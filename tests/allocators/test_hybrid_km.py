@@ -8,17 +8,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import allocators
+from allocators.clairvoyant_km import ClairvoyantKMAllocator
 from allocators.hybrid_config import HybridKMConfig
 from allocators.hybrid_km import HybridKMAllocator
 from allocators.hybrid_terms import (
     confidence_term,
     entropy_score,
     expected_saving,
+    saving_reach_m,
     uncertainty_cost,
 )
 from tests.conftest import corridor_warehouse
 from warehouse_env.allocation import AssignKind
-from warehouse_env.matching import match_or_stay
+from warehouse_env.matching import BIG, match_or_stay
 from warehouse_env.metrics import SegmentKind, compute_metrics
 from warehouse_env.scenario import ScenarioConfig, build_scenario
 from warehouse_env.simulator import Simulator
@@ -78,11 +80,76 @@ def test_expected_saving__by_hand() -> None:
     np.testing.assert_allclose(saving, [[6.0], [-4.0]])
 
 
+def reach_of(q, station, residual, due, kappa=2.0, tau=0.5, t_w=0.1, tol=1e-9):
+    """saving_reach_m of one slot, now = 0 and 1 m/s."""
+    one = [np.array([v], dtype=float) for v in (due, station, residual, q)]
+    return float(saving_reach_m(one[0], 0.0, 1.0, *one[1:], kappa, tau, t_w, tol)[0])
+
+
+def gain_of(d, q, station, residual, due, kappa=2.0, tau=0.5, t_w=0.1):
+    """g(d) = saving - t_w * (d - D_S) of one robot at d m, arriving at d s (now = 0, 1 m/s)."""
+    at = np.array([d], dtype=float)
+    one = [np.array([v], dtype=float) for v in (due, station, residual, q)]
+    return float(expected_saving(at, at, *one, 1.0, kappa, tau)[0] - t_w * (d - station))
+
+
+def test_saving_reach__by_hand() -> None:
+    # q = 0.8, D_S = 40 m, rho = 5 m (c = 35), kappa 2, tau 0.5, t_w 0.1, due in 50 m (E = 50):
+    # B = 0.2 * 2 + 0.1 = 0.5, K = 0.1 * 40 = 4. Late side: h1 = 0.8 * (85 - d) - 0.5 d + 4
+    # is 0 at d = 72 / 1.3 = 55.38 m; h2 = 4 - 0.5 d at 8 m. Early side: g = 28 + 4 - 25 + 0 * d
+    # = 7 > 0 on [0, 50). So the reach is 55.38 m.
+    reach = reach_of(0.8, 40.0, 5.0, 50.0)
+    assert reach == pytest.approx(72.0 / 1.3, rel=1e-9)
+    assert gain_of(55.0, 0.8, 40.0, 5.0, 50.0) > 0 > gain_of(55.5, 0.8, 40.0, 5.0, 50.0)
+    # Due in 500 m (far ahead): g = 32 - 250 + 0 * d < 0 on the early side, and the late side's
+    # root, (0.8 * 535 + 4) / 1.3 = 332 m, lies before 500 m: no robot saves anything.
+    far = reach_of(0.8, 40.0, 5.0, 500.0)
+    assert far == -np.inf
+    assert max(gain_of(d, 0.8, 40.0, 5.0, 500.0) for d in np.linspace(0, 600, 61)) < 0
+    # A certain slot with t_w = 0: h2 = tol > 0 at every distance, so no reach.
+    assert np.isinf(reach_of(1.0, 40.0, 5.0, 50.0, t_w=0.0))
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(
+    st.floats(0.0, 1.0),
+    st.floats(0.0, 500.0),
+    st.floats(0.0, 500.0),
+    st.floats(-300.0, 900.0),
+    st.floats(0.0, 10.0),
+    st.floats(0.0, 2.0),
+    st.floats(0.0, 1.0),
+    st.floats(0.0, 1.0),
+)
+def test_saving_reach__nothing_is_saved_from_the_reach_on(
+    q: float,
+    station: float,
+    residual: float,
+    due: float,
+    kappa: float,
+    tau: float,
+    t_w: float,
+    beyond: float,
+) -> None:
+    # Hybrid-KM skips the pairs at or beyond the reach: their saving must not be positive, early
+    # or late, and the reach is tight (just below it something is saved, when it is finite and
+    # not set by the early side's end).
+    reach = reach_of(q, station, residual, due, kappa, tau, t_w)
+    if not np.isfinite(reach):
+        return
+    for d in (reach, reach * (1 + beyond) + beyond * 100):
+        assert gain_of(d, q, station, residual, due, kappa, tau, t_w) <= 0.0
+    if reach > 1e-3 and not np.isclose(reach, due):
+        assert gain_of(reach * (1 - 1e-6), q, station, residual, due, kappa, tau, t_w) > -1e-6
+
+
 def test_config__rejects_bad_weights() -> None:
     with pytest.raises(ValueError, match="mu"):
         HybridKMConfig(mu=1.5)
     with pytest.raises(ValueError, match="alpha"):
         HybridKMConfig(alpha=-1)
+    with pytest.raises(ValueError, match="travel_weight"):
+        HybridKMConfig(travel_weight=-0.1)
     with pytest.raises(ValueError, match="hold_s"):
         HybridKMConfig(hold_s=0.0)
     with pytest.raises(ValueError, match="placement"):
@@ -348,3 +415,82 @@ def test_hybrid_km__reduced_matching_drives_a_whole_episode(policy: str) -> None
         assert held.size == np.unique(held).size
         steps += 1
     assert sim.delivered == 150
+
+
+def former_slot_block(policy, view, robots, slots) -> tuple[np.ndarray, int]:
+    """The slot costs as Hybrid-KM computed them before the saving reach (every pair), kept
+    verbatim: the pruned computation must give this matrix bit for bit. Also the number of pairs
+    at or beyond the reach (those the pruned computation skips)."""
+    cfg = policy.config
+    scale, speed = policy._scale, view.speed_mps
+    node, ready = view.robot_positions(robots)
+    delay_m = np.maximum(0.0, ready - view.now_s) * speed
+    eta = view.recent_completion(cfg.completion_window_s)
+    sector = view.robot_sector[robots]
+    holding = (view.robot_state[robots] == RobotState.PREPOSITIONING) & (sector >= 0)
+    uniq, where = np.unique(slots.node, return_inverse=True)
+    d_slot = (view.warehouse.distances.matrix(node, uniq) + delay_m[:, None])[:, where]
+    u, confidence = policy.slot_terms(slots)
+    block = cfg.alpha * u[None, :] + cfg.sigma * eta[slots.sector][None, :]
+    arrival = d_slot / speed
+    arrival += view.now_s
+    saving = expected_saving(
+        d_slot,
+        arrival,
+        slots.due_s,
+        policy._station_m[slots.sector],
+        slots.residual_m,
+        confidence,
+        speed,
+        cfg.misguide_weight,
+        cfg.slack_weight,
+    )
+    extra = np.subtract(d_slot, policy._station_m[slots.sector][None, :], out=arrival)
+    extra *= cfg.travel_weight
+    saving -= extra
+    gain = np.multiply(saving, cfg.beta, out=extra)
+    gain /= scale
+    block = np.subtract(block, gain, out=gain)
+    block[~(saving > 0)] = BIG
+    reach = policy._reach(view, d_slot, slots, confidence)
+    beyond = int(np.count_nonzero(d_slot >= reach))
+    if holding.any():
+        rows = np.flatnonzero(holding)
+        same = slots.sector[None, :] == sector[rows][:, None]
+        switch = cfg.leave_weight * cfg.beta * view.robot_pending_m[robots][rows] / scale
+        block[rows] += np.where(same, 0.0, switch[:, None])
+        here = same & (slots.node[None, :] == view.robot_target_node[robots][rows][:, None])
+        block[rows] -= np.where(here, cfg.hysteresis, 0.0)
+    return block, beyond
+
+
+def compared_with_former(base: type) -> type:
+    """``base`` checking every round's slot costs against :func:`former_slot_block`."""
+
+    class Compared(base):  # type: ignore[misc, valid-type]
+        def cost_matrix(self, view, robots, slots):
+            cost, real_tasks = super().cost_matrix(view, robots, slots)
+            if len(slots):
+                former, beyond = former_slot_block(self, view, robots, slots)
+                np.testing.assert_array_equal(cost[:, real_tasks.size :], former)
+                self.compared += 1
+                self.pruned += beyond
+            return cost, real_tasks
+
+    Compared.compared = Compared.pruned = 0
+    return Compared
+
+
+@pytest.mark.parametrize("kind", ["hybrid-km", "clairvoyant-km"])
+def test_hybrid_km__slot_costs_beyond_the_reach_are_forbidden_bit_for_bit(kind: str) -> None:
+    # Uncertain forecasts (q below 1) and the true future (q = 1, clairvoyant-km); held robots,
+    # loaded robots planned from their drop-off: the slot costs are the former ones, exactly.
+    if kind == "hybrid-km":
+        forecaster = FrameForecaster(spread([3.0, 1.0, 0.0, 2.0, 4.0, 0.5]), std=0.4)
+        policy = compared_with_former(HybridKMAllocator)(forecaster)
+    else:
+        policy = compared_with_former(ClairvoyantKMAllocator)(lookahead_s=300.0)
+    result = small_sim(robots=12, tasks=150).run(policy)
+    assert result.metrics.tasks_delivered == 150
+    assert policy.compared > 50
+    assert policy.pruned > 0
