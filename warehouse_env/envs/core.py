@@ -227,6 +227,14 @@ class DecisionCore:
         roadmap = warehouse.roadmap
         self.extent_m = float(max(1.0, roadmap.xy.max()))
         to_centres = warehouse.distances.rows(warehouse.sectors.centre)
+        # Distances from every node to the pre-positioning targets (centres, then candidates),
+        # node by node: the observation reads one short row per robot instead of one read per
+        # robot from each target's row of a table that may hold gigabytes. Same values.
+        fixed_targets = np.concatenate([warehouse.sectors.centre, self.candidate_nodes])
+        every_node = np.arange(roadmap.num_nodes)
+        self._to_targets = np.ascontiguousarray(
+            warehouse.distances.matrix(every_node, fixed_targets)
+        )  # (num_nodes, num_targets)
         self._max_distance = float(max(1.0, to_centres[np.isfinite(to_centres)].max()))
         self.scenario: Scenario | None = None
         self.sim: Simulator | None = None
@@ -308,12 +316,10 @@ class DecisionCore:
         wait[:m] = sim.now_s - sim.tasks.publish_s[open_ids]
         delay = np.maximum(0.0, ready - sim.now_s)
         cost = np.zeros((r, self.num_cost_columns))
-        targets = np.concatenate(
-            [sim.tasks.pickup[open_ids], self.warehouse.sectors.centre, self.candidate_nodes]
-        )
-        cost[:, np.r_[0:m, k : self.num_cost_columns]] = (
-            self.warehouse.distances.matrix(node, targets) + delay[:, None] * sim.config.speed_mps
-        )
+        delay_m = delay[:, None] * sim.config.speed_mps
+        pickups = sim.tasks.pickup[open_ids]
+        cost[:, :m] = self.warehouse.distances.matrix(node, pickups) + delay_m
+        cost[:, k:] = np.take(self._to_targets, node, axis=0) + delay_m
         mask = np.zeros((r, self.num_candidates), dtype=np.int8)
         mask[:, 0] = 1
         free = state != RobotState.LOADED
