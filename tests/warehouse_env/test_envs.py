@@ -163,8 +163,8 @@ def test_envs__robot_task_slot_names_the_slot_a_robot_fetches() -> None:
 
 
 def test_envs__cost_block_is_every_robots_distance_plus_delay_at_every_step() -> None:
-    # The fixed targets' distances are kept per robot while its next-free node stays the same:
-    # after moves, new episodes and another seed they must still equal a fresh computation.
+    # The fixed targets' distances come from the env's node-major table (built once): after
+    # moves, new episodes and another seed they must equal a fresh read of the distance table.
     env = PreScheduleEnv(**SMALL)
     core = env.core
     rng = np.random.default_rng(0)
