@@ -105,6 +105,23 @@ def _seconds(text: str) -> float:
     return value
 
 
+def _budget_mb(text: str) -> float | None:
+    """``--activation-budget-mb``: a positive number of MiB, or ``none`` (never split)."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number of MiB or 'none' (never split), got {text!r}"
+        ) from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(
+            f"expected a positive number of MiB or 'none' (never split), got {text!r}"
+        )
+    return value
+
+
 def _name_list(text: str) -> tuple[str, ...]:
     names = tuple(v.strip() for v in text.split(",") if v.strip())
     if not names:
@@ -174,13 +191,13 @@ def add_predict_parser(subparsers: Any) -> None:
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument(
         "--activation-budget-mb",
-        type=float,
+        type=_budget_mb,
         default=TrainConfig.activation_budget_mb,
         metavar="MB",
         help="MiB of activations one forward/backward pass may save; a batch that would save "
         "more is split into micro-batches whose gradients are summed, so the optimiser still "
         "steps once per batch (measured per model; default %(default)g, which splits only "
-        "on hundreds of sectors)",
+        "on hundreds of sectors; 'none': never split)",
     )
     p.add_argument("--patience", type=int, default=5, help="early-stopping patience (epochs)")
     p.add_argument(

@@ -97,6 +97,24 @@ def test_predict_cli__bad_arguments_fail_clearly(tmp_path, capsys) -> None:
     with pytest.raises(SystemExit):
         parser.parse_args(["predict", "--dataset", "synthetic-bb", "--horizons", "a,b"])
     assert "--horizons" in capsys.readouterr().err
+    for bad in ("0", "-5", "nan", "lots"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(
+                ["predict", "--dataset", "synthetic-bb", "--activation-budget-mb", bad]
+            )
+        err = capsys.readouterr().err
+        assert "--activation-budget-mb" in err and "or 'none' (never split)" in err
+
+
+def test_predict_cli__activation_budget_none_never_splits() -> None:
+    parser = _parser()
+    for text, budget in (("none", None), ("None", None), ("256", 256.0)):
+        args = parser.parse_args(
+            ["predict", "--dataset", "synthetic-bb", "--activation-budget-mb", text]
+        )
+        assert args.activation_budget_mb == budget
+    default = parser.parse_args(["predict", "--dataset", "synthetic-bb"])
+    assert default.activation_budget_mb == 640.0
 
 
 # ------------------------------------------------------------------- any data set
