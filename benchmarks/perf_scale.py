@@ -361,6 +361,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         ax.set_xlabel(axis + (" (warehouse_large)" if group == "robots" else " (200 robots)"))
         ax.set_ylabel("decision steps / s")
         ax.grid(True, which="both", alpha=0.3)
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())  # minor labels overlapped on nodes
         ax.legend()
     part = sorted((r for r in rows if r.get("group") == "robots"), key=lambda r: r["robots"])
     for policy in sorted({r["policy"] for r in part}):
@@ -370,9 +371,9 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
         )
     axes[2].set_xlabel("robots (warehouse_large)")
     axes[2].set_ylabel("peak memory GB")
-    axes[2].set_ylim(bottom=0)
+    axes[2].set_ylim(0, max(1.0, max((r["peak_rss_mb"] for r in part), default=0) / 1024 * 1.3))
     axes[2].grid(True, alpha=0.3)
-    axes[2].legend()
+    axes[2].legend(loc="lower right")
     save_figure(fig, path)
 
 
