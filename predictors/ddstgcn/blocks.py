@@ -11,8 +11,8 @@
   convolution step + sigmoid).
 
 Every operator along the node / edge axis (supports, hypergraph factors, endpoint selectors)
-may be a dense matrix or a :class:`~predictors.ddstgcn.sparse.SparseMatrix`; the model passes
-the sparse form of its sparse ones (:func:`~predictors.ddstgcn.sparse.matmul_nodes`), which is
+may be a dense matrix or a :class:`~predictors.sparse_products.SparseMatrix`; the model passes
+the sparse form of its sparse ones (:func:`~predictors.sparse_products.matmul_nodes`), which is
 the same product in ``O(nnz)`` instead of ``O(rows columns)``.
 
 Every tensor inside is laid out ``(batch, channels, nodes or edges, frames)`` unless said
@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from predictors.ddstgcn.sparse import SparseMatrix, hstack, matmul_nodes, sparse_mm
+from predictors.sparse_products import SparseMatrix, hstack, matmul_nodes, sparse_mm
 
 __all__ = [
     "BatchNorm",

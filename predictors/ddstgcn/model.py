@@ -61,7 +61,7 @@ the direct forms): the edge TCN convolves the node states and gathers the result
 by Horner's rule (:class:`HypergraphConv`); and every sparse operator along the node / edge
 axis (the endpoint selectors, both hypergraphs' factors, the edge-to-node fusion, the dynamic
 supports ``P_f * S_f``, ``P_b * S_b^T``) is applied by its nonzeros, ``O(nnz)`` instead of a
-dense ``O(E N)`` or ``O(N^2)`` product (:mod:`predictors.ddstgcn.sparse`; the learnable masks
+dense ``O(E N)`` or ``O(N^2)`` product (:mod:`predictors.sparse_products`; the learnable masks
 are read at the nonzeros, ``(U V)[e, n] = U[e] . V[:, n]``). Only ``A_adp`` is dense.
 
 Deviations from the reference code, and why:
@@ -106,7 +106,6 @@ from predictors.ddstgcn.blocks import (
     hypergraph_operator,
 )
 from predictors.ddstgcn.config import DDSTGCNConfig
-from predictors.ddstgcn.sparse import SparseMatrix, SparsePattern, matmul_nodes
 from predictors.embedding import EmbeddedBackbone
 from predictors.graph_ops import (
     check_model_input,
@@ -115,6 +114,7 @@ from predictors.graph_ops import (
     validate_adjacency,
 )
 from predictors.graph_wavenet.model import GatedTCN
+from predictors.sparse_products import SparseMatrix, SparsePattern, matmul_nodes
 
 # The building blocks are re-exported: they were defined here before blocks.py.
 __all__ = [

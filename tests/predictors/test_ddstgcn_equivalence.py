@@ -26,8 +26,8 @@ from predictors.ddstgcn.blocks import (
     HypergraphConv,
     apply_hypergraph,
 )
-from predictors.ddstgcn.sparse import SparseMatrix, SparsePattern, hstack, matmul_nodes, sparse_mm
 from predictors.graph_ops import check_model_input
+from predictors.sparse_products import SparseMatrix, SparsePattern, hstack, matmul_nodes, sparse_mm
 from tests.predictors.helpers import gaussian_adjacency
 
 # Absolute tolerances are relative to the largest entry of the reference tensor (when above 1):

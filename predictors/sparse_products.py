@@ -1,10 +1,11 @@
-"""Sparse products along the node / edge axis of DDSTGCN's ``(batch, channels, V, frames)`` tensors.
+"""Sparse products along the node / edge axis of ``(batch, channels, V, frames)`` tensors.
 
-Most of DDSTGCN's operators are sparse: the endpoint selectors ``H_src'``, ``H_dst'`` (one
-nonzero per edge), the hypergraph factors and the edge-to-node fusion (the 1-2 nonzeros of the
-incidence per edge) and the dynamic supports ``P_f * S_f`` (the graph's edges). As dense
-``(E, N)`` or ``(batch, N, N)`` matrix products they cost ``O(E N)`` per channel and frame; here
-they cost ``O(nnz)``:
+Learned graph operators are often sparse: DDSTGCN's endpoint selectors ``H_src'``, ``H_dst'``
+(one nonzero per edge), its hypergraph factors and edge-to-node fusion (the 1-2 nonzeros of the
+incidence per edge) and dynamic supports ``P_f * S_f`` (the graph's edges); TDTGCN's hypergraph
+operators (nonzero only between the ends of a hyperedge). As dense ``(E, N)`` or ``(N, N)``
+matrix products they cost ``O(E N)`` or ``O(N^2)`` per channel and frame; here they cost
+``O(nnz)``, with gradients for the values:
 
 * :class:`SparseMatrix`: a matrix by its nonzeros in row-major order, with values shared by the
   batch ``(P,)`` or one set per sample ``(batch, P)`` (the same pattern);
