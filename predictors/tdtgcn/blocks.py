@@ -33,6 +33,7 @@ from predictors.tdtgcn.hypergraph import (
     DualHypergraphGCN,
     HypergraphConv,
     IncidencePairs,
+    PairPattern,
     incidence_pairs,
 )
 from predictors.tdtgcn.temporal import (
@@ -154,9 +155,12 @@ class GraphTensors(NamedTuple):
         edge_rows: Node of each nonzero of ``H``. # (nnz,)
         edge_cols: Hyperedge of each nonzero of ``H``. # (nnz,)
         edge_distance: ``X_dist``. # (E,)
-        relation_transitions: One transition per relation type. # (R, N, N)
+        relation_transitions: One transition per relation type: a (R, N, N) tensor, or on large
+            sparse graphs a list of R (N, N), the sparse ones as CSR.
         pairs: The ordered end pairs of every hyperedge (:func:`incidence_pairs`), or None
             (then rebuilt from ``incidence`` where needed).
+        pair_pattern: The pairs as a sparse pattern (the hypergraph operators applied by their
+            nonzeros), or None (dense products).
     """
 
     supports: list[torch.Tensor]
@@ -164,8 +168,9 @@ class GraphTensors(NamedTuple):
     edge_rows: torch.Tensor
     edge_cols: torch.Tensor
     edge_distance: torch.Tensor
-    relation_transitions: torch.Tensor
+    relation_transitions: torch.Tensor | list[torch.Tensor]
     pairs: IncidencePairs | None = None
+    pair_pattern: PairPattern | None = None
 
 
 # ------------------------------------------------------------------------------- graphs
@@ -195,11 +200,13 @@ class HeteroGCN(nn.Module):
         self.reduce = nn.Conv2d(c_in * (1 + num_relations * order), c_out, kernel_size=1)
         self.dropout = nn.Dropout(dropout)
 
-    def forward(self, x: torch.Tensor, transitions: torch.Tensor) -> torch.Tensor:
-        """``x`` (B, C_in, N, T), ``transitions`` (R, N, N) -> (B, C_out, N, T)."""
-        alpha = torch.softmax(self.relation_logits, 0) * transitions.shape[0]  # (R,)
+    def forward(
+        self, x: torch.Tensor, transitions: torch.Tensor | list[torch.Tensor]
+    ) -> torch.Tensor:
+        """``x`` (B, C_in, N, T), ``transitions`` R times (N, N) -> (B, C_out, N, T)."""
+        alpha = torch.softmax(self.relation_logits, 0) * len(transitions)  # (R,)
         terms = [x]
-        for r in range(transitions.shape[0]):
+        for r in range(len(transitions)):
             h = x
             for _ in range(self.order):
                 h = diffuse(transitions[r], h)  # (B, C, N, T): P_r^i X

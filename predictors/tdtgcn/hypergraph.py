@@ -11,6 +11,13 @@ and the linear edge map of the dual transformation is moved to the node side, so
 ``(batch, channels, hyperedges, frames)`` tensor is ever built. This is the same linear map as
 the edge-level formulation (equal up to float round-off; tests compare the two).
 
+On large sparse graphs (:data:`~predictors.graph_ops.SPARSE_MIN_NODES` sectors or more, at most
+:data:`~predictors.graph_ops.SPARSE_MAX_DENSITY` of the ``(N, N)`` entries between ends of a
+hyperedge) those operators are applied by their nonzeros (:class:`PairPattern`,
+:func:`~predictors.sparse_products.matmul_nodes`, gradients for the values) instead of as dense
+``(N, N)`` products: the same sums up to float round-off; smaller graphs keep the dense
+products, bit for bit as before.
+
 Every tensor is laid out ``(batch, channels, nodes, frames)`` unless said otherwise.
 """
 
@@ -22,12 +29,20 @@ import numpy as np
 import torch
 from torch import nn
 
-from predictors.graph_ops import diffuse
+from predictors.graph_ops import SPARSE_MAX_DENSITY, SPARSE_MIN_NODES, diffuse
+from predictors.sparse_products import SparseMatrix, SparsePattern, matmul_nodes
 
 if TYPE_CHECKING:
     from predictors.tdtgcn.blocks import GraphTensors
 
-__all__ = ["DualHypergraphGCN", "HypergraphConv", "IncidencePairs", "incidence_pairs"]
+__all__ = [
+    "DualHypergraphGCN",
+    "HypergraphConv",
+    "IncidencePairs",
+    "PairPattern",
+    "incidence_pairs",
+    "pair_pattern",
+]
 
 
 class IncidencePairs(NamedTuple):
@@ -79,6 +94,48 @@ def pair_sum(values: torch.Tensor, pairs: IncidencePairs, num_nodes: int) -> tor
     return out.index_put((pairs.rows, pairs.cols), values, accumulate=True)
 
 
+class PairPattern(nn.Module):
+    """The distinct ``(u, v)`` of the :class:`IncidencePairs` as a sparse ``(N, N)`` pattern.
+
+    Several hyperedges may join the same ``(u, v)``; :meth:`matrix` sums their values, as
+    :func:`pair_sum` does densely. Non-persistent buffers: no ``state_dict`` keys.
+
+    Args:
+        rows: ``u`` of every pair. # (P,)
+        cols: ``v`` of every pair. # (P,)
+        num_nodes: ``N``.
+    """
+
+    slot: torch.Tensor
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, num_nodes: int) -> None:
+        super().__init__()
+        keys, slot = np.unique(rows * num_nodes + cols, return_inverse=True)  # row-major
+        self.pattern = SparsePattern(keys // num_nodes, keys % num_nodes, (num_nodes, num_nodes))
+        self.register_buffer("slot", torch.from_numpy(slot.astype(np.int64)), persistent=False)
+
+    @property
+    def nnz(self) -> int:
+        """The distinct ``(u, v)``."""
+        return int(self.pattern.rows.numel())
+
+    def matrix(self, values: torch.Tensor) -> SparseMatrix:
+        """The ``(N, N)`` matrix with the pairs' ``values`` # (P,) summed per ``(u, v)``."""
+        summed = values.new_zeros(self.nnz).index_add(0, self.slot, values)
+        return self.pattern.matrix(summed)
+
+
+def pair_pattern(pairs: IncidencePairs, num_nodes: int) -> PairPattern | None:
+    """The :class:`PairPattern` of ``pairs`` when sparse products pay (module docstring)."""
+    if num_nodes < SPARSE_MIN_NODES:
+        return None
+    rows, cols = pairs.rows.cpu().numpy(), pairs.cols.cpu().numpy()
+    pattern = PairPattern(rows, cols, num_nodes)
+    if pattern.nnz > SPARSE_MAX_DENSITY * num_nodes * num_nodes:
+        return None
+    return pattern.to(pairs.rows.device)
+
+
 class HypergraphConv(nn.Module):
     """Diffusion hypergraph convolution, Eq. 5 of the paper.
 
@@ -112,7 +169,14 @@ class HypergraphConv(nn.Module):
         if pairs is None:
             pairs = incidence_pairs(incidence.detach().cpu().numpy())
             pairs = IncidencePairs(*(p.to(incidence.device) for p in pairs))
+        base, psi = self._pair_values(incidence, pairs)
         n = incidence.shape[0]
+        return torch.stack([pair_sum(base * psi**i, pairs, n) for i in range(self.order + 1)])
+
+    def _pair_values(
+        self, incidence: torch.Tensor, pairs: IncidencePairs
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per pair: ``Dv^-1/2 H De^-1/2 H^T Dv^-1/2`` and the pair's ``psi``. # (P,) each"""
         dv = incidence.sum(1)  # (N,)
         de = incidence.sum(0)  # (E,)
         dv_is = torch.where(dv > 0, dv.clamp_min(1e-12).rsqrt(), torch.zeros_like(dv))
@@ -120,15 +184,26 @@ class HypergraphConv(nn.Module):
         h_u = incidence[pairs.rows, pairs.edges]  # (P,) H[u, e]
         h_v = incidence[pairs.cols, pairs.edges]  # (P,) H[v, e]
         base = dv_is[pairs.rows] * h_u * de_is[pairs.edges] * h_v * dv_is[pairs.cols]  # (P,)
-        psi = self.psi[pairs.edges]  # (P,)
-        return torch.stack([pair_sum(base * psi**i, pairs, n) for i in range(self.order + 1)])
+        return base, self.psi[pairs.edges]
 
     def forward(
-        self, x: torch.Tensor, incidence: torch.Tensor, pairs: IncidencePairs | None = None
+        self,
+        x: torch.Tensor,
+        incidence: torch.Tensor,
+        pairs: IncidencePairs | None = None,
+        pattern: PairPattern | None = None,
     ) -> torch.Tensor:
-        """``x`` (B, C_in, N, T), ``incidence`` (N, E) -> (B, C_out, N, T)."""
-        ops = self.operators(incidence, pairs)  # (K + 1, N, N)
-        terms = torch.einsum("kij,bcjt->bkcit", ops, x)  # (B, K + 1, C, N, T)
+        """``x`` (B, C_in, N, T), ``incidence`` (N, E) -> (B, C_out, N, T); with ``pattern``
+        (and ``pairs``) the ``M_i`` are applied by their nonzeros."""
+        if pattern is not None and pairs is not None:
+            base, psi = self._pair_values(incidence, pairs)
+            terms = torch.stack(
+                [matmul_nodes(pattern.matrix(base * psi**i), x) for i in range(self.order + 1)],
+                dim=1,
+            )  # (B, K + 1, C, N, T)
+        else:
+            ops = self.operators(incidence, pairs)  # (K + 1, N, N)
+            terms = torch.einsum("kij,bcjt->bkcit", ops, x)  # (B, K + 1, C, N, T)
         b, k, c, n, t = terms.shape
         return self.theta(terms.reshape(b, k * c, n, t))
 
@@ -202,7 +277,11 @@ class DualHypergraphGCN(nn.Module):
         dist = torch.zeros(n, dtype=x.dtype, device=x.device).index_add(
             0, graph.edge_rows, w_out * graph.edge_distance[graph.edge_cols]
         )  # (N,) (W' ⊙ H) X_dist
-        ax = diffuse(self.node_operator(pairs, n), x)  # (B, C, N, T)
+        if graph.pair_pattern is not None:  # A by its nonzeros
+            values = self.w_out[pairs.nz_rows] * self.w_in[pairs.nz_cols]  # (P,)
+            ax = matmul_nodes(graph.pair_pattern.matrix(values), x)  # (B, C, N, T)
+        else:
+            ax = diffuse(self.node_operator(pairs, n), x)  # (B, C, N, T)
         w_x = self.edge_mlp.weight[:, : self.channels]  # (C, C, 1, 1)
         mixed = nn.functional.conv2d(ax, w_x)  # (B, C, N, T): W_x (A X)
         const = weight[:, self.channels, None] * dist + bias[:, None] * ones  # (C, N)
@@ -212,4 +291,4 @@ class DualHypergraphGCN(nn.Module):
         """``x`` (B, C, N, T) -> (B, C, N, T)."""
         no_edges = self.num_edges == 0
         back = torch.zeros_like(x) if no_edges else self.back_to_nodes(x, graph)  # (B, C, N, T)
-        return self.dropout(self.conv(back, graph.incidence, graph.pairs))
+        return self.dropout(self.conv(back, graph.incidence, graph.pairs, graph.pair_pattern))

@@ -42,6 +42,7 @@ from predictors.tdtgcn.blocks import (
     incidence_pairs,
 )
 from predictors.tdtgcn.config import TDTGCNConfig
+from predictors.tdtgcn.hypergraph import PairPattern, pair_pattern
 from predictors.train import ModelOutput
 
 __all__ = ["MSTSF", "TDTGCN"]
@@ -98,9 +99,13 @@ class TDTGCN(nn.Module):
     Buffers (from ``adjacency``): ``supports`` ``(2, N, N)`` (``P_f``, ``P_b``), ``incidence``
     ``(N, E)``, ``edge_rows`` / ``edge_cols`` (its nonzeros), ``edge_distance`` ``(E,)`` and
     ``relation_transitions`` ``(R, N, N)``; not saved: ``pair_*``, the hyperedges' end pairs
-    (:func:`~predictors.tdtgcn.hypergraph.incidence_pairs`). Parameters ``embedding_source`` /
-    ``embedding_target`` ``(N, node_embedding_dim)`` give ``A_adp = softmax(relu(E1 E2^T))``
-    (with the D-GCN).
+    (:func:`~predictors.tdtgcn.hypergraph.incidence_pairs`), and ``pair_pattern``, their sparse
+    pattern on large sparse graphs (derived from ``incidence``, again after
+    ``load_state_dict``). There the hypergraph operators are applied by their nonzeros and the
+    relation transitions with at most 5 % nonzeros as CSR: equal to the dense products up to
+    float round-off (tests compare them); below 128 sectors nothing changes. Parameters
+    ``embedding_source`` / ``embedding_target`` ``(N, node_embedding_dim)`` give ``A_adp =
+    softmax(relu(E1 E2^T))`` (with the D-GCN).
 
     Args:
         config: Hyper-parameters.
@@ -125,6 +130,7 @@ class TDTGCN(nn.Module):
     pair_edges: torch.Tensor
     pair_nz_rows: torch.Tensor
     pair_nz_cols: torch.Tensor
+    pair_pattern: PairPattern | None
     embedding_source: nn.Parameter | None
     embedding_target: nn.Parameter | None
 
@@ -156,9 +162,8 @@ class TDTGCN(nn.Module):
         self.register_buffer("edge_cols", torch.from_numpy(cols.astype(np.int64)))
         self.register_buffer("edge_distance", torch.from_numpy(g.edge_distance))
         self.register_buffer("relation_transitions", torch.from_numpy(g.relation_transitions))
-        # Derived from ``incidence``, built once; not saved (checkpoints keep their keys).
-        for field, value in zip(IncidencePairs._fields, incidence_pairs(g.incidence), strict=True):
-            self.register_buffer(f"pair_{field}", value, persistent=False)
+        self._derive_pairs()
+        self.register_load_state_dict_post_hook(_derive_pairs_again)
         if config.use_dgcn:
             dim = config.node_embedding_dim
             self.embedding_source = nn.Parameter(torch.randn(num_nodes, dim))
@@ -198,19 +203,33 @@ class TDTGCN(nn.Module):
             return None
         return torch.softmax(torch.relu(self.embedding_source @ self.embedding_target.T), dim=1)
 
+    def _derive_pairs(self) -> None:
+        """The hyperedges' end pairs and their sparse pattern, from ``incidence``: derived, not
+        saved (checkpoints keep their keys), and built again after ``load_state_dict`` (weights
+        of another graph of the same size bring that graph's incidence)."""
+        pairs = incidence_pairs(self.incidence.detach().cpu().numpy())
+        pairs = IncidencePairs(*(p.to(self.incidence.device) for p in pairs))
+        for field, value in zip(IncidencePairs._fields, pairs, strict=True):
+            self.register_buffer(f"pair_{field}", value, persistent=False)
+        self.pair_pattern = pair_pattern(pairs, self.num_nodes)
+
     def graph_tensors(self) -> GraphTensors:
         """The graph matrices of this forward pass."""
         adaptive = self.adaptive_adjacency()
         sparse = self.sparse_operators
         fixed = [sparse.get(self.supports[0]), sparse.get(self.supports[1])]
         supports = [] if adaptive is None else [*fixed, adaptive]
+        relations: torch.Tensor | list[torch.Tensor] = self.relation_transitions
+        as_csr = [sparse.get(relations[r]) for r in range(self.relation_transitions.shape[0])]
+        if any(op.layout == torch.sparse_csr for op in as_csr):
+            relations = as_csr  # the sparse ones as CSR, the others (two-hop) stay dense
         return GraphTensors(
             supports=supports,
             incidence=self.incidence,
             edge_rows=self.edge_rows,
             edge_cols=self.edge_cols,
             edge_distance=self.edge_distance,
-            relation_transitions=self.relation_transitions,
+            relation_transitions=relations,
             pairs=IncidencePairs(
                 self.pair_rows,
                 self.pair_cols,
@@ -218,6 +237,7 @@ class TDTGCN(nn.Module):
                 self.pair_nz_rows,
                 self.pair_nz_cols,
             ),
+            pair_pattern=self.pair_pattern,
         )
 
     def latent(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -254,3 +274,9 @@ class TDTGCN(nn.Module):
             mean, std = self.decoder(z)  # (B, N, H) each
             return ModelOutput(mean.transpose(1, 2), std.transpose(1, 2), aux)
         return ModelOutput(self.decoder(z).transpose(1, 2), None, aux)
+
+
+def _derive_pairs_again(module: nn.Module, incompatible: object) -> None:
+    """``load_state_dict`` post-hook of :class:`TDTGCN`: pairs from the loaded incidence."""
+    assert isinstance(module, TDTGCN)
+    module._derive_pairs()

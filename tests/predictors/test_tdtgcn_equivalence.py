@@ -8,6 +8,8 @@ outputs and gradients up to float round-off.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -252,3 +254,64 @@ def test_graph_wavenet__forward_and_gradients_equal_the_former_implementation(
 def test_diffuse__equals_the_einsum() -> None:
     support, x = torch.rand(7, 7), torch.randn(2, 3, 7, 5)
     torch.testing.assert_close(diffuse(support, x), reference_diffuse(support, x))
+
+
+# ------------------------------------------------------------------- large sparse graphs
+def sparse_graph(n: int, links: int, seed: int) -> np.ndarray:
+    """A random ``(n, n)`` adjacency with about ``links`` links a sector (weights in (0, 1])."""
+    rng = np.random.default_rng(seed)
+    linked = rng.random((n, n)) < links / n
+    np.fill_diagonal(linked, False)
+    return np.where(linked, rng.uniform(0.1, 1.0, (n, n)), 0.0).astype(np.float32)
+
+
+def _dense_twin(model: TDTGCN) -> TDTGCN:
+    """A copy of ``model`` that takes the dense products everywhere (the former path)."""
+    twin = copy.deepcopy(model)
+    twin.pair_pattern = None
+    twin.sparse_operators.get = lambda matrix: matrix  # type: ignore[method-assign]
+    return twin
+
+
+@pytest.mark.parametrize("train", [False, True])
+def test_tdtgcn__sparse_hypergraph_and_relations_equal_the_dense_products(train: bool) -> None:
+    # 200 sectors, about 3 links each (7 a sector once symmetrised, 3.5 % of the pairs): the
+    # hypergraph operators by their nonzeros and the strong and weak relations as CSR (the
+    # two-hop one, 18 %, stays dense); float64, so only round-off separates the two paths.
+    # Gradients of every parameter, dropout and batch norm included.
+    n = 200
+    torch.manual_seed(0)
+    model = TDTGCN(TDTGCNConfig(), n, 3, 12, 15, sparse_graph(n, 3, seed=1)).double()
+    _perturb(model)
+    model.train(train)
+    graph = model.graph_tensors()
+    assert model.pair_pattern is not None and isinstance(graph.relation_transitions, list)
+    layouts = [op.layout for op in graph.relation_transitions]
+    assert layouts.count(torch.sparse_csr) == 2 and layouts.count(torch.strided) == 1
+    twin = _dense_twin(model)
+    x = torch.randn(4, 12, n, 3, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
+    sparse_out, sparse_grads = _run(model, x, seed=7)
+    dense_out, dense_grads = _run(twin, x, seed=7)
+    assert not torch.equal(sparse_out[0], dense_out[0])  # the sparse path did run
+    assert len(sparse_grads) == len(dense_grads)
+    for new, old in zip(sparse_out + sparse_grads, dense_out + dense_grads, strict=True):
+        torch.testing.assert_close(new, old, atol=1e-9, rtol=1e-7)
+
+
+@pytest.mark.parametrize("n", [11, 200])
+def test_tdtgcn__loaded_weights_of_another_graph_use_that_graphs_hyperedges(n: int) -> None:
+    # The end pairs (and, on 200 sectors, their sparse pattern) are derived from the incidence,
+    # not saved: after load_state_dict they must follow the loaded incidence. A model built on
+    # one graph and loaded with the weights of a model on the same graph with its sectors
+    # permuted must forecast exactly as that model does.
+    adjacency = sparse_graph(n, 3, seed=2) if n > 100 else kernel_adjacency(n, seed=2)
+    perm = np.random.default_rng(3).permutation(n)
+    torch.manual_seed(0)
+    permuted = TDTGCN(TDTGCNConfig(), n, 3, 12, 15, adjacency[np.ix_(perm, perm)]).eval()
+    _perturb(permuted)
+    model = TDTGCN(TDTGCNConfig(), n, 3, 12, 15, adjacency).eval()
+    assert (model.pair_pattern is None) == (n < 100)
+    model.load_state_dict(permuted.state_dict())
+    x = torch.randn(2, 12, n, 3, generator=torch.Generator().manual_seed(4))
+    with torch.no_grad():
+        torch.testing.assert_close(model(x).mean, permuted(x).mean, rtol=0, atol=0)
