@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -92,8 +93,10 @@ class HybridKMConfig:
             "leave_weight",
             "age_weight",
         ):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"HybridKMConfig.{name} must be >= 0; got {getattr(self, name)}")
+            if not 0 <= getattr(self, name) < math.inf:
+                raise ValueError(
+                    f"HybridKMConfig.{name} must be finite and >= 0; got {getattr(self, name)}"
+                )
         if not 0 <= self.mu <= 1:
             raise ValueError(f"HybridKMConfig.mu must lie in [0, 1]; got {self.mu}")
         for name in (

@@ -180,9 +180,9 @@ class HybridKMAllocator:
                 self._residual = _centre_residual(warehouse, anchors)[:, None]
             else:
                 self._nodes, self._residual = anchors.nodes, anchors.residual_m
-            # Distances from every node to the slots' nodes, node by node (one row of a few
-            # hundred bytes per robot instead of a read per robot from each target's row of a
-            # table that may hold gigabytes); the same values as the table's.
+            # Distances from every node to the slots' nodes, node by node (one row of under a
+            # kilobyte per robot instead of a read per robot from each target's row of a table
+            # that may hold gigabytes; 36 MB on warehouse_large); the same values as the table's.
             self._slot_nodes = np.unique(self._nodes)
             every_node = np.arange(warehouse.roadmap.num_nodes)
             to_slot_nodes = warehouse.distances.matrix(every_node, self._slot_nodes)
@@ -423,14 +423,16 @@ class HybridKMAllocator:
     def _reach(
         self, view: AllocationView, d_node: np.ndarray, slots: Slots, confidence: np.ndarray
     ) -> np.ndarray:
-        """:func:`~allocators.hybrid_terms.saving_reach_m` of each slot, with a tolerance a
-        billion times the rounding of the saving's terms. # (slots,)"""
+        """:func:`~allocators.hybrid_terms.saving_reach_m` of each slot, with a tolerance of
+        1e-9 times the magnitudes the saving is computed from (millions of times its rounding;
+        the absolute time included, since the arrival is ``now + d / speed``). # (slots,)"""
         cfg = self.config
         station = self._station_m[slots.sector]
         finite = d_node[np.isfinite(d_node)]
         farthest = float(finite.max()) if finite.size else 0.0
         magnitude = 1.0 + np.abs(station - slots.residual_m) + station + farthest
         magnitude += np.abs(slots.due_s - view.now_s) * view.speed_mps
+        magnitude += abs(view.now_s) * view.speed_mps
         weights = 1.0 + cfg.misguide_weight + cfg.slack_weight + cfg.travel_weight
         return saving_reach_m(
             slots.due_s,

@@ -150,6 +150,8 @@ def test_config__rejects_bad_weights() -> None:
         HybridKMConfig(alpha=-1)
     with pytest.raises(ValueError, match="travel_weight"):
         HybridKMConfig(travel_weight=-0.1)
+    with pytest.raises(ValueError, match="slack_weight must be finite"):
+        HybridKMConfig(slack_weight=float("inf"))
     with pytest.raises(ValueError, match="hold_s"):
         HybridKMConfig(hold_s=0.0)
     with pytest.raises(ValueError, match="placement"):
