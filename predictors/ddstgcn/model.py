@@ -516,6 +516,10 @@ def _rebuild_patterns(module: nn.Module, incompatible: object) -> None:
     """``load_state_dict`` post-hook of :class:`DDSTGCN`: patterns from the loaded edges."""
     assert isinstance(module, DDSTGCN)
     module._build_patterns(module.graph_edges.cpu().numpy(), module.hyper_edges.cpu().numpy())
+    device = module.graph_edges.device  # a model loaded where it runs keeps its patterns there
+    for name, child in module.named_children():
+        if isinstance(child, SparsePattern):
+            setattr(module, name, child.to(device))
 
 
 class EmbeddedDDSTGCN(EmbeddedBackbone):
