@@ -116,7 +116,7 @@ class TemporalConv(nn.Module):
             return torch.sigmoid(out) if self.activation == "sigmoid" else out
         residual = self.align(x)[:, :, :, self.kernel - 1 :]  # (batch, c_out, nodes, frames')
         if self.activation == "glu":
-            p, q = out[:, : self.c_out], out[:, self.c_out :]
+            p, q = torch.split(out, self.c_out, dim=1)  # one copy back, not two zero-filled
             return (p + residual) * torch.sigmoid(q)
         return torch.relu(out + residual)
 
