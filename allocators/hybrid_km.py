@@ -81,7 +81,7 @@ from allocators.hybrid_terms import (
     uncertainty_cost,
 )
 from allocators.registry import register
-from allocators.slots import Slots, slots_from_forecast
+from allocators.slots import NodeDistances, Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
 from warehouse_env.matching import (
@@ -180,13 +180,7 @@ class HybridKMAllocator:
                 self._residual = _centre_residual(warehouse, anchors)[:, None]
             else:
                 self._nodes, self._residual = anchors.nodes, anchors.residual_m
-            # Distances from every node to the slots' nodes, node by node (one row of under a
-            # kilobyte per robot instead of a read per robot from each target's row of a table
-            # that may hold gigabytes; 36 MB on warehouse_large); the same values as the table's.
-            self._slot_nodes = np.unique(self._nodes)
-            every_node = np.arange(warehouse.roadmap.num_nodes)
-            to_slot_nodes = warehouse.distances.matrix(every_node, self._slot_nodes)
-            self._to_slot_nodes = np.ascontiguousarray(to_slot_nodes)  # (num_nodes, slot nodes)
+            self._to_slot_nodes = NodeDistances(warehouse, self._nodes)
             self._anchors_for = warehouse
 
     # ------------------------------------------------------------------ forecasts
@@ -354,7 +348,7 @@ class HybridKMAllocator:
         # Slots.
         if n_slot:
             uniq, where = np.unique(slots.node, return_inverse=True)
-            d_node = self._distances_to(view, node, uniq) + delay_m[:, None]  # (robots, nodes)
+            d_node = self._to_slot_nodes.matrix(node, uniq) + delay_m[:, None]  # (robots, nodes)
             u, confidence = self.slot_terms(slots)
             column = cfg.alpha * u + cfg.sigma * eta[slots.sector]  # (slots,)
             station = self._station_m[slots.sector]  # (slots,)
@@ -408,17 +402,6 @@ class HybridKMAllocator:
                 block[rows] -= np.where(here, cfg.hysteresis, 0.0)
             cost[:, n_real:] = block
         return cost, real_tasks
-
-    def _distances_to(
-        self, view: AllocationView, node: np.ndarray, targets: np.ndarray
-    ) -> np.ndarray:
-        """``distances.matrix(node, targets)``, read from the slot nodes' table when ``targets``
-        (ascending) are all slot nodes (clairvoyant-km's pickups are not). # (nodes, targets)"""
-        col = np.searchsorted(self._slot_nodes, targets)
-        col = np.minimum(col, self._slot_nodes.size - 1)
-        if self._slot_nodes.size and (self._slot_nodes[col] == targets).all():
-            return np.take(self._to_slot_nodes[node], col, axis=1)
-        return view.warehouse.distances.matrix(node, targets)
 
     def _reach(
         self, view: AllocationView, d_node: np.ndarray, slots: Slots, confidence: np.ndarray
@@ -512,19 +495,6 @@ def _centre_residual(warehouse: Warehouse, anchors: SectorAnchors) -> np.ndarray
     return out
 
 
-class ZeroForecaster:
-    """Forecasts no task anywhere: Hybrid-KM with it is ``null-km`` (re-matching, no foresight)."""
-
-    name = "zero"
-
-    def __init__(self, horizon: int = 64) -> None:
-        self.horizon = horizon
-
-    def predict(self, history: TaskFlowDataset) -> Forecast:
-        zeros = np.zeros((history.num_sectors, self.horizon))
-        return Forecast(zeros, zeros, frame=history.num_frames, frame_s=history.interval_s)
-
-
 def _make_hybrid(**kwargs: Any) -> HybridKMAllocator:
     return HybridKMAllocator(**kwargs)
 
@@ -533,14 +503,5 @@ def _make_oracle(**kwargs: Any) -> HybridKMAllocator:
     return HybridKMAllocator(forecaster=None, oracle=True, **kwargs)
 
 
-def _make_null(**kwargs: Any) -> HybridKMAllocator:
-    kwargs.pop("forecaster", None)
-    kwargs.pop("past", None)
-    policy = HybridKMAllocator(forecaster=ZeroForecaster(), **kwargs)
-    policy.name = "null-km"
-    return policy
-
-
 register("hybrid-km", _make_hybrid)
 register("oracle-km", _make_oracle)
-register("null-km", _make_null)

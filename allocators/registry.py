@@ -37,4 +37,4 @@ def make(name: str, **kwargs: Any) -> Allocator:
 
 def _load_builtins() -> None:
     # Importing the policy modules registers them.
-    from allocators import clairvoyant_km, classic_km, greedy, hybrid_km  # noqa: F401
+    from allocators import clairvoyant_km, classic_km, greedy, hybrid_km, null_km  # noqa: F401
