@@ -155,7 +155,8 @@ class NodeDistances:
 
     A matching reads one row of under a kilobyte per robot here, instead of one read per robot
     from each target's row of a distance table that may hold gigabytes (cache misses); the
-    values are the table's (36 MB on ``warehouse_large`` for 29 sectors x 4 anchors).
+    values are the table's (36 MB on ``warehouse_large`` for 29 sectors x 4 anchors), built at
+    the first read that needs them (clairvoyant-km, whose slots are pickups, never does).
 
     Args:
         warehouse: The map and its distance table.
@@ -164,10 +165,22 @@ class NodeDistances:
 
     def __init__(self, warehouse: Warehouse, targets: np.ndarray) -> None:
         self.targets = np.unique(np.asarray(targets, dtype=np.int64))  # (k,) ascending
-        self._distances = warehouse.distances
-        every_node = np.arange(warehouse.roadmap.num_nodes)
-        table = warehouse.distances.matrix(every_node, self.targets)
-        self.table = np.ascontiguousarray(table)  # (num_nodes, k)
+        self._warehouse = warehouse
+        self._table: np.ndarray | None = None
+
+    @property
+    def table(self) -> np.ndarray:
+        """The distances from every node to each target. # (num_nodes, k) float64"""
+        if self._table is None:
+            every_node = np.arange(self._warehouse.roadmap.num_nodes)
+            table = self._warehouse.distances.matrix(every_node, self.targets)
+            self._table = np.ascontiguousarray(table)
+        return self._table
+
+    @property
+    def built(self) -> bool:
+        """Whether :attr:`table` has been built."""
+        return self._table is not None
 
     def matrix(self, from_nodes: np.ndarray, to_nodes: np.ndarray) -> np.ndarray:
         """``DistanceTable.matrix(from_nodes, to_nodes)``: from this table when every one of
@@ -176,4 +189,4 @@ class NodeDistances:
         col = np.minimum(np.searchsorted(self.targets, to_nodes), max(self.targets.size - 1, 0))
         if self.targets.size and (self.targets[col] == to_nodes).all():
             return np.take(self.table[from_nodes], col, axis=1)
-        return self._distances.matrix(from_nodes, to_nodes)
+        return self._warehouse.distances.matrix(from_nodes, to_nodes)

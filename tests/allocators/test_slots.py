@@ -69,10 +69,16 @@ def test_node_distances__equal_the_distance_table_for_targets_and_others() -> No
     warehouse = Warehouse.from_preset("small")
     anchors = sector_anchors(warehouse, 3).nodes  # (λ, 3)
     table = NodeDistances(warehouse, anchors)
-    assert table.table.shape == (warehouse.roadmap.num_nodes, np.unique(anchors).size)
     rng = np.random.default_rng(0)
     robots = rng.integers(0, warehouse.roadmap.num_nodes, 40)
-    for targets in (table.targets[::2], table.targets[::-1], warehouse.roadmap.storage_nodes[:7]):
+    others = warehouse.roadmap.storage_nodes[~np.isin(warehouse.roadmap.storage_nodes, anchors)]
+    np.testing.assert_array_equal(
+        table.matrix(robots, others[:7]), warehouse.distances.matrix(robots, others[:7])
+    )
+    assert not table.built  # reads of other nodes never build it (clairvoyant-km's pickups)
+    for targets in (table.targets[::2], table.targets[::-1], others[:7]):
         np.testing.assert_array_equal(
             table.matrix(robots, targets), warehouse.distances.matrix(robots, targets)
         )
+    assert table.built
+    assert table.table.shape == (warehouse.roadmap.num_nodes, np.unique(anchors).size)
