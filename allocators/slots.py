@@ -186,6 +186,8 @@ class NodeDistances:
         """``DistanceTable.matrix(from_nodes, to_nodes)``: from this table when every one of
         ``to_nodes`` is a target, else from the distance table (clairvoyant-km's pickups).
         # (from, to) float64"""
+        if np.size(to_nodes) == 0:
+            return np.zeros((np.size(from_nodes), 0))
         col = np.minimum(np.searchsorted(self.targets, to_nodes), max(self.targets.size - 1, 0))
         if self.targets.size and (self.targets[col] == to_nodes).all():
             return np.take(self.table[from_nodes], col, axis=1)

@@ -75,6 +75,7 @@ def test_node_distances__equal_the_distance_table_for_targets_and_others() -> No
     np.testing.assert_array_equal(
         table.matrix(robots, others[:7]), warehouse.distances.matrix(robots, others[:7])
     )
+    assert table.matrix(robots, others[:0]).shape == (40, 0)
     assert not table.built  # reads of other nodes never build it (clairvoyant-km's pickups)
     for targets in (table.targets[::2], table.targets[::-1], others[:7]):
         np.testing.assert_array_equal(
