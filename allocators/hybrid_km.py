@@ -81,9 +81,10 @@ from allocators.hybrid_terms import (
     uncertainty_cost,
 )
 from allocators.registry import register
-from allocators.slots import NodeDistances, Slots, slots_from_forecast
+from allocators.slots import Slots, slots_from_forecast
 from warehouse_env.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.distances import NodeDistances
 from warehouse_env.matching import (
     BIG,
     RealTaskWeights,
@@ -180,7 +181,7 @@ class HybridKMAllocator:
                 self._residual = _centre_residual(warehouse, anchors)[:, None]
             else:
                 self._nodes, self._residual = anchors.nodes, anchors.residual_m
-            self._to_slot_nodes = NodeDistances(warehouse, self._nodes)
+            self._to_slot_nodes = NodeDistances(warehouse.distances, self._nodes)
             self._anchors_for = warehouse
 
     # ------------------------------------------------------------------ forecasts

@@ -23,8 +23,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from warehouse_env.warehouse import Warehouse
-
 
 @dataclass(frozen=True, eq=False)
 class Slots:
@@ -148,47 +146,3 @@ def slots_from_future(publish_s: np.ndarray, pickup: np.ndarray, sector: np.ndar
         rank=rank,
         expected=np.ones(sector.size) * np.inf,
     )
-
-
-class NodeDistances:
-    """Distances from every node to a fixed set of targets (the slots' anchors), node by node.
-
-    A matching reads one row of under a kilobyte per robot here, instead of one read per robot
-    from each target's row of a distance table that may hold gigabytes (cache misses); the
-    values are the table's (36 MB on ``warehouse_large`` for 29 sectors x 4 anchors), built at
-    the first read that needs them (clairvoyant-km, whose slots are pickups, never does).
-
-    Args:
-        warehouse: The map and its distance table.
-        targets: The fixed targets, any shape and order.
-    """
-
-    def __init__(self, warehouse: Warehouse, targets: np.ndarray) -> None:
-        self.targets = np.unique(np.asarray(targets, dtype=np.int64))  # (k,) ascending
-        self._warehouse = warehouse
-        self._table: np.ndarray | None = None
-
-    @property
-    def table(self) -> np.ndarray:
-        """The distances from every node to each target. # (num_nodes, k) float64"""
-        if self._table is None:
-            every_node = np.arange(self._warehouse.roadmap.num_nodes)
-            table = self._warehouse.distances.matrix(every_node, self.targets)
-            self._table = np.ascontiguousarray(table)
-        return self._table
-
-    @property
-    def built(self) -> bool:
-        """Whether :attr:`table` has been built."""
-        return self._table is not None
-
-    def matrix(self, from_nodes: np.ndarray, to_nodes: np.ndarray) -> np.ndarray:
-        """``DistanceTable.matrix(from_nodes, to_nodes)``: from this table when every one of
-        ``to_nodes`` is a target, else from the distance table (clairvoyant-km's pickups).
-        # (from, to) float64"""
-        if np.size(to_nodes) == 0:
-            return np.zeros((np.size(from_nodes), 0))
-        col = np.minimum(np.searchsorted(self.targets, to_nodes), max(self.targets.size - 1, 0))
-        if self.targets.size and (self.targets[col] == to_nodes).all():
-            return np.take(self.table[from_nodes], col, axis=1)
-        return self._warehouse.distances.matrix(from_nodes, to_nodes)

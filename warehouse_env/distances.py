@@ -344,3 +344,48 @@ class DistanceTable:
     def _lazy_row(self, target: int) -> np.ndarray:
         self._lazy.move_to_end(target)
         return self._lazy[target]
+
+
+class NodeDistances:
+    """Distances from every node to a fixed set of targets, node by node.
+
+    For reads of many nodes against the same few targets on every step (the slots' anchors in
+    Hybrid-KM, the pre-positioning targets in the env's observation): one row of under a
+    kilobyte per node here, instead of one read per node from each target's row of a
+    :class:`DistanceTable` that may hold gigabytes (cache misses). The values are the table's;
+    the block is built at the first read that needs it (36 MB on ``warehouse_large`` for 116
+    targets).
+
+    Args:
+        table: The distance table.
+        targets: The fixed targets, any shape and order.
+    """
+
+    def __init__(self, table: DistanceTable, targets: np.ndarray) -> None:
+        self.targets = np.unique(np.asarray(targets, dtype=np.int64))  # (k,) ascending
+        self._distances = table
+        self._block: np.ndarray | None = None
+
+    @property
+    def block(self) -> np.ndarray:
+        """The distances from every node to each target. # (num_nodes, k) float64"""
+        if self._block is None:
+            every_node = np.arange(self._distances.roadmap.num_nodes)
+            self._block = np.ascontiguousarray(self._distances.matrix(every_node, self.targets))
+        return self._block
+
+    @property
+    def built(self) -> bool:
+        """Whether :attr:`block` has been built."""
+        return self._block is not None
+
+    def matrix(self, from_nodes: np.ndarray, to_nodes: np.ndarray) -> np.ndarray:
+        """``DistanceTable.matrix(from_nodes, to_nodes)``, the same values: from :attr:`block`
+        when every one of ``to_nodes`` is a target, else from the table.
+        # (from, to) float64"""
+        if np.size(to_nodes) == 0:
+            return np.zeros((np.size(from_nodes), 0))
+        col = np.minimum(np.searchsorted(self.targets, to_nodes), max(self.targets.size - 1, 0))
+        if self.targets.size and (self.targets[col] == to_nodes).all():
+            return np.take(self.block[from_nodes], col, axis=1)
+        return self._distances.matrix(from_nodes, to_nodes)

@@ -5,9 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from allocators.slots import NodeDistances, slot_times, slots_from_forecast, slots_from_future
-from warehouse_env.placement import sector_anchors
-from warehouse_env.warehouse import Warehouse
+from allocators.slots import slot_times, slots_from_forecast, slots_from_future
 
 
 def test_slot_times__kth_slot_is_due_where_the_cumulative_count_reaches_k_minus_half() -> None:
@@ -63,23 +61,3 @@ def test_slot_times__empty_forecast_gives_no_slot() -> None:
     sector, rank, due, total = slot_times(np.zeros((3, 4)), 0.0, 0.0, 30.0, np.zeros(3), 50)
     assert sector.size == rank.size == due.size == 0
     assert total.tolist() == pytest.approx([0.0, 0.0, 0.0])
-
-
-def test_node_distances__equal_the_distance_table_for_targets_and_others() -> None:
-    warehouse = Warehouse.from_preset("small")
-    anchors = sector_anchors(warehouse, 3).nodes  # (λ, 3)
-    table = NodeDistances(warehouse, anchors)
-    rng = np.random.default_rng(0)
-    robots = rng.integers(0, warehouse.roadmap.num_nodes, 40)
-    others = warehouse.roadmap.storage_nodes[~np.isin(warehouse.roadmap.storage_nodes, anchors)]
-    np.testing.assert_array_equal(
-        table.matrix(robots, others[:7]), warehouse.distances.matrix(robots, others[:7])
-    )
-    assert table.matrix(robots, others[:0]).shape == (40, 0)
-    assert not table.built  # reads of other nodes never build it (clairvoyant-km's pickups)
-    for targets in (table.targets[::2], table.targets[::-1], others[:7]):
-        np.testing.assert_array_equal(
-            table.matrix(robots, targets), warehouse.distances.matrix(robots, targets)
-        )
-    assert table.built
-    assert table.table.shape == (warehouse.roadmap.num_nodes, np.unique(anchors).size)

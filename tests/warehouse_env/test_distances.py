@@ -16,11 +16,13 @@ from scipy.sparse.csgraph import dijkstra
 
 from tests.conftest import MAPS_DIR
 from warehouse_env.distance_cache import cache_key, cache_paths
-from warehouse_env.distances import DistanceTable, default_cache_dir
+from warehouse_env.distances import DistanceTable, NodeDistances, default_cache_dir
 from warehouse_env.layouts import LayoutConfig, generate_layout
 from warehouse_env.mapfile import load_octile_map
+from warehouse_env.placement import sector_anchors
 from warehouse_env.roadmap import Roadmap
 from warehouse_env.types import NodeRole
+from warehouse_env.warehouse import Warehouse
 
 SMALL_MAP = MAPS_DIR / "warehouse_small.map"
 
@@ -651,3 +653,24 @@ def test_distances__warehouse_from_file_caps_the_table_memory() -> None:
     np.testing.assert_array_equal(
         capped.distances.matrix(nodes, nodes), whole.distances.matrix(nodes, nodes)
     )
+
+
+def test_node_distances__equal_the_distance_table_for_targets_and_others() -> None:
+    warehouse = Warehouse.from_preset("small")
+    anchors = sector_anchors(warehouse, 3).nodes  # (λ, 3)
+    table = NodeDistances(warehouse.distances, anchors)
+    rng = np.random.default_rng(0)
+    robots = rng.integers(0, warehouse.roadmap.num_nodes, 40)
+    others = warehouse.roadmap.storage_nodes[~np.isin(warehouse.roadmap.storage_nodes, anchors)]
+    np.testing.assert_array_equal(
+        table.matrix(robots, others[:7]), warehouse.distances.matrix(robots, others[:7])
+    )
+    assert table.matrix(robots, others[:0]).shape == (40, 0)
+    assert not table.built  # reads of other nodes never build it (clairvoyant-km's pickups)
+    repeated = np.concatenate([table.targets[::-1], table.targets[:3]])  # the env's may repeat
+    for targets in (table.targets[::2], repeated, others[:7]):
+        np.testing.assert_array_equal(
+            table.matrix(robots, targets), warehouse.distances.matrix(robots, targets)
+        )
+    assert table.built
+    assert table.block.shape == (warehouse.roadmap.num_nodes, np.unique(anchors).size)

@@ -35,6 +35,7 @@ import numpy as np
 from gymnasium import spaces
 
 from warehouse_env.allocation import AssignKind, Assignment
+from warehouse_env.distances import NodeDistances
 from warehouse_env.layouts import DEFAULT_LOAD, PRESETS, check_load, preset
 from warehouse_env.mapfile import bundled_maps, resolve_map_path
 from warehouse_env.mapscenario import (
@@ -227,14 +228,9 @@ class DecisionCore:
         roadmap = warehouse.roadmap
         self.extent_m = float(max(1.0, roadmap.xy.max()))
         to_centres = warehouse.distances.rows(warehouse.sectors.centre)
-        # Distances from every node to the pre-positioning targets (centres, then candidates),
-        # node by node: the observation reads one short row per robot instead of one read per
-        # robot from each target's row of a table that may hold gigabytes. Same values.
-        fixed_targets = np.concatenate([warehouse.sectors.centre, self.candidate_nodes])
-        every_node = np.arange(roadmap.num_nodes)
-        self._to_targets = np.ascontiguousarray(
-            warehouse.distances.matrix(every_node, fixed_targets)
-        )  # (num_nodes, num_targets)
+        # The pre-positioning targets (centres, then candidates), read node by node.
+        self._fixed_targets = np.concatenate([warehouse.sectors.centre, self.candidate_nodes])
+        self._to_targets = NodeDistances(warehouse.distances, self._fixed_targets)
         self._max_distance = float(max(1.0, to_centres[np.isfinite(to_centres)].max()))
         self.scenario: Scenario | None = None
         self.sim: Simulator | None = None
@@ -319,7 +315,7 @@ class DecisionCore:
         delay_m = delay[:, None] * sim.config.speed_mps
         pickups = sim.tasks.pickup[open_ids]
         cost[:, :m] = self.warehouse.distances.matrix(node, pickups) + delay_m
-        cost[:, k:] = np.take(self._to_targets, node, axis=0) + delay_m
+        cost[:, k:] = self._to_targets.matrix(node, self._fixed_targets) + delay_m
         mask = np.zeros((r, self.num_candidates), dtype=np.int8)
         mask[:, 0] = 1
         free = state != RobotState.LOADED
