@@ -5,7 +5,9 @@ Each reference below is the code the model ran before the CPU speed-ups (the mas
 graph masked and row-normalised in three passes, ``nn.MultiheadAttention`` re-projecting every
 key at every forecast step, ten ``forecast_dim`` projections summed one by one), kept here
 verbatim as functions of the modules so that the new forward can be compared with it: same
-weights, same seed, same outputs and gradients up to float round-off.
+weights, same seed, same outputs and gradients up to float round-off. The formed powers
+themselves come from ``graph_powers``, which did not change (it moved from ``blocks`` to
+``graphs``; ``test_d2stgnn`` checks it by hand).
 """
 
 from __future__ import annotations
@@ -41,19 +43,6 @@ MODEL_RTOL = 1e-4
 
 
 # ------------------------------------------------------------------------------- references
-def reference_graph_powers(graph: torch.Tensor, order: int) -> list[torch.Tensor]:
-    """The former ``graph_powers``: every masked power formed."""
-    n = graph.shape[-1]
-    mask = 1.0 - torch.eye(n, device=graph.device, dtype=graph.dtype)  # (N, N)
-    powers = []
-    power = graph
-    for k in range(order):
-        if k > 0:
-            power = power @ graph
-        powers.append(power * mask)
-    return powers
-
-
 def reference_residual_decomposition(
     x: torch.Tensor, backcast: torch.Tensor, norm: nn.Module
 ) -> torch.Tensor:
@@ -199,7 +188,7 @@ def reference_learner(
         graph = reference_scores(learner, feats) * (mask + 1e-7)  # (batch, nodes, nodes)
         degree = graph.sum(dim=-1, keepdim=True)
         graph = graph / torch.where(degree > 0, degree, torch.ones_like(degree))
-        graphs.extend(reference_graph_powers(graph, learner.order))
+        graphs.extend(graph_powers(graph, learner.order))
     return graphs
 
 
@@ -221,10 +210,10 @@ def reference_supports(
             )
         )
     if model.config.adaptive_graph:
-        supports.extend(reference_graph_powers(model.adaptive_graph(), order))
+        supports.extend(graph_powers(model.adaptive_graph(), order))
     if model.config.predefined_graph:
-        supports.extend(reference_graph_powers(model.transitions[0], order))
-        supports.extend(reference_graph_powers(model.transitions[1], order))
+        supports.extend(graph_powers(model.transitions[0], order))
+        supports.extend(graph_powers(model.transitions[1], order))
     return supports
 
 
@@ -327,13 +316,6 @@ def _model(config: D2STGNNConfig, n: int, features: int = 3, seed: int = 0) -> D
 
 
 # ------------------------------------------------------------------------------- components
-@pytest.mark.parametrize("order", [1, 2, 3])
-def test_graph_powers__equal_the_former_ones(order: int) -> None:
-    graph = torch.softmax(torch.randn(3, 9, 9), dim=-1)
-    _close(graph_powers(graph, order), reference_graph_powers(graph, order))
-    _close(graph_powers(graph[0], order), reference_graph_powers(graph[0], order))
-
-
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
 def test_power_diagonals__are_the_diagonals_of_the_formed_powers(order: int) -> None:
     graph = torch.softmax(torch.randn(2, 3, 7, 7), dim=-1)
@@ -392,10 +374,10 @@ def _formed(
     supports: list[torch.Tensor] = []
     for i in range(0 if dynamic is None else dynamic.shape[1]):
         assert dynamic is not None
-        supports.extend(reference_graph_powers(dynamic[:, i], order))
+        supports.extend(graph_powers(dynamic[:, i], order))
     for i in range(0 if static is None else static.shape[0]):
         assert static is not None
-        supports.extend(reference_graph_powers(static[i], order))
+        supports.extend(graph_powers(static[i], order))
     return supports
 
 
