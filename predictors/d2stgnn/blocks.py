@@ -235,18 +235,8 @@ class DiffusionBlock(nn.Module):
         x_dif: torch.Tensor,
         supports: DiffusionGraphs | list[torch.Tensor],
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Runs the block.
-
-        Args:
-            x: The layer input. # (batch, frames, nodes, hidden)
-            x_dif: Its gated diffusion part. # (batch, frames, nodes, hidden)
-            supports: See :meth:`LocalizedSTConv.forward`.
-
-        Returns:
-            ``(rest, forecast)``: the input of the inherent block
-            ``(batch, frames - k_t + 1, nodes, hidden)`` and the forecast states
-            ``(batch, steps, nodes, forecast_dim)``.
-        """
+        """:meth:`states`, then the forecast projection: ``(rest, forecast)``, the forecast
+        ``(batch, steps, nodes, forecast_dim)``. Arguments as :meth:`states`."""
         rest, states = self.states(x, x_dif, supports)
         return rest, self.forecast_fc(states)  # (batch, steps, nodes, forecast_dim)
 
@@ -256,7 +246,7 @@ class DiffusionBlock(nn.Module):
         x_dif: torch.Tensor,
         supports: DiffusionGraphs | list[torch.Tensor],
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`forward` without the forecast projection ``forecast_fc``.
+        """Runs the block up to the forecast projection ``forecast_fc``.
 
         Args:
             x: The layer input. # (batch, frames, nodes, hidden)
@@ -264,8 +254,9 @@ class DiffusionBlock(nn.Module):
             supports: See :meth:`LocalizedSTConv.forward`.
 
         Returns:
-            ``(rest, states)``: the rest as in :meth:`forward` and the forecast states in the
-            hidden space ``(batch, steps, nodes, hidden)``.
+            ``(rest, states)``: the input of the inherent block
+            ``(batch, frames - k_t + 1, nodes, hidden)`` and the forecast states in the hidden
+            space ``(batch, steps, nodes, hidden)``.
         """
         hidden = self.conv(x_dif, supports)  # (batch, frames', nodes, hidden)
         states = [hidden[:, -1:]]  # (batch, 1, nodes, hidden) each
@@ -360,28 +351,21 @@ class InherentBlock(nn.Module):
         self.norm = nn.LayerNorm(hidden) if backcast else None
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
-        """Runs the block.
-
-        Args:
-            x: The inherent signal. # (batch, frames, nodes, hidden)
-
-        Returns:
-            ``(rest, forecast)``: the next layer's input ``(batch, frames, nodes, hidden)``
-            (None without the backcast branch) and the forecast states
-            ``(batch, steps, nodes, forecast_dim)``.
-        """
+        """:meth:`states`, then the forecast projection: ``(rest, forecast)``, the forecast
+        ``(batch, steps, nodes, forecast_dim)``."""
         rest, states = self.states(x)
         return rest, self.forecast_fc(states)  # (batch, steps, nodes, forecast_dim)
 
     def states(self, x: torch.Tensor) -> tuple[torch.Tensor | None, torch.Tensor]:
-        """:meth:`forward` without the forecast projection ``forecast_fc``.
+        """Runs the block up to the forecast projection ``forecast_fc``.
 
         Args:
             x: The inherent signal. # (batch, frames, nodes, hidden)
 
         Returns:
-            ``(rest, states)``: the rest as in :meth:`forward` and the forecast states in the
-            hidden space ``(batch, steps, nodes, hidden)`` (a strided view).
+            ``(rest, states)``: the next layer's input ``(batch, frames, nodes, hidden)`` (None
+            without the backcast branch) and the forecast states in the hidden space
+            ``(batch, steps, nodes, hidden)`` (a strided view).
         """
         b, t, n, d = x.shape
         seq = x.permute(1, 0, 2, 3).reshape(t, b * n, d)  # (frames, batch * nodes, hidden)

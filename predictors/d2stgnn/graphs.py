@@ -233,18 +233,7 @@ class DynamicGraphLearner(nn.Module):
         time_last: torch.Tensor | None,
         masks: torch.Tensor,
     ) -> list[torch.Tensor]:
-        """The masked powers of the dynamic graphs, formed (see :meth:`graphs`).
-
-        Args:
-            counts: The scaled count history. # (batch, frames, nodes)
-            source: ``E_u``. # (nodes, node_dim)
-            target: ``E_d``. # (nodes, node_dim)
-            time_last: Time embeddings of the last frame or None. # (batch, nodes, time_dim)
-            masks: Forward and backward transition matrices. # (2, nodes, nodes)
-
-        Returns:
-            ``2 k_s`` matrices ``(batch, nodes, nodes)``: the masked powers of the forward
-            graph, then of the backward one.
-        """
+        """The masked powers of :meth:`graphs`, formed: ``2 k_s`` matrices ``(batch, nodes,
+        nodes)``, the forward graph's, then the backward one's. Arguments as :meth:`graphs`."""
         graphs = self.graphs(counts, source, target, time_last, masks)
         return [*graph_powers(graphs[:, 0], self.order), *graph_powers(graphs[:, 1], self.order)]

@@ -131,21 +131,9 @@ class DecoupledLayer(nn.Module):
         target: torch.Tensor,
         time_emb: torch.Tensor | None,
     ) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:
-        """Runs the layer.
-
-        Args:
-            x: ``(batch, frames, nodes, hidden)``.
-            supports: The graphs of the pass (or their masked powers, formed).
-            source: ``E_u``. # (nodes, node_dim)
-            target: ``E_d``. # (nodes, node_dim)
-            time_emb: Time embeddings of the whole (padded) input or None.
-                # (batch, input frames, nodes, time_dim)
-
-        Returns:
-            ``(next input (batch, frames - k_t + 1, nodes, hidden) or None for the last layer,
-            diffusion forecast, inherent forecast)``, the forecasts
-            ``(batch, steps, nodes, forecast_dim)``.
-        """
+        """:meth:`states`, then both blocks' forecast projections: ``(next input or None,
+        diffusion forecast, inherent forecast)``, the forecasts ``(batch, steps, nodes,
+        forecast_dim)``. Arguments as :meth:`states`."""
         out, states_dif, states_inh = self.states(x, supports, source, target, time_emb)
         forecast_dif = self.diffusion.forecast_fc(states_dif)
         return out, forecast_dif, self.inherent.forecast_fc(states_inh)
@@ -162,18 +150,20 @@ class DecoupledLayer(nn.Module):
         target: torch.Tensor,
         time_emb: torch.Tensor | None,
     ) -> tuple[torch.Tensor | None, torch.Tensor, torch.Tensor]:
-        """:meth:`forward` without the blocks' forecast projections.
+        """Runs the layer up to the blocks' forecast projections (the model applies all the
+        layers' projections as one product).
 
         Args:
             x: ``(batch, frames, nodes, hidden)``.
-            supports: See :meth:`forward`.
+            supports: The graphs of the pass (or their masked powers, formed).
             source: ``E_u``. # (nodes, node_dim)
             target: ``E_d``. # (nodes, node_dim)
-            time_emb: See :meth:`forward`.
+            time_emb: Time embeddings of the whole (padded) input or None.
+                # (batch, input frames, nodes, time_dim)
 
         Returns:
-            ``(next input or None, diffusion states, inherent states)``, the states
-            ``(batch, steps, nodes, hidden)``.
+            ``(next input (batch, frames - k_t + 1, nodes, hidden) or None for the last layer,
+            diffusion states, inherent states)``, the states ``(batch, steps, nodes, hidden)``.
         """
         t = x.shape[1]
         frames_emb = None if time_emb is None else time_emb[:, time_emb.shape[1] - t :]
