@@ -301,7 +301,7 @@ class DDSTGCN(nn.Module):
         self.register_buffer("hyper_edges", torch.from_numpy(hyper_edges))
         self.register_buffer("hyper_left", hyper_left)  # (E, N)
         self.register_buffer("hyper_right", hyper_right)  # (N, E)
-        self._build_patterns(graph_edges, hyper_edges)
+        self._build_patterns()
         # Loaded weights of another graph (same sizes) bring other edges: the patterns follow.
         self.register_load_state_dict_post_hook(_rebuild_patterns)
         index = np.arange(num_e)
@@ -429,21 +429,29 @@ class DDSTGCN(nn.Module):
         operators = self.dynamic_operators(x, layer)
         return [m.to_dense() if isinstance(m, SparseMatrix) else m for m in operators]
 
-    def _build_patterns(self, graph_edges: np.ndarray, hyper_edges: np.ndarray) -> None:
-        """The sparse patterns of the graph's edges ``(E_all, 2)`` and the top-k ``(E, 2)``."""
+    def _build_patterns(self) -> None:
+        """The sparse patterns of the graph's edges ``(E_all, 2)`` and the top-k ``(E, 2)``,
+        from the persistent edge buffers, on their device (again after ``load_state_dict``)."""
+        graph_edges = self.graph_edges.cpu().numpy()
+        hyper_edges = self.hyper_edges.cpu().numpy()
+        device = self.graph_edges.device
+
+        def pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]) -> SparsePattern:
+            return SparsePattern(rows, cols, shape).to(device)
+
         n = self.num_nodes
         num_all, num_e = len(graph_edges), len(hyper_edges)
         ends, edge_index = np.nonzero(node_edge_incidence(graph_edges, n))  # M's nonzeros
-        self.graph_left_pattern = SparsePattern(edge_index, ends, (num_all, n))
-        self.graph_right_pattern = SparsePattern(ends, edge_index, (n, num_all))
-        self.forward_pattern = SparsePattern(graph_edges[:, 0], graph_edges[:, 1], (n, n))
-        self.backward_pattern = SparsePattern(graph_edges[:, 1], graph_edges[:, 0], (n, n))
+        self.graph_left_pattern = pattern(edge_index, ends, (num_all, n))
+        self.graph_right_pattern = pattern(ends, edge_index, (n, num_all))
+        self.forward_pattern = pattern(graph_edges[:, 0], graph_edges[:, 1], (n, n))
+        self.backward_pattern = pattern(graph_edges[:, 1], graph_edges[:, 0], (n, n))
         edge_index, ends = np.nonzero(node_edge_incidence(hyper_edges, n).T)  # H's nonzeros
-        self.hyper_left_pattern = SparsePattern(edge_index, ends, (num_e, n))
-        self.hyper_right_pattern = SparsePattern(ends, edge_index, (n, num_e))  # and to_node
+        self.hyper_left_pattern = pattern(edge_index, ends, (num_e, n))
+        self.hyper_right_pattern = pattern(ends, edge_index, (n, num_e))  # and to_node
         index = np.arange(num_e)
-        self.source_pattern = SparsePattern(index, hyper_edges[:, 0], (num_e, n))
-        self.target_pattern = SparsePattern(index, hyper_edges[:, 1], (num_e, n))
+        self.source_pattern = pattern(index, hyper_edges[:, 0], (num_e, n))
+        self.target_pattern = pattern(index, hyper_edges[:, 1], (num_e, n))
 
     def hyperedge_weights(self, x: torch.Tensor, layer: int) -> torch.Tensor:
         """The dynamic hyperedge weights ``W`` of one layer: a GCN of the time-mean node state.
@@ -515,11 +523,7 @@ class DDSTGCN(nn.Module):
 def _rebuild_patterns(module: nn.Module, incompatible: object) -> None:
     """``load_state_dict`` post-hook of :class:`DDSTGCN`: patterns from the loaded edges."""
     assert isinstance(module, DDSTGCN)
-    module._build_patterns(module.graph_edges.cpu().numpy(), module.hyper_edges.cpu().numpy())
-    device = module.graph_edges.device  # a model loaded where it runs keeps its patterns there
-    for name, child in module.named_children():
-        if isinstance(child, SparsePattern):
-            setattr(module, name, child.to(device))
+    module._build_patterns()
 
 
 class EmbeddedDDSTGCN(EmbeddedBackbone):
