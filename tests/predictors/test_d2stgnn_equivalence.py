@@ -5,9 +5,9 @@ Each reference below is the code the model ran before the CPU speed-ups (the mas
 graph masked and row-normalised in three passes, ``nn.MultiheadAttention`` re-projecting every
 key at every forecast step, ten ``forecast_dim`` projections summed one by one), kept here
 verbatim as functions of the modules so that the new forward can be compared with it: same
-weights, same seed, same outputs and gradients up to float round-off. The formed powers
-themselves come from ``graph_powers``, which did not change (it moved from ``blocks`` to
-``graphs``; ``test_d2stgnn`` checks it by hand).
+weights, same seed, same outputs and gradients up to float round-off. Pieces that did
+not change are called, not copied: ``graph_powers`` (it moved from ``blocks`` to ``graphs``;
+``test_d2stgnn`` checks it by hand), ``residual_decomposition`` and the positional encoding.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from predictors.d2stgnn.blocks import (
     EstimationGate,
     InherentBlock,
     LocalizedSTConv,
-    PositionalEncoding,
+    residual_decomposition,
 )
 from predictors.d2stgnn.graphs import DiffusionGraphs, graph_powers, power_diagonals
 from predictors.d2stgnn.model import DecoupledLayer
@@ -43,13 +43,6 @@ MODEL_RTOL = 1e-4
 
 
 # ------------------------------------------------------------------------------- references
-def reference_residual_decomposition(
-    x: torch.Tensor, backcast: torch.Tensor, norm: nn.Module
-) -> torch.Tensor:
-    """The former ``residual_decomposition``."""
-    return norm(x - torch.relu(backcast))
-
-
 def reference_gate_values(
     gate: EstimationGate,
     source: torch.Tensor,
@@ -115,17 +108,8 @@ def reference_diffusion(
         states.append(reference_conv(block.conv, torch.cat(recent, dim=1), supports))
     forecast = block.forecast_fc(torch.cat(states, dim=1))  # (batch, steps, nodes, fc)
     backcast = block.backcast_fc(hidden)  # (batch, frames', nodes, hidden)
-    rest = reference_residual_decomposition(
-        x[:, x.shape[1] - hidden.shape[1] :], backcast, block.norm
-    )
+    rest = residual_decomposition(x[:, x.shape[1] - hidden.shape[1] :], backcast, block.norm)
     return rest, forecast
-
-
-def reference_position(
-    module: PositionalEncoding, x: torch.Tensor, offset: int = 0
-) -> torch.Tensor:
-    """The former ``PositionalEncoding.forward``."""
-    return module.dropout(x + module.pe[offset : offset + x.shape[0]])
 
 
 def reference_attend(block: InherentBlock, query: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
@@ -145,14 +129,12 @@ def reference_inherent(
     for i in range(t):
         state = block.gru(seq[i], state)
         states.append(state)
-    keys = reference_position(block.position, block.rnn_dropout(torch.stack(states)))
+    keys = block.position(block.rnn_dropout(torch.stack(states)))
     z = reference_attend(block, keys, keys)  # (frames, batch * nodes, hidden)
     outputs = [z[-1:]]
     for step in range(1, block.steps):
         state = block.gru(outputs[-1][0], state)
-        new_key = reference_position(
-            block.position, block.rnn_dropout(state[None]), offset=t + step - 1
-        )
+        new_key = block.position(block.rnn_dropout(state[None]), offset=t + step - 1)
         keys = torch.cat([keys, new_key], dim=0)
         outputs.append(reference_attend(block, new_key, keys))
     forecast = torch.cat(outputs, dim=0).reshape(block.steps, b, n, d).transpose(0, 1)
@@ -160,7 +142,7 @@ def reference_inherent(
     if block.backcast_fc is None or block.norm is None:
         return None, forecast
     backcast = block.backcast_fc(z.reshape(t, b, n, d).transpose(0, 1))
-    return reference_residual_decomposition(x, backcast, block.norm), forecast
+    return residual_decomposition(x, backcast, block.norm), forecast
 
 
 def reference_scores(learner: DynamicGraphLearner, feats: torch.Tensor) -> torch.Tensor:
