@@ -17,6 +17,13 @@ For every (sector count, model) pair a fresh subprocess (so that its peak RSS is
    the trainer chose (windows per forward/backward pass: a batch whose activations would pass
    ``TrainConfig.activation_budget_mb`` is split, so the peak follows the micro-batch).
 
+4. counts the **floor**: the FLOPs of the matrix products and convolutions of one training
+   step and one forecast per window (sparse operators by their non-zeros;
+   :mod:`benchmarks.flop_floor`), times the epoch's windows, over this core's square-product
+   speed (``GFLOP/epoch`` and ``floor s``). No code can train the epoch faster on this core
+   without changing the maths: what separates ``s/epoch`` from ``floor s`` is element-wise
+   work, memory traffic and the products' lower speed on tall, thin shapes.
+
 ``--clock cpu`` times the same epochs in CPU seconds of the process (``time.process_time``
 in place of the trainer's ``time.perf_counter``): on one thread that is the wall time the epoch
 would take on an idle machine, and it is far less noisy on a shared one.
@@ -42,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.flop_floor import gemm_peak_gflops, step_flops
+
 LEARNED = ("stgcn", "graph-wavenet", "ddstgcn", "stsgcn", "d2stgnn", "tdtgcn")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 COLUMNS = (
@@ -53,6 +62,8 @@ COLUMNS = (
     "micro-batch",
     "epochs",
     "windows",
+    "GFLOP/epoch",
+    "floor s",
 )
 
 
@@ -126,6 +137,11 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     report = predictor.fit(dataset)
     seconds = statistics.median(report.seconds_per_epoch) * scale
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    train_flops, eval_flops = window_flops(
+        predictor, dataset.num_sectors, report.micro_batch_size, args.seed
+    )
+    epoch_gflop = (full["train"] * train_flops + full["val"] * eval_flops) / 1e9
+    peak_gflops = gemm_peak_gflops()
     return {
         "sectors": args.worker_sectors,
         "model": args.worker,
@@ -138,7 +154,45 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         "windows": full["train"],
         "parameters": report.num_parameters,
         "micro_batch_size": report.micro_batch_size,
+        "train_gflop_per_window": train_flops / 1e9,
+        "eval_gflop_per_window": eval_flops / 1e9,
+        "gflop/epoch": epoch_gflop,
+        "gemm_peak_gflops": peak_gflops,
+        "floor s": epoch_gflop / peak_gflops,
     }
+
+
+def window_flops(predictor: Any, sectors: int, windows: int, seed: int) -> tuple[float, float]:
+    """FLOPs a window costs in products and convolutions: a training step, then a forecast.
+
+    One training step (forward, the absolute error's mean plus any auxiliary loss, backward) and
+    one no-grad forecast of the fitted model on ``windows`` random windows of ``sectors`` sectors
+    (the trainer's micro-batch, so that per-batch work is shared as in training), divided by
+    ``windows``.
+    """
+    import torch
+
+    from predictors.train import as_output
+
+    model = predictor.model
+    shape = (windows, predictor.input_frames, sectors, predictor.spec.in_features)
+    x = torch.randn(*shape, generator=torch.Generator().manual_seed(seed))
+
+    def train_step() -> None:
+        out = as_output(model(x))
+        loss = out.mean.abs().mean()
+        if out.aux_loss is not None:
+            loss = loss + out.aux_loss
+        loss.backward()
+
+    def forecast() -> None:
+        with torch.no_grad():
+            model(x)
+
+    model.train()
+    train = step_flops(train_step)
+    model.eval()
+    return train / windows, step_flops(forecast) / windows
 
 
 def run_one(args: argparse.Namespace, model: str, sectors: int) -> dict[str, Any]:
@@ -197,6 +251,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
                 str(row.get("micro_batch_size", "")),
                 str(row["epochs"]),
                 str(row["windows"]),
+                f"{row['gflop/epoch']:,.1f}",
+                f"{row['floor s']:.2f}",
             ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -249,6 +305,12 @@ def main(argv: list[str] | None = None) -> None:
                 row["ratio"] = row["s/epoch"] / base["s/epoch"]
         rows.extend(group)
     print(markdown(rows))
+    peaks = [r["gemm_peak_gflops"] for r in rows if "gemm_peak_gflops" in r]
+    if peaks:
+        print(
+            f"\nfloor s: products and convolutions only, at {statistics.median(peaks):.0f} GFLOP/s "
+            "(the median square float32 product of the workers, one thread)"
+        )
     if args.json is not None:
         with open(args.json, "w", encoding="utf-8") as out:
             json.dump(rows, out, indent=2)

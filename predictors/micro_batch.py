@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-__all__ = ["choose_micro_batch", "saved_bytes", "saved_bytes_per_window"]
+__all__ = ["choose_micro_batch", "micro_batch_sizes", "saved_bytes", "saved_bytes_per_window"]
 
 # The probe's two batch sizes: 1 and 2 windows (the probe's own memory is then at most two
 # windows' activations: 0.4 GB for D2STGNN on 700 sectors); 2 and 4 for a single sector, so
@@ -118,3 +118,28 @@ def choose_micro_batch(batch_size: int, bytes_per_window: float, budget_mb: floa
         return batch_size
     fits = math.floor(budget_mb * 2**20 / bytes_per_window)
     return max(1, min(batch_size, fits))
+
+
+def micro_batch_sizes(batch: int, micro: int) -> list[int]:
+    """The sizes of one batch's passes: as few as ``micro`` allows, and as even as can be.
+
+    A batch of 64 windows at a micro-batch of 31 runs as 22 + 21 + 21 rather than 31 + 31 + 2:
+    the same three passes, none above ``micro`` (so the peak memory is no higher), and no pass
+    of two windows whose batch-norm statistics would be those of two samples.
+
+    Args:
+        batch: Windows in the batch (>= 1).
+        micro: The largest pass, from :func:`choose_micro_batch` (>= 1).
+
+    Returns:
+        ``ceil(batch / micro)`` sizes summing to ``batch``, the larger first, differing by at
+        most one; ``[batch]`` when the batch fits one pass.
+
+    Raises:
+        ValueError: If ``batch`` or ``micro`` is below 1.
+    """
+    if batch < 1 or micro < 1:
+        raise ValueError(f"batch and micro must be >= 1, got batch={batch}, micro={micro}")
+    passes = -(-batch // micro)
+    size, larger = divmod(batch, passes)
+    return [size + 1] * larger + [size] * (passes - larger)

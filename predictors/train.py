@@ -50,7 +50,7 @@ from tqdm import tqdm
 
 from predictors.base import FORMAT_VERSION, read_checkpoint, write_checkpoint
 from predictors.data import PreparedData, make_loader
-from predictors.micro_batch import choose_micro_batch, saved_bytes_per_window
+from predictors.micro_batch import choose_micro_batch, micro_batch_sizes, saved_bytes_per_window
 from predictors.train_config import RESUMABLE_FIELDS, TrainConfig
 
 __all__ = [
@@ -349,7 +349,8 @@ def train_model(
             for x, y in bar:
                 x, y = x.to(device), y.to(device)
                 optimizer.zero_grad(set_to_none=True)
-                for xs, ys in zip(x.split(micro), y.split(micro), strict=True):
+                sizes = micro_batch_sizes(len(y), micro)
+                for xs, ys in zip(x.split(sizes), y.split(sizes), strict=True):
                     main = _backward(model, xs, ys, len(y), config, loss_fn, label, epoch)
                     running += main * len(ys)
                 if config.grad_clip is not None:

@@ -111,14 +111,27 @@ class TemporalConv(nn.Module):
         Returns:
             ``(batch, c_out, nodes, frames - Kt + 1)``.
         """
-        out = self.conv(x)  # (batch, width, nodes, frames - Kt + 1)
-        if self.align is None:
-            return torch.sigmoid(out) if self.activation == "sigmoid" else out
-        residual = self.align(x)[:, :, :, self.kernel - 1 :]  # (batch, c_out, nodes, frames')
+        # Same sums as ``self.conv(x)``, faster at large N: a channels-last weight runs oneDNN's
+        # channels-last (1, Kt) kernel (about 1.3x on 700 sectors), and the GLU's halves P and
+        # Q come from two convolutions with the two halves of the weight, so that the backward
+        # pass adds two input gradients instead of concatenating a (batch, 2 c_out, ...) one.
+        weight = self.conv.weight.contiguous(memory_format=torch.channels_last)
+        bias = self.conv.bias
+        assert bias is not None  # built with a bias
         if self.activation == "glu":
-            p, q = torch.split(out, self.c_out, dim=1)  # one copy back, not two zero-filled
-            return (p + residual) * torch.sigmoid(q)
-        return torch.relu(out + residual)
+            c = self.c_out
+            p = nn.functional.conv2d(x, weight[:c], bias[:c])  # (batch, c_out, nodes, frames')
+            q = nn.functional.conv2d(x, weight[c:], bias[c:])
+            return (p + self._residual(x)) * torch.sigmoid(q)
+        out = nn.functional.conv2d(x, weight, bias)  # (batch, c_out, nodes, frames - Kt + 1)
+        if self.activation == "relu":
+            return torch.relu(out + self._residual(x))
+        return torch.sigmoid(out) if self.activation == "sigmoid" else out
+
+    def _residual(self, x: torch.Tensor) -> torch.Tensor:
+        """The input aligned to ``c_out`` channels, its last ``frames - Kt + 1`` frames."""
+        assert self.align is not None  # "glu" and "relu" have one
+        return self.align(x)[:, :, :, self.kernel - 1 :]  # (batch, c_out, nodes, frames')
 
 
 class ChebGraphConv(nn.Module):

@@ -39,6 +39,12 @@ def test_main__tiny_run_prints_the_table_and_writes_json(
     assert row["model"] == "stgcn" and row["epochs"] == 1 and row["clock"] == "cpu"
     assert row["s/epoch"] > 0 and row["peak MiB"] > 0 and not row["scaled"]
     assert row["micro_batch_size"] == 64
+    # the floor: products of a training step and a forecast per window, over the GEMM speed
+    assert 0 < row["eval_gflop_per_window"] < row["train_gflop_per_window"]
+    epoch = row["windows"] * row["train_gflop_per_window"]
+    assert epoch < row["gflop/epoch"] < epoch + row["windows"] * row["eval_gflop_per_window"]
+    assert row["floor s"] == pytest.approx(row["gflop/epoch"] / row["gemm_peak_gflops"])
+    assert float(cells[9]) == pytest.approx(row["floor s"], abs=0.006)
 
 
 def test_help__exits_cleanly(capsys: pytest.CaptureFixture[str]) -> None:

@@ -9,7 +9,12 @@ import torch
 from torch import nn
 
 import predictors
-from predictors.micro_batch import choose_micro_batch, saved_bytes, saved_bytes_per_window
+from predictors.micro_batch import (
+    choose_micro_batch,
+    micro_batch_sizes,
+    saved_bytes,
+    saved_bytes_per_window,
+)
 from predictors.train import TrainConfig
 from tests.predictors.test_train import FAST, TinyConfig, TinyModel
 from warehouse_env.flowprofiles import generate_dataset
@@ -66,6 +71,43 @@ def test_choose_micro_batch__largest_that_fits_the_budget() -> None:
     assert choose_micro_batch(8, per_window, 1.0) == 8  # the whole batch fits
     assert choose_micro_batch(64, per_window, 0.01) == 1  # never below one window
     assert choose_micro_batch(64, per_window, None) == 64  # no budget: no split
+
+
+def test_micro_batch_sizes__fewest_passes_as_even_as_can_be() -> None:
+    assert micro_batch_sizes(64, 31) == [22, 21, 21]  # not 31 + 31 + 2
+    assert micro_batch_sizes(64, 10) == [10, 9, 9, 9, 9, 9, 9]  # 7 passes, as 64 / 10 needs
+    assert micro_batch_sizes(51, 31) == [26, 25]
+    assert micro_batch_sizes(64, 64) == [64] and micro_batch_sizes(5, 64) == [5]
+    assert micro_batch_sizes(3, 1) == [1, 1, 1]
+    for batch in range(1, 70):
+        for micro in range(1, 70):
+            sizes = micro_batch_sizes(batch, micro)
+            assert sum(sizes) == batch and max(sizes) <= micro
+            assert len(sizes) == -(-batch // micro) and max(sizes) - min(sizes) <= 1
+
+
+def test_micro_batch_sizes__rejects_an_empty_batch_or_pass() -> None:
+    with pytest.raises(ValueError, match=r"batch and micro must be >= 1, got batch=0, micro=4"):
+        micro_batch_sizes(0, 4)
+    with pytest.raises(ValueError, match=r"batch and micro must be >= 1, got batch=4, micro=0"):
+        micro_batch_sizes(4, 0)
+
+
+def test_train__passes_are_the_even_micro_batch_sizes(small_data, monkeypatch) -> None:
+    import predictors.train as trainer
+
+    seen: list[int] = []
+    original = trainer._backward
+
+    def recording(model, x, *args, **kwargs):
+        seen.append(len(x))
+        return original(model, x, *args, **kwargs)
+
+    monkeypatch.setattr(trainer, "_backward", recording)
+    _fit(small_data, micro_batch_size=FAST["batch_size"] // 2 + 1)
+    expected = micro_batch_sizes(FAST["batch_size"], FAST["batch_size"] // 2 + 1)
+    assert len(expected) == 2 and expected[0] - expected[1] <= 1
+    assert seen[:2] == expected  # the first batch is a whole one
 
 
 def test_train_config__micro_batch_options_are_validated() -> None:
