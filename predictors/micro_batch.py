@@ -5,9 +5,11 @@ the same batch is gigabytes (every layer keeps a ``(batch, channels, nodes, fram
 saved input for the backward pass). The trainer therefore splits a batch into micro-batches and
 sums their gradients (gradient accumulation) when the batch's activations would exceed a budget,
 so peak memory follows the micro-batch while each optimiser step still takes the whole batch's
-gradient. Two things do differ from an unsplit batch: batch-norm layers (Graph WaveNet, TDTGCN,
-DDSTGCN, D2STGNN) normalise each micro-batch by its own statistics and update their running
-statistics once per micro-batch, and dropout draws its masks micro-batch by micro-batch.
+gradient. The passes are as even as can be (:func:`micro_batch_sizes`: 64 windows at most 31 a
+pass run as 22 + 21 + 21). Two things do differ from an unsplit batch: batch-norm layers (Graph
+WaveNet, TDTGCN, DDSTGCN, D2STGNN) normalise each micro-batch by its own statistics and update
+their running statistics once per micro-batch, and dropout draws its masks micro-batch by
+micro-batch.
 
 The size is **measured, not guessed**: :func:`saved_bytes_per_window` runs a training-mode
 forward of a copy of the model on 1 and on 2 real windows (2 and 4 for one sector) with a
@@ -111,8 +113,8 @@ def choose_micro_batch(batch_size: int, bytes_per_window: float, budget_mb: floa
 
     Returns:
         ``batch_size`` when the whole batch fits (or there is no budget), else the micro-batch,
-        in ``[1, batch_size)``. It is not rounded to divide the batch: the last micro-batch of a
-        batch may be smaller.
+        in ``[1, batch_size)``: the largest pass. The trainer splits each batch into the fewest
+        passes of at most that size, as even as can be (:func:`micro_batch_sizes`).
     """
     if budget_mb is None:
         return batch_size
