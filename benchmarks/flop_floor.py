@@ -2,15 +2,19 @@
 
 A model's seconds per epoch can only be brought down so far by removing overheads (copies,
 Python loops, operators rebuilt every batch): the multiply-adds of its matrix products and
-convolutions remain. :class:`ProductFlopCounter` counts them while a step runs (2 FLOPs per
-multiply-add; a sparse operand by its non-zeros), :func:`step_flops` counts one training step
+convolutions remain. :class:`ProductFlopCounter` counts the products a step runs (2 FLOPs per
+multiply-add; a sparse tensor by its non-zeros), :func:`step_flops` counts one training step
 (forward, loss and backward) or one forecast, and :func:`gemm_peak_gflops` measures what this
-core reaches on a large square single-precision product. Their quotient is a **floor**: the
-epoch cannot take less on this core whatever the code does, unless the maths changes.
+core reaches on a large square single-precision product. Their quotient is the **floor of the
+code**: its products alone cannot run faster on this core.
 
-It is a lower bound in two ways: element-wise work (activations, normalisation, dropout,
-softmax) is not counted, and the tall, thin products these models run reach well below the
-square product's speed (about 50-60 % of it on the 700-sector shapes).
+It is a lower bound for the code as written: element-wise work (activations, normalisation,
+dropout, softmax) is not counted, and the tall, thin products these models run reach below the
+square product's speed (57-85 GFLOP/s against about 87 on the 700-sector shapes). It is not a
+lower bound for the maths: the counter sees what runs, so a sparse matrix stored dense counts its
+zeros (STGCN's Chebyshev polynomials, TDTGCN's two-hop relation graph), so do the padding taps of
+a padded convolution, and a backward pass that recomputes forward products to save memory
+(STSGCN's graph convolution) counts them twice.
 """
 
 from __future__ import annotations
@@ -56,10 +60,18 @@ def _product_flops(a: torch.Tensor, b: torch.Tensor) -> int:
     return 2 * batch * a.shape[-2] * a.shape[-1] * columns
 
 
-def _conv_flops(x_shape: torch.Size, w_shape: torch.Size, out_shape: torch.Size) -> int:
-    """FLOPs of a (grouped) convolution: 2 per multiply-add of every output element."""
-    per_output = w_shape[1] * int(torch.Size(w_shape[2:]).numel())  # c_in / groups * kernel
-    return 2 * int(out_shape.numel()) * per_output
+def _conv_flops(
+    x_shape: torch.Size, w_shape: torch.Size, out_shape: torch.Size, transposed: bool
+) -> int:
+    """FLOPs of a (grouped) convolution: 2 per multiply-add.
+
+    A convolution sums ``c_in / groups * kernel`` products into every output element (weight
+    ``(c_out, c_in / groups, *kernel)``); a transposed one spreads every input element over
+    ``c_out / groups * kernel`` outputs (weight ``(c_in, c_out / groups, *kernel)``).
+    """
+    taps = w_shape[1] * int(torch.Size(w_shape[2:]).numel())
+    elements = x_shape.numel() if transposed else out_shape.numel()
+    return 2 * int(elements) * taps
 
 
 class ProductFlopCounter(TorchDispatchMode):
@@ -100,10 +112,11 @@ class ProductFlopCounter(TorchDispatchMode):
             sparse = _nnz(args[0])
             self.flops[name] += 2 * (sparse or 0) * args[1].shape[-1]
         elif packet is _aten.convolution:
-            self.flops[name] += _conv_flops(args[0].shape, args[1].shape, out.shape)
+            transposed = bool(args[6])
+            self.flops[name] += _conv_flops(args[0].shape, args[1].shape, out.shape, transposed)
         elif packet is _aten.convolution_backward:
-            grad_out, x, weight, mask = args[0], args[1], args[2], args[10]
-            per_gradient = _conv_flops(x.shape, weight.shape, grad_out.shape)
+            grad_out, x, weight, transposed, mask = args[0], args[1], args[2], args[7], args[10]
+            per_gradient = _conv_flops(x.shape, weight.shape, grad_out.shape, bool(transposed))
             self.flops[name] += per_gradient * (int(mask[0]) + int(mask[1]))
         return out
 

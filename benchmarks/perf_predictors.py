@@ -20,9 +20,11 @@ For every (sector count, model) pair a fresh subprocess (so that its peak RSS is
 4. counts the **floor**: the FLOPs of the matrix products and convolutions of one training
    step and one forecast per window (sparse operators by their non-zeros;
    :mod:`benchmarks.flop_floor`), times the epoch's windows, over this core's square-product
-   speed (``GFLOP/epoch`` and ``floor s``). No code can train the epoch faster on this core
-   without changing the maths: what separates ``s/epoch`` from ``floor s`` is element-wise
-   work, memory traffic and the products' lower speed on tall, thin shapes.
+   speed (``GFLOP/epoch`` and ``floor s``): the code's products alone cannot run faster on
+   this core. What separates ``s/epoch`` from ``floor s`` is element-wise work, memory traffic
+   and the products' lower speed on tall, thin shapes. It is the floor of the code, not of the
+   maths: zeros stored dense, padding taps and products a backward pass recomputes are counted
+   (see :mod:`benchmarks.flop_floor`).
 
 ``--clock cpu`` times the same epochs in CPU seconds of the process (``time.process_time``
 in place of the trainer's ``time.perf_counter``): on one thread that is the wall time the epoch

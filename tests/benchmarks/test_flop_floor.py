@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 from torch import nn
 
@@ -55,6 +56,17 @@ def test_counter__grouped_convolution_counts_its_channels_per_group() -> None:
     assert step_flops(lambda: conv(x)) == 2 * 36 * 2
 
 
+def test_counter__transposed_convolution_spreads_every_input_element() -> None:
+    conv = nn.ConvTranspose2d(2, 4, kernel_size=3)
+    x = torch.randn(1, 2, 5, 5)  # 50 inputs, each into 4 channels x 9 taps
+    assert step_flops(lambda: conv(x)) == 2 * 50 * 36  # 3,600
+    grouped = nn.ConvTranspose2d(4, 6, kernel_size=(1, 2), stride=(1, 2), groups=2)
+    y = torch.randn(2, 4, 3, 5, requires_grad=True)  # 120 inputs, each into 3 x 2
+    assert step_flops(lambda: grouped(y)) == 2 * 120 * 6  # 1,440
+    assert step_flops(lambda: grouped(y).sum().backward()) == 3 * 1440
+
+
+@pytest.mark.filterwarnings("ignore:Sparse CSR tensor support is in beta state")
 def test_counter__sparse_operand_counts_its_non_zeros() -> None:
     dense = torch.zeros(6, 6)
     dense[0, 1] = dense[2, 3] = dense[4, 4] = dense[5, 0] = 1.0
