@@ -26,6 +26,7 @@ sparse products and ``(3N batch, channels)`` rows for the fully connected layer.
 from __future__ import annotations
 
 import math
+import threading
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -228,23 +229,37 @@ class Workspace:
 
     Only one window's intermediates live here, and only within one forward or backward call
     (nothing in them is saved for the backward pass), so one workspace serves every layer of
-    a model as long as the calls run one at a time. Reusing them spares the allocation of
-    fresh pages for every layer's intermediates. Copies of a model start with an empty one.
+    a model. Reusing them spares the allocation of fresh pages for every layer's intermediates.
+    The buffers are per thread, so that a model called from several threads at once (a thread
+    pool serving forecasts, say) never has two calls write into the same buffer. Copies of a
+    model start with an empty one.
     """
 
     def __init__(self) -> None:
-        self._buffers: dict[str, torch.Tensor] = {}
+        self._local = threading.local()
 
     def __deepcopy__(self, memo: dict[int, Any]) -> Workspace:
         return Workspace()
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"_buffers": {}}
+        return {}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._local = threading.local()
+
+    @property
+    def _buffers(self) -> dict[str, torch.Tensor]:
+        """This thread's buffers."""
+        buffers: dict[str, torch.Tensor] | None = getattr(self._local, "buffers", None)
+        if buffers is None:
+            buffers = self._local.buffers = {}
+        return buffers
 
     def get(self, name: str, shape: tuple[int, ...], like: torch.Tensor) -> torch.Tensor:
         """A buffer ``name`` of ``shape`` (uninitialised) with the dtype and device of ``like``."""
+        buffers = self._buffers
         numel = math.prod(shape)
-        buffer = self._buffers.get(name)
+        buffer = buffers.get(name)
         if (
             buffer is None
             or buffer.numel() < numel
@@ -252,7 +267,7 @@ class Workspace:
             or buffer.device != like.device
         ):
             buffer = torch.empty(numel, dtype=like.dtype, device=like.device)
-            self._buffers[name] = buffer
+            buffers[name] = buffer
         return buffer[:numel].view(shape)
 
 

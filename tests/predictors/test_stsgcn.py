@@ -15,7 +15,7 @@ from predictors.neural import default_adjacency
 from predictors.stsgcn import STSGCN, EmbeddedSTSGCN, STSGCNConfig, STSGCNEmbedConfig
 from predictors.stsgcn.model import localized_adjacency
 from tests.predictors.helpers import gaussian_adjacency as _adjacency
-from tests.predictors.test_interface import _random
+from tests.predictors.helpers import random_dataset as _random
 from tests.predictors.test_train import overfit_loss_drop
 
 SMALL = STSGCNConfig(embedding_channels=8, hidden_channels=8, output_hidden=16, dropout=0.0)
@@ -287,3 +287,47 @@ def test_stsgcn__wrong_input_shape_is_refused():
     model = STSGCN(SMALL, 4, 2, 12, 3, _adjacency(4))
     with pytest.raises(ValueError, match="expected input"):
         model(torch.randn(2, 11, 4, 2))
+
+
+# ------------------------------------------------------------------ threads
+def test_stsgcn__workspace_buffers_are_per_thread_and_reused_within_one():
+    import threading
+
+    from predictors.stsgcn.localized import Workspace
+
+    workspace, like = Workspace(), torch.zeros(1)
+    mine = workspace.get("y", (4, 5), like)
+    assert workspace.get("y", (2, 5), like).data_ptr() == mine.data_ptr()  # reused
+    theirs: list[torch.Tensor] = []
+    thread = threading.Thread(target=lambda: theirs.append(workspace.get("y", (4, 5), like)))
+    thread.start()
+    thread.join()
+    assert theirs[0].data_ptr() != mine.data_ptr()  # another thread: its own buffer
+
+
+def test_stsgcn__concurrent_calls_from_threads_equal_calls_in_turn():
+    from concurrent.futures import ThreadPoolExecutor
+
+    torch.manual_seed(0)
+    n = 40
+    model = STSGCN(SMALL, n, 1, 12, 5, _adjacency(n)).eval()
+    seeds = [torch.Generator().manual_seed(s) for s in range(8)]
+    inputs = [torch.randn(8, 12, n, 1, generator=g) for g in seeds]
+    with torch.no_grad():
+        in_turn = [model(x) for x in inputs]
+        with ThreadPoolExecutor(max_workers=4) as pool:
+            together = list(pool.map(model, inputs * 3))
+    for i, out in enumerate(together):
+        torch.testing.assert_close(out, in_turn[i % len(inputs)], rtol=0, atol=0)
+
+
+def test_stsgcn__a_copied_or_pickled_model_gives_the_same_outputs():
+    import copy
+    import pickle
+
+    torch.manual_seed(0)
+    model = STSGCN(SMALL, 6, 1, 12, 5, _adjacency(6)).eval()
+    x = torch.randn(2, 12, 6, 1)
+    expected = model(x)
+    for other in (copy.deepcopy(model), pickle.loads(pickle.dumps(model))):
+        torch.testing.assert_close(other(x), expected, rtol=0, atol=0)
