@@ -21,6 +21,8 @@ without a map):
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -33,6 +35,7 @@ __all__ = [
     "SparseOperators",
     "chebyshev_polynomials",
     "default_adjacency",
+    "derive_now_and_after_load",
     "diffuse",
     "num_parameters",
     "scaled_laplacian",
@@ -323,3 +326,27 @@ class SparseOperators:
                 self._cache.clear()
             self._cache[key] = cached
         return cached if cached.layout == torch.sparse_csr else matrix
+
+
+class _DerivesFromBuffers(Protocol):
+    def derive_from_buffers(self) -> None: ...
+
+    def register_load_state_dict_post_hook(self, hook: Callable[..., None]) -> Any: ...
+
+
+def derive_now_and_after_load(module: _DerivesFromBuffers) -> None:
+    """Runs ``module.derive_from_buffers()`` now and again after every ``load_state_dict``.
+
+    For state a model derives from its persistent buffers and does not save (the sparse
+    patterns of a graph's edges, the end pairs of its hyperedges): the weights of another graph
+    of the same sizes bring other buffers, and the derived state must follow them. The hook is
+    a module-level function of the module it is called with, so a copy or a pickle of the model
+    derives its own.
+    """
+    module.derive_from_buffers()
+    module.register_load_state_dict_post_hook(_derive_again)
+
+
+def _derive_again(module: nn.Module, incompatible: object) -> None:
+    """The ``load_state_dict`` post-hook of :func:`derive_now_and_after_load`."""
+    module.derive_from_buffers()  # type: ignore[operator]

@@ -115,6 +115,7 @@ from predictors.embedding import EmbeddedBackbone
 from predictors.graph_ops import (
     check_model_input,
     check_model_sizes,
+    derive_now_and_after_load,
     transition_matrices,
 )
 from predictors.graph_wavenet.model import GatedTCN
@@ -236,9 +237,8 @@ class DDSTGCN(nn.Module):
         self.register_buffer("hyper_edges", torch.from_numpy(hyper_edges))
         self.register_buffer("hyper_left", hyper_left)  # (E, N)
         self.register_buffer("hyper_right", hyper_right)  # (N, E)
-        self._build_patterns()
         # Loaded weights of another graph (same sizes) bring other edges: the patterns follow.
-        self.register_load_state_dict_post_hook(_rebuild_patterns)
+        derive_now_and_after_load(self)
         index = np.arange(num_e)
         source = np.zeros((num_e, n), dtype=np.float32)
         source[index, hyper_edges[:, 0]] = 1.0
@@ -364,7 +364,7 @@ class DDSTGCN(nn.Module):
         operators = self.dynamic_operators(x, layer)
         return [m.to_dense() if isinstance(m, SparseMatrix) else m for m in operators]
 
-    def _build_patterns(self) -> None:
+    def derive_from_buffers(self) -> None:
         """The sparse patterns of the graph's edges ``(E_all, 2)`` and the top-k ``(E, 2)``,
         from the persistent edge buffers, on their device (again after ``load_state_dict``)."""
         graph_edges = self.graph_edges.cpu().numpy()
@@ -453,12 +453,6 @@ class DDSTGCN(nn.Module):
         out = nn.functional.leaky_relu(skip)  # (batch, skip, nodes, 1)
         out = nn.functional.leaky_relu(self.end_conv_1(out))  # (batch, end, nodes, 1)
         return self.end_conv_2(out).squeeze(-1)  # (batch, horizon, nodes)
-
-
-def _rebuild_patterns(module: nn.Module, incompatible: object) -> None:
-    """``load_state_dict`` post-hook of :class:`DDSTGCN`: patterns from the loaded edges."""
-    assert isinstance(module, DDSTGCN)
-    module._build_patterns()
 
 
 class EmbeddedDDSTGCN(EmbeddedBackbone):

@@ -30,7 +30,12 @@ import torch
 from torch import nn
 
 from predictors.embedding import GaussianKernelEmbedding
-from predictors.graph_ops import SparseOperators, check_model_input, check_model_sizes
+from predictors.graph_ops import (
+    SparseOperators,
+    check_model_input,
+    check_model_sizes,
+    derive_now_and_after_load,
+)
 from predictors.tdtgcn.blocks import (
     DWTBands,
     FFTPeriodBlock,
@@ -162,8 +167,7 @@ class TDTGCN(nn.Module):
         self.register_buffer("edge_cols", torch.from_numpy(cols.astype(np.int64)))
         self.register_buffer("edge_distance", torch.from_numpy(g.edge_distance))
         self.register_buffer("relation_transitions", torch.from_numpy(g.relation_transitions))
-        self._derive_pairs()
-        self.register_load_state_dict_post_hook(_derive_pairs_again)
+        derive_now_and_after_load(self)  # the end pairs, again after load_state_dict
         if config.use_dgcn:
             dim = config.node_embedding_dim
             self.embedding_source = nn.Parameter(torch.randn(num_nodes, dim))
@@ -203,7 +207,7 @@ class TDTGCN(nn.Module):
             return None
         return torch.softmax(torch.relu(self.embedding_source @ self.embedding_target.T), dim=1)
 
-    def _derive_pairs(self) -> None:
+    def derive_from_buffers(self) -> None:
         """The hyperedges' end pairs and their sparse pattern, from ``incidence``: derived, not
         saved (checkpoints keep their keys), and built again after ``load_state_dict`` (weights
         of another graph of the same size bring that graph's incidence)."""
@@ -274,9 +278,3 @@ class TDTGCN(nn.Module):
             mean, std = self.decoder(z)  # (B, N, H) each
             return ModelOutput(mean.transpose(1, 2), std.transpose(1, 2), aux)
         return ModelOutput(self.decoder(z).transpose(1, 2), None, aux)
-
-
-def _derive_pairs_again(module: nn.Module, incompatible: object) -> None:
-    """``load_state_dict`` post-hook of :class:`TDTGCN`: pairs from the loaded incidence."""
-    assert isinstance(module, TDTGCN)
-    module._derive_pairs()

@@ -11,6 +11,7 @@ from torch import nn
 
 from predictors.graph_ops import (
     chebyshev_polynomials,
+    derive_now_and_after_load,
     num_parameters,
     scaled_laplacian,
     symmetrize,
@@ -124,3 +125,36 @@ def test_graph_ops__num_parameters_counts_only_trainable_parameters():
     assert num_parameters(model) == 11
     model[1].weight.requires_grad_(False)
     assert num_parameters(model) == 9
+
+
+class _Derived(nn.Module):
+    """A module whose ``double`` is derived from its saved ``base`` buffer, as the models do."""
+
+    def __init__(self, base: float) -> None:
+        super().__init__()
+        self.register_buffer("base", torch.tensor([base]))
+        self.derived_calls = 0
+        derive_now_and_after_load(self)
+
+    def derive_from_buffers(self) -> None:
+        self.double = 2 * self.base.clone()
+        self.derived_calls += 1
+
+
+def test_derive_now_and_after_load__follows_loaded_buffers_in_copies_and_parents() -> None:
+    import copy
+    import pickle
+
+    module = _Derived(1.0)
+    assert module.double.item() == 2.0 and module.derived_calls == 1
+    module.load_state_dict(_Derived(5.0).state_dict())
+    assert module.double.item() == 10.0 and module.derived_calls == 2
+    # A copy's and a pickle's hook derive their own state, not the original's.
+    for other in (copy.deepcopy(module), pickle.loads(pickle.dumps(module))):
+        other.load_state_dict(_Derived(3.0).state_dict())
+        assert other.double.item() == 6.0
+    assert module.double.item() == 10.0
+    # Loaded through a parent module, the child derives again too.
+    parent = nn.Sequential(module)
+    parent.load_state_dict(nn.Sequential(_Derived(4.0)).state_dict())
+    assert module.double.item() == 8.0
