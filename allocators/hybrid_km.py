@@ -358,7 +358,8 @@ class HybridKMAllocator:
                 # 500 robots); the others are forbidden, as they would be once computed.
                 block = np.full((n_rob, n_slot), BIG)
                 d_slot = np.take(d_node, where, axis=1)  # (robots, slots)
-                pair = np.flatnonzero(d_slot < self._reach(view, d_node, slots, confidence))
+                reach = self._reach(view, d_node, slots, station, confidence)  # (slots,)
+                pair = np.flatnonzero(d_slot < reach)
                 d, k = np.take(d_slot, pair), pair % n_slot  # (pairs,) each
                 arrival = d / speed
                 arrival += view.now_s
@@ -405,15 +406,19 @@ class HybridKMAllocator:
         return cost, real_tasks
 
     def _reach(
-        self, view: AllocationView, d_node: np.ndarray, slots: Slots, confidence: np.ndarray
+        self,
+        view: AllocationView,
+        d_node: np.ndarray,
+        slots: Slots,
+        station: np.ndarray,
+        confidence: np.ndarray,
     ) -> np.ndarray:
-        """:func:`~allocators.hybrid_terms.saving_reach_m` of each slot, with a tolerance of
-        1e-9 times the magnitudes the saving is computed from (millions of times its rounding;
-        the absolute time included, since the arrival is ``now + d / speed``). # (slots,)"""
+        """:func:`~allocators.hybrid_terms.saving_reach_m` of each slot (``station``: its
+        sector's station distance), with a tolerance of 1e-9 times the magnitudes the saving is
+        computed from (millions of times its rounding; the absolute time included, since the
+        arrival is ``now + d / speed``). # (slots,)"""
         cfg = self.config
-        station = self._station_m[slots.sector]
-        finite = d_node[np.isfinite(d_node)]
-        farthest = float(finite.max()) if finite.size else 0.0
+        farthest = float(np.max(d_node, where=np.isfinite(d_node), initial=0.0))
         magnitude = 1.0 + np.abs(station - slots.residual_m) + station + farthest
         magnitude += np.abs(slots.due_s - view.now_s) * view.speed_mps
         magnitude += abs(view.now_s) * view.speed_mps

@@ -454,7 +454,7 @@ def former_slot_block(policy, view, robots, slots) -> tuple[np.ndarray, int]:
     gain /= scale
     block = np.subtract(block, gain, out=gain)
     block[~(saving > 0)] = BIG
-    reach = policy._reach(view, d_slot, slots, confidence)
+    reach = policy._reach(view, d_slot, slots, policy._station_m[slots.sector], confidence)
     beyond = int(np.count_nonzero(d_slot >= reach))
     if holding.any():
         rows = np.flatnonzero(holding)
