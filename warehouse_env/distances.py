@@ -358,11 +358,12 @@ class NodeDistances:
 
     Args:
         table: The distance table.
-        targets: The fixed targets, any shape and order.
+        targets: The fixed targets, in any order, repeats allowed.
     """
 
     def __init__(self, table: DistanceTable, targets: np.ndarray) -> None:
-        self.targets = np.unique(np.asarray(targets, dtype=np.int64))  # (k,) ascending
+        given = np.asarray(targets, dtype=np.int64).reshape(-1)
+        self.targets, self._given = np.unique(given, return_inverse=True)  # (k,) ascending
         self._distances = table
         self._block: np.ndarray | None = None
 
@@ -378,6 +379,11 @@ class NodeDistances:
     def built(self) -> bool:
         """Whether :attr:`block` has been built."""
         return self._block is not None
+
+    def to_given_targets(self, from_nodes: np.ndarray) -> np.ndarray:
+        """``DistanceTable.matrix(from_nodes, targets)`` for the targets as given to the
+        constructor (their order and repeats). # (from, len(targets)) float64"""
+        return np.take(self.block[from_nodes], self._given, axis=1)
 
     def matrix(self, from_nodes: np.ndarray, to_nodes: np.ndarray) -> np.ndarray:
         """``DistanceTable.matrix(from_nodes, to_nodes)``, the same values: from :attr:`block`

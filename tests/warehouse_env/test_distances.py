@@ -674,3 +674,14 @@ def test_node_distances__equal_the_distance_table_for_targets_and_others() -> No
         )
     assert table.built
     assert table.block.shape == (warehouse.roadmap.num_nodes, np.unique(anchors).size)
+
+
+def test_node_distances__reads_the_given_targets_in_their_order_with_repeats() -> None:
+    warehouse = Warehouse.from_preset("small")
+    centres = warehouse.sectors.centre
+    given = np.concatenate([centres[::-1], centres[:2], [centres[0]]])  # unsorted, repeated
+    table = NodeDistances(warehouse.distances, given)
+    robots = np.random.default_rng(1).integers(0, warehouse.roadmap.num_nodes, 25)
+    read = table.to_given_targets(robots)
+    assert read.shape == (25, given.size) and table.targets.size < given.size
+    np.testing.assert_array_equal(read, warehouse.distances.matrix(robots, given))

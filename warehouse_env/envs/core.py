@@ -229,8 +229,8 @@ class DecisionCore:
         self.extent_m = float(max(1.0, roadmap.xy.max()))
         to_centres = warehouse.distances.rows(warehouse.sectors.centre)
         # The pre-positioning targets (centres, then candidates), read node by node.
-        self._fixed_targets = np.concatenate([warehouse.sectors.centre, self.candidate_nodes])
-        self._to_targets = NodeDistances(warehouse.distances, self._fixed_targets)
+        fixed_targets = np.concatenate([warehouse.sectors.centre, self.candidate_nodes])
+        self._to_targets = NodeDistances(warehouse.distances, fixed_targets)
         self._max_distance = float(max(1.0, to_centres[np.isfinite(to_centres)].max()))
         self.scenario: Scenario | None = None
         self.sim: Simulator | None = None
@@ -315,7 +315,7 @@ class DecisionCore:
         delay_m = delay[:, None] * sim.config.speed_mps
         pickups = sim.tasks.pickup[open_ids]
         cost[:, :m] = self.warehouse.distances.matrix(node, pickups) + delay_m
-        cost[:, k:] = self._to_targets.matrix(node, self._fixed_targets) + delay_m
+        cost[:, k:] = self._to_targets.to_given_targets(node) + delay_m
         mask = np.zeros((r, self.num_candidates), dtype=np.int8)
         mask[:, 0] = 1
         free = state != RobotState.LOADED
