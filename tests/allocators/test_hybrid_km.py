@@ -135,7 +135,11 @@ def test_saving_reach__nothing_is_saved_from_the_reach_on(
     # or late, and the reach is tight (just below it something is saved, when it is finite and
     # not set by the early side's end).
     reach = reach_of(q, station, residual, due, kappa, tau, t_w)
-    if not np.isfinite(reach):
+    if reach == np.inf:  # every distance may save something: nothing to prune
+        return
+    if reach == -np.inf:  # no distance saves anything, early or late
+        for d in (0.0, max(due, 0.0) * beyond, max(due, 0.0), max(due, 0.0) + beyond * 1000):
+            assert gain_of(d, q, station, residual, due, kappa, tau, t_w) <= 0.0
         return
     for d in (reach, reach * (1 + beyond) + beyond * 100):
         assert gain_of(d, q, station, residual, due, kappa, tau, t_w) <= 0.0

@@ -482,9 +482,6 @@ def test_ddstgcn__state_dict_keys_are_unchanged() -> None:
 def test_ddstgcn__weights_of_another_graph_load_with_their_own_edges() -> None:
     # The sparse patterns are derived from the edge buffers: loading another graph's weights
     # (same sizes) must give that graph's model, not this one's edges with its values.
-    from predictors.ddstgcn import DDSTGCN, DDSTGCNConfig
-    from tests.predictors.helpers import gaussian_adjacency
-
     n = 9
     adjacency = gaussian_adjacency(n, seed=1)
     order = np.random.default_rng(2).permutation(n)
