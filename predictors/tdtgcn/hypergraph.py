@@ -195,7 +195,9 @@ class HypergraphConv(nn.Module):
     ) -> torch.Tensor:
         """``x`` (B, C_in, N, T), ``incidence`` (N, E) -> (B, C_out, N, T); with ``pattern``
         (and ``pairs``) the ``M_i`` are applied by their nonzeros."""
-        if pattern is not None and pairs is not None:
+        if pattern is not None:
+            if pairs is None:
+                raise ValueError("HypergraphConv: a sparse pattern needs its pairs")
             base, psi = self._pair_values(incidence, pairs)
             terms = torch.stack(
                 [matmul_nodes(pattern.matrix(base * psi**i), x) for i in range(self.order + 1)],
@@ -256,9 +258,13 @@ class DualHypergraphGCN(nn.Module):
         dist = graph.edge_distance.view(1, 1, e, 1).expand(b, 1, e, t)  # (B, 1, E, T)
         return self.edge_mlp(torch.cat([xe, dist], dim=1))  # (B, C, E, T)
 
+    def pair_weights(self, pairs: IncidencePairs) -> torch.Tensor:
+        """The terms of ``A = (W' ⊙ H)(W ⊙ H)^T``, one per pair (summed per ``(u, v)``) # (P,)."""
+        return self.w_out[pairs.nz_rows] * self.w_in[pairs.nz_cols]
+
     def node_operator(self, pairs: IncidencePairs, num_nodes: int) -> torch.Tensor:
         """``A = (W' ⊙ H)(W ⊙ H)^T`` # (N, N)."""
-        return pair_sum(self.w_out[pairs.nz_rows] * self.w_in[pairs.nz_cols], pairs, num_nodes)
+        return pair_sum(self.pair_weights(pairs), pairs, num_nodes)
 
     def back_to_nodes(self, x: torch.Tensor, graph: GraphTensors) -> torch.Tensor:
         """``X_h = (W' ⊙ H) edge_mlp(X_e ⊕ X_dist)``, from the node side # (B, C, N, T)."""
@@ -278,8 +284,7 @@ class DualHypergraphGCN(nn.Module):
             0, graph.edge_rows, w_out * graph.edge_distance[graph.edge_cols]
         )  # (N,) (W' ⊙ H) X_dist
         if graph.pair_pattern is not None:  # A by its nonzeros
-            values = self.w_out[pairs.nz_rows] * self.w_in[pairs.nz_cols]  # (P,)
-            ax = matmul_nodes(graph.pair_pattern.matrix(values), x)  # (B, C, N, T)
+            ax = matmul_nodes(graph.pair_pattern.matrix(self.pair_weights(pairs)), x)
         else:
             ax = diffuse(self.node_operator(pairs, n), x)  # (B, C, N, T)
         w_x = self.edge_mlp.weight[:, : self.channels]  # (C, C, 1, 1)

@@ -315,3 +315,17 @@ def test_tdtgcn__loaded_weights_of_another_graph_use_that_graphs_hyperedges(n: i
     x = torch.randn(2, 12, n, 3, generator=torch.Generator().manual_seed(4))
     with torch.no_grad():
         torch.testing.assert_close(model(x).mean, permuted(x).mean, rtol=0, atol=0)
+
+
+def test_hypergraph_conv__a_pattern_without_its_pairs_is_refused() -> None:
+    # The sparse path reads the pairs' values; without them it would silently take the dense one.
+    n = 200
+    model = TDTGCN(TDTGCNConfig(), n, 3, 12, 15, sparse_graph(n, 3, seed=1))
+    graph = model.graph_tensors()
+    conv = HypergraphConv(4, 4, graph.incidence.shape[1], 2)
+    x = torch.randn(1, 4, n, 2)
+    assert graph.pair_pattern is not None
+    with pytest.raises(ValueError, match="a sparse pattern needs its pairs"):
+        conv(x, graph.incidence, None, graph.pair_pattern)
+    dense = conv(x, graph.incidence, graph.pairs)
+    torch.testing.assert_close(conv(x, graph.incidence, graph.pairs, graph.pair_pattern), dense)
