@@ -1,8 +1,8 @@
 """What greedy and classic-km share: both are matchings of idle robots to waiting tasks.
 
 A policy is used two ways: ``policy(view)`` with the simulator's
-:class:`~warehouse_env.allocation.AllocationView` returns an
-:class:`~warehouse_env.allocation.Assignment`; ``policy(obs)`` with an observation of the
+:class:`~warehouse_env.sim.allocation.AllocationView` returns an
+:class:`~warehouse_env.sim.allocation.Assignment`; ``policy(obs)`` with an observation of the
 ``warehouse_env/PreSchedule-*`` environments returns the env's action (one candidate index per
 robot). Both ways build the same problem (idle robots, waiting tasks oldest first, the distance
 from each robot, once free, to each pickup) and solve it with the same code, so a plain
@@ -18,9 +18,9 @@ from typing import Any, overload
 
 import numpy as np
 
-from warehouse_env.allocation import AllocationView, Assignment
+from warehouse_env.sim.allocation import AllocationView, Assignment
 from warehouse_env.types import RobotState
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.warehouse import Warehouse
 
 
 class MatchingPolicy(ABC):

@@ -2,10 +2,10 @@
 
 It is Hybrid-KM's matcher (:mod:`allocators.hybrid_km`) with the predicted tasks replaced by
 the **true future tasks** of the next ``lookahead_s`` seconds (privileged:
-:meth:`~warehouse_env.allocation.AllocationView.future_tasks`): each is a slot due at its publish
-time and served at its pickup node, certain (``q = 1``, ``u = 0``). A robot matched to one drives
-to the pickup node and waits; the simulator gives it the task the moment it is published. So its
-gain over ``null-km`` (the same matcher with no foresight) is what knowing every task, where and
+:meth:`~warehouse_env.sim.allocation.AllocationView.future_tasks`): each is a slot due at its
+publish time and served at its pickup node, certain (``q = 1``, ``u = 0``). A robot matched to one
+drives to the pickup node and waits; the simulator gives it the task the moment it is published. So
+its gain over ``null-km`` (the same matcher with no foresight) is what knowing every task, where and
 when, ``lookahead_s`` ahead can buy: no predictor, sector-level or not, can do better with this
 matcher. It never sees a task earlier than ``lookahead_s`` before its publish time.
 """
@@ -19,7 +19,7 @@ import numpy as np
 from allocators.hybrid_km import HybridKMAllocator
 from allocators.registry import register
 from allocators.slots import Slots, slots_from_future
-from warehouse_env.allocation import AllocationView
+from warehouse_env.sim.allocation import AllocationView
 
 
 class ClairvoyantKMAllocator(HybridKMAllocator):

@@ -28,7 +28,7 @@ from scipy.optimize import linear_sum_assignment
 
 from allocators.base import MatchingPolicy
 from allocators.registry import register
-from warehouse_env.allocation import AllocationView, Assignment
+from warehouse_env.sim.allocation import AllocationView, Assignment
 from warehouse_env.types import RobotState
 
 

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-from warehouse_env.matching import EXACT_TIES_UP_TO
+from warehouse_env.sim.matching import EXACT_TIES_UP_TO
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,7 @@ class HybridKMConfig:
             episode's frames (one day and some by default: enough for a seasonal model).
         exact_ties_up_to: Candidate robots up to which the matching keeps its stay-column form;
             above, its reduced form, the same optimal cost about twice as fast at 500 robots
-            (:func:`~warehouse_env.matching.match_or_stay`; ties may resolve differently).
+            (:func:`~warehouse_env.sim.matching.match_or_stay`; ties may resolve differently).
     """
 
     alpha: float = 0.1

@@ -6,14 +6,14 @@ counts; ``null-km``: zeros). Every decision step the forecast becomes **predicte
 (*slots*, :mod:`allocators.slots`): placed in time (the ``k``-th task of a sector is due when its
 cumulative expected count reaches ``k - 1/2``; tasks of the frame already published are taken
 off) and in space (the ``k``-th slot of a sector is served from its ``k``-th anchor node, a greedy
-p-median of the sector's past pickups, :mod:`warehouse_env.placement`; or its centre).
+p-median of the sector's past pickups, :mod:`warehouse_env.world.placement`; or its centre).
 
 **Cost.** The matching (``scipy.optimize.linear_sum_assignment``) is over the candidate robots
 (every robot not carrying a task; and, for slots only, loaded robots from their drop-off once
 free: a slot matched to one is reserved, nothing is sent) against the open real tasks, the slots
 and one "stay" option per robot (cost 0: keep the current plan). It runs at every step where
 something changed (a task published, a robot freed, a new round).
-(:func:`warehouse_env.matching.match_or_stay` solves it: above 200 candidate robots in a reduced
+(:func:`warehouse_env.sim.matching.match_or_stay` solves it: above 200 candidate robots in a reduced
 form with the same optimal cost.) The paper's cost, for robot
 ``j`` and task ``i``::
 
@@ -61,7 +61,7 @@ there at publish (the simulator's rule).
 locked into their sector (``sector_lock``), held for the forecast horizon and released when the
 next round does not support them (``hold_s=None``), slots all due now (``slot_timing=False``) at
 the sector centre (``placement="centre"``), sent when ``C < stay_cost`` (``saving_gate=False``),
-with robots free now only (``plan_loaded=False``). ``benchmarks/ablation.py`` measures each.
+with robots free now only (``plan_loaded=False``). ``benchmarks/tables/ablation.py`` measures each.
 """
 
 from __future__ import annotations
@@ -82,10 +82,9 @@ from allocators.hybrid_terms import (
 )
 from allocators.registry import register
 from allocators.slots import Slots, slots_from_forecast
-from warehouse_env.allocation import AllocationView, AssignKind, Assignment
-from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.distances import NodeDistances
-from warehouse_env.matching import (
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.sim.allocation import AllocationView, AssignKind, Assignment
+from warehouse_env.sim.matching import (
     BIG,
     RealTaskWeights,
     decision_signature,
@@ -93,9 +92,10 @@ from warehouse_env.matching import (
     match_or_stay,
     real_task_costs,
 )
-from warehouse_env.placement import SectorAnchors, sector_anchors
 from warehouse_env.types import Forecast, RobotState
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.distances import NodeDistances
+from warehouse_env.world.placement import SectorAnchors, sector_anchors
+from warehouse_env.world.warehouse import Warehouse
 
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
 
@@ -306,7 +306,8 @@ class HybridKMAllocator:
         return self._to_assignment(view, robots, rows, cols, real_tasks, slots, new_round)
 
     def real_task_weights(self) -> RealTaskWeights:
-        """The real-task part of the config, for :func:`~warehouse_env.matching.real_task_costs`."""
+        """The real-task part of the config, for
+        :func:`~warehouse_env.sim.matching.real_task_costs`."""
         cfg = self.config
         return RealTaskWeights(
             beta=cfg.beta,
@@ -327,7 +328,7 @@ class HybridKMAllocator:
         """The cost of every candidate robot against the real tasks and the slots.
 
         Staying (keeping the current plan) costs 0 and is added by
-        :func:`~warehouse_env.matching.match_or_stay`.
+        :func:`~warehouse_env.sim.matching.match_or_stay`.
 
         Returns:
             The cost # (robots, real + slots) and the real tasks' ids # (real,).

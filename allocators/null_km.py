@@ -12,7 +12,7 @@ import numpy as np
 
 from allocators.hybrid_km import HybridKMAllocator
 from allocators.registry import register
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from warehouse_env.allocation import Allocator
+from warehouse_env.sim.allocation import Allocator
 
 _FACTORIES: dict[str, Callable[..., Allocator]] = {}
 

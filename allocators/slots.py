@@ -13,7 +13,7 @@ count reaches ``k - 1/2`` (linear within a frame), and a sector has ``floor(E + 
 one needed in 5 minutes, and the matching can tell them apart.
 
 **In space.** The ``k``-th slot of a sector is served from the sector's ``k``-th anchor node
-(:mod:`warehouse_env.placement`; cycling when there are more slots than anchors), or from its
+(:mod:`warehouse_env.world.placement`; cycling when there are more slots than anchors), or from its
 centre. ``residual_m`` is the expected distance from that node to the sector's next pickup.
 """
 

@@ -16,8 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from warehouse_env.distance_cache import CacheEntry, cache_entries, remove_entries
-from warehouse_env.distances import default_cache_dir
+from warehouse_env.world.distance_cache import CacheEntry, cache_entries, remove_entries
+from warehouse_env.world.distances import default_cache_dir
 
 
 def add_cache_parser(subparsers: Any) -> argparse.ArgumentParser:

@@ -38,12 +38,12 @@ from benchmarks.quickstart import (
     print_table,
 )
 from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS, run_policy
-from warehouse_env.datasets import save_csv, save_npz
-from warehouse_env.flowprofiles import FLOWS, PROFILES, generate_dataset
-from warehouse_env.layouts import DEFAULT_LOAD, LOADS, PRESETS, check_load
-from warehouse_env.roadmap import RoadmapError
-from warehouse_env.simulator import SimConfig
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.flow.formats import save_csv, save_npz
+from warehouse_env.flow.profiles import FLOWS, PROFILES, generate_dataset
+from warehouse_env.sim.simulator import SimConfig
+from warehouse_env.world.layouts import DEFAULT_LOAD, LOADS, PRESETS, check_load
+from warehouse_env.world.roadmap import RoadmapError
+from warehouse_env.world.warehouse import Warehouse
 
 
 def _progress_wanted(args: argparse.Namespace) -> bool:
@@ -198,7 +198,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     from tqdm.auto import tqdm
 
     from warehouse_env.envs import PreScheduleEnv
-    from warehouse_env.viewer import save_animation
+    from warehouse_env.envs.viewer import save_animation
 
     if not str(args.out).lower().endswith(".gif"):
         raise ValueError(f"--out must name a .gif file; got {args.out!r}")
@@ -209,7 +209,7 @@ def cmd_render(args: argparse.Namespace) -> int:
             args.map, sectors=args.sectors, connectivity=args.connectivity
         )
     if warehouse is not None and window_s is None:  # a named load: measured once, as simulate
-        from benchmarks.calibration import map_calibration
+        from benchmarks.studies.load_calibration import map_calibration
 
         robots, tasks = args.robots or MAP_FILE_ROBOTS, args.tasks or MAP_FILE_TASKS
         window_s = map_calibration(warehouse, robots, tasks).window_s(check_load(args.load))
@@ -430,13 +430,13 @@ def build_parser(with_predict: bool = True) -> argparse.ArgumentParser:
     else:
         sub.add_parser("predict", help="train and evaluate task-flow predictors on a data set")
 
-    from benchmarks.leaderboard import add_leaderboard_parser
-    from benchmarks.tables import add_tables_parser
+    from benchmarks.tables.command import add_tables_parser
+    from benchmarks.tables.leaderboard import add_leaderboard_parser
 
     add_tables_parser(sub)
     add_leaderboard_parser(sub)
     from benchmarks.cache import add_cache_parser
-    from benchmarks.replay import add_replay_parser
+    from benchmarks.replay.command import add_replay_parser
 
     add_replay_parser(sub)
     add_cache_parser(sub)

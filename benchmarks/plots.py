@@ -1,10 +1,11 @@
 """PNG plots of the benchmarks (matplotlib, Agg backend: no display needed).
 
-* :func:`plot_horizon`: ERR and MPT against the prediction horizon per map (Table III), with
-  classic-km and greedy as horizontal lines and the 95 % intervals as error bars.
-* :func:`plot_flow_samples`: predicted against true task flow of the busiest sectors (Table II).
+* :func:`draw_flow`: predicted against true task counts, one panel per sector.
+* :func:`plot_forecast`: a predictor's forecast against the true flow (``predict``, quickstart).
 * :func:`plot_maps`: each map's nodes coloured by sector, stations marked.
 * :func:`plot_policy_bars`: ERR, MPT and MTR per policy (the quickstart).
+
+The tables' own figures (Tables II and III) are in :mod:`benchmarks.tables.figures`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_flow_samples", "plot_forecast", "plot_horizon", "plot_maps", "plot_policy_bars"]
+__all__ = ["draw_flow", "plot_forecast", "plot_maps", "plot_policy_bars", "pyplot", "save_figure"]
 
 
 def pyplot() -> Any:
@@ -35,41 +36,7 @@ def save_figure(fig: Any, path: Path) -> None:
     pyplot().close(fig)
 
 
-def plot_horizon(rows: Sequence[dict[str, Any]], maps: Sequence[str], path: Path) -> None:
-    """ERR and MPT against horizon, one column per map (mean ± 95 % interval)."""
-    from benchmarks.render import aggregate
-
-    agg = aggregate(rows)
-    plt = pyplot()
-    fig, axes = plt.subplots(2, len(maps), figsize=(4.2 * len(maps), 6.4), squeeze=False)
-    for j, m in enumerate(maps):
-        for i, (metric, title) in enumerate((("err", "ERR (%)"), ("mpt_min", "MPT (min)"))):
-            ax = axes[i, j]
-            labels = sorted({k[1] for k in agg if k[0] == m})
-            for label in labels:
-                points = sorted(
-                    ((k[2], v) for k, v in agg.items() if k[0] == m and k[1] == label),
-                    key=lambda p: -1 if p[0] is None else p[0],
-                )
-                points = [(h, v) for h, v in points if v[metric] is not None]
-                if points and points[0][0] is None:  # a policy without a horizon
-                    mean, ci, _ = points[0][1][metric]
-                    style = "--" if label.startswith("greedy") else "-"
-                    ax.axhline(mean, ls=style, lw=1.2, color="grey", label=label)
-                    ax.axhspan(mean - ci, mean + ci, color="grey", alpha=0.12)
-                    continue
-                hs = [h for h, _ in points]
-                means = [v[metric][0] for _, v in points]
-                cis = [v[metric][1] for _, v in points]
-                ax.errorbar(hs, means, yerr=cis, marker="o", capsize=3, label=label)
-            ax.set_title(f"{m}: {title}")
-            ax.set_xlabel("horizon (30 s frames)")
-            ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
-    save_figure(fig, path)
-
-
-def _draw_flow(
+def draw_flow(
     path: Path,
     title: str,
     x: np.ndarray,
@@ -100,32 +67,12 @@ def _draw_flow(
     save_figure(fig, path)
 
 
-def plot_flow_samples(out: Path, cells: Sequence[dict[str, Any]], path: Path) -> bool:
-    """Predicted against true flow from these ``predict`` cells' samples (one data set); False
-    when none has one."""
-    from benchmarks.cells import PLOT_HORIZON, flow_sample_path
-
-    samples = {}
-    for cell in cells:
-        file = flow_sample_path(out, cell)
-        if file.exists():
-            with np.load(file) as data:
-                samples[cell["predictor"]] = {k: data[k] for k in data.files}
-    if not samples:
-        return False
-    first = next(iter(samples.values()))
-    title = f"{cells[0]['dataset']}: tasks per frame, forecast {PLOT_HORIZON} frames ahead"
-    curves = {name: sample["pred"] for name, sample in samples.items()}
-    _draw_flow(path, title, first["frames"], first["true"], curves, first["sectors"])
-    return True
-
-
 def plot_maps(maps: Sequence[str], path: Path) -> None:
     """Each map's nodes (a preset or a map file) coloured by sector (storage) or role, stations
     as red squares."""
-    from warehouse_env.layouts import PRESETS
     from warehouse_env.types import NodeRole
-    from warehouse_env.warehouse import Warehouse
+    from warehouse_env.world.layouts import PRESETS
+    from warehouse_env.world.warehouse import Warehouse
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(maps), figsize=(5.0 * len(maps), 4.6), squeeze=False)
@@ -191,7 +138,7 @@ def plot_forecast(
         return
     busiest = np.argsort(-y_true[:, horizon - 1].sum(axis=0), kind="stable")[:sectors]
     n = min(max_frames, len(frames))
-    _draw_flow(
+    draw_flow(
         path,
         f"{name}: tasks per frame, forecast {horizon} frames ahead",
         frames[:n] + horizon - 1,

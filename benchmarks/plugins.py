@@ -14,7 +14,7 @@ Two ways to get ranked next to the built-ins, without editing this package:
       my-model = "mypkg.models:make_model"
 
 A policy callable takes keyword options and returns an allocator (an object with the
-``warehouse_env.allocation.Allocator`` interface, like ``allocators.make("classic-km")``); a
+``warehouse_env.sim.allocation.Allocator`` interface, like ``allocators.make("classic-km")``); a
 predictor callable returns an unfitted ``predictors.Predictor``. Plug-ins are registered in each
 worker process too: a cell carries the name, and resolving it there imports the module.
 """

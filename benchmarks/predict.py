@@ -62,13 +62,13 @@ import numpy as np
 
 import predictors
 from benchmarks.plots import plot_forecast
-from benchmarks.store import package_version
+from benchmarks.tables.store import package_version
 from predictors.base import FitReport, forecast_split
 from predictors.data import HORIZON, load_dataset
 from predictors.metrics import HORIZONS, format_table, horizon_metrics
 from predictors.neural import NeuralPredictor
 from predictors.train import TrainConfig
-from warehouse_env.taskflow import FLOWS
+from warehouse_env.flow.waves import FLOWS
 
 __all__ = [
     "DEFAULT_MODELS",

@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.runs import run_policy, training_options
-from warehouse_env.layouts import LOADS, PRESETS, check_load
-from warehouse_env.scenario import preset_scenario
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.sim.scenario import preset_scenario
+from warehouse_env.world.layouts import LOADS, PRESETS, check_load
+from warehouse_env.world.warehouse import Warehouse
 
 QUICKSTART_POLICIES = (
     "greedy",
@@ -221,7 +221,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     plot_maps([args.preset], out_dir / "map.png")
     replayed = [p for p in REPLAYED if p in args.policies]
     if replayed:
-        from benchmarks.replay import build_replay_page
+        from benchmarks.replay.command import build_replay_page
 
         page = build_replay_page(
             [out_dir / f"{p}.rec" for p in replayed],

@@ -1,7 +1,7 @@
 """One policy on one scenario: what ``simulate``, ``quickstart`` and the tables' cells share.
 
 :func:`run_policy` builds the scenario (a preset at a load, or a map file at the load's
-calibrated window, :mod:`warehouse_env.mapscenario`, unless a window is given) and calls
+calibrated window, :mod:`warehouse_env.sim.mapscenario`, unless a window is given) and calls
 :func:`run_on_scenario`, which builds the policy and simulates the episode:
 
 * ``greedy``, ``classic-km`` (with its options, e.g. ``rematch``, ``age_weight``): as registered;
@@ -11,7 +11,7 @@ calibrated window, :mod:`warehouse_env.mapscenario`, unless a window is given) a
   ``clairvoyant-km`` (the true future tasks, node by node, ``horizon`` frames ahead). Anchor nodes
   come from the past tasks' pickups (``Scenario.history_pickups``), never from the episode;
 * ``ppo:MODEL.zip``: a trained PPO agent played through the environment; likewise
-  ``residual-ppo:MODEL.zip`` and ``maskable-ppo:MODEL.zip`` (:mod:`benchmarks.rl_agents`).
+  ``residual-ppo:MODEL.zip`` and ``maskable-ppo:MODEL.zip`` (:mod:`benchmarks.rl.agents`).
 
 A hybrid-km forecaster is wrapped in :class:`~predictors.precomputed.PrecomputedForecaster`: the
 forecasts of all the episode's frames are made in one batched pass (each still from its own past
@@ -27,13 +27,13 @@ from typing import Any
 import numpy as np
 
 import allocators
-from benchmarks.calibration import map_load_scenario
-from warehouse_env.layouts import DEFAULT_LOAD
-from warehouse_env.mapscenario import MAP_FILE_ROBOTS, MAP_FILE_TASKS
-from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
-from warehouse_env.simulator import SimConfig
-from warehouse_env.taskflow import FlowName, WaveFlowModel
-from warehouse_env.warehouse import Warehouse
+from benchmarks.studies.load_calibration import map_load_scenario
+from warehouse_env.flow.waves import FlowName, WaveFlowModel
+from warehouse_env.sim.mapscenario import MAP_FILE_ROBOTS, MAP_FILE_TASKS
+from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
+from warehouse_env.sim.simulator import SimConfig
+from warehouse_env.world.layouts import DEFAULT_LOAD
+from warehouse_env.world.warehouse import Warehouse
 
 PRESCHEDULING = ("null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
@@ -79,12 +79,12 @@ def run_policy(
 ) -> dict[str, Any]:
     """Runs one policy on one scenario and returns the metrics and settings as a dict.
 
-    ``record``: write the episode's recording (:mod:`warehouse_env.recording`) to this file.
+    ``record``: write the episode's recording (:mod:`warehouse_env.recording.episode`) to this file.
 
     A ``map_file`` (default :data:`MAP_FILE_ROBOTS` robots, :data:`MAP_FILE_TASKS` tasks) is
     published over ``window_h`` when given, else over the calibrated window of ``load``
-    (:func:`benchmarks.calibration.map_load_scenario`: measured once per map, fleet and task
-    count, then cached).
+    (:func:`benchmarks.studies.load_calibration.map_load_scenario`: measured once per map, fleet and
+    task count, then cached).
 
     ``hybrid-km`` takes a ``predictor``: a registered name (fitted first on ``history_days`` of
     the scenario's own past, never the evaluated episode; learned models train for
@@ -97,7 +97,7 @@ def run_policy(
             map_file, sectors=sectors, connectivity=connectivity, progress=progress
         )
         robots, tasks = robots or MAP_FILE_ROBOTS, tasks or MAP_FILE_TASKS
-        if window_s is None:  # the load's calibrated window (benchmarks.calibration)
+        if window_s is None:  # the load's calibrated window (benchmarks.studies.load_calibration)
             scenario = map_load_scenario(
                 warehouse,
                 robots,
@@ -180,7 +180,7 @@ def run_on_scenario(
             **_run_ppo(policy[4:], scenario, sim_config or SimConfig(), max_steps),
         }
     if policy.partition(":")[0] in ("residual-ppo", "maskable-ppo"):
-        from benchmarks.rl_agents import play_agent
+        from benchmarks.rl.agents import play_agent
 
         if record is not None:
             raise ValueError("--record does not apply to RL agents (they run in the env)")
@@ -227,7 +227,7 @@ def _run_and_record(
     record: str | Path,
 ) -> Any:
     """Runs the episode recorded (bit for bit the plain run) and writes the recording."""
-    from warehouse_env.recording import run_recorded, save_recording
+    from warehouse_env.recording.episode import run_recorded, save_recording
 
     result, recording = run_recorded(
         scenario.simulator(sim_config), allocator, progress=progress, meta=dict(identity)
@@ -343,7 +343,7 @@ def _run_ppo(
     model_path: str, scenario: Scenario, sim_config: SimConfig, max_steps: int | None
 ) -> dict[str, Any]:
     """Plays a saved PPO model on ``scenario`` through the environment."""
-    from benchmarks.rl import load_ppo, run_env_episode
+    from benchmarks.rl.ppo import load_ppo, run_env_episode
     from warehouse_env.envs import PreScheduleEnv
 
     model, settings = load_ppo(model_path)

@@ -14,7 +14,7 @@ to import this package. Modules: :mod:`predictors.data` (split, scaler, windows)
 Example::
 
     import predictors
-    from warehouse_env.flowprofiles import generate_dataset
+    from warehouse_env.flow.profiles import generate_dataset
 
     data = generate_dataset("synthetic-bb", days=7)
     model = predictors.make("historical-average")

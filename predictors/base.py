@@ -27,11 +27,11 @@ import torch
 
 from predictors.data import HORIZON, INPUT_FRAMES, forecast_frames, split_bounds
 from predictors.metrics import HORIZONS, horizon_metrics
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
 
 if TYPE_CHECKING:
-    from predictors.train import TrainConfig
+    from predictors.train_config import TrainConfig
 
 __all__ = [
     "FORMAT_VERSION",

@@ -58,7 +58,7 @@ from predictors.data import (
     split_bounds,
 )
 from predictors.train import TrainConfig
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
 
 __all__ = [

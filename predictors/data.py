@@ -4,7 +4,7 @@ Choices, in the order the data flows:
 
 * **Loading** (:func:`load_dataset`): a synthetic profile name (``synthetic-tg``, ``synthetic-ja``,
   ``synthetic-bb``, generated for ``days`` days) or an ``.npz`` / long-CSV file of DESIGN 3.3, all
-  through :func:`warehouse_env.datasets.load`; any failure is re-raised naming the source.
+  through :func:`warehouse_env.flow.formats.load`; any failure is re-raised naming the source.
 * **Split** (:func:`split_bounds`): chronological, train / validation / test = 7 : 2 : 1 of the
   frames (``round(0.7 T)`` and ``round(0.9 T)`` are the cut points). Windows never cross a cut:
   a window's input and target frames lie inside one part, so nothing of the validation or test
@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from warehouse_env.datasets import TaskFlowDataset, load
+from warehouse_env.flow.formats import TaskFlowDataset, load
 
 __all__ = [
     "HORIZON",
@@ -97,9 +97,10 @@ def load_dataset(
 
     Raises:
         ValueError: The source is unknown, the file is malformed (the message of
-            :mod:`warehouse_env.datasets` names the key or line), or ``days`` is given for a file.
+            :mod:`warehouse_env.flow.formats` names the key or line), or ``days`` is given
+            for a file.
     """
-    from warehouse_env.flowprofiles import PROFILES
+    from warehouse_env.flow.profiles import PROFILES
 
     text = os.fspath(source)
     given: dict[str, Any] = {} if interval_s is None else {"interval_s": interval_s}
@@ -315,7 +316,7 @@ def check_history(
     """Check a ``predict`` history against what the predictor was fitted on; clear errors."""
     if not isinstance(history, TaskFlowDataset):
         raise ValueError(
-            f"{name}: history must be a warehouse_env.datasets.TaskFlowDataset, "
+            f"{name}: history must be a warehouse_env.flow.formats.TaskFlowDataset, "
             f"got {type(history).__name__}"
         )
     if history.num_sectors != num_sectors:

@@ -1,8 +1,8 @@
 """``flow-oracle``: the privileged reference of what a task flow lets anyone predict.
 
 It reads the generator behind a synthetic data set (its ``source``: the wave-flow realisation,
-:class:`warehouse_env.taskflow.FlowSource`) and forecasts what
-:meth:`warehouse_env.taskflow.WaveFlowModel.oracle_forecast` says: the exact remaining releases
+:class:`warehouse_env.flow.waves.FlowSource`) and forecasts what
+:meth:`warehouse_env.flow.waves.WaveFlowModel.oracle_forecast` says: the exact remaining releases
 of the waves and bursts that started before the forecast time, and only the expectation of the
 waves, bursts and noise still to come. A wave starting at or after the forecast time changes
 nothing in its forecast (tested). Like ``oracle-km`` among the allocators it is a reference row,
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from predictors.baselines import StatisticalPredictor
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 
 __all__ = ["FlowOracle"]
 

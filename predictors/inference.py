@@ -19,7 +19,7 @@ from torch import nn
 from predictors.data import FeatureSpec, Scaler, frame_features
 from predictors.micro_batch import choose_micro_batch, saved_bytes_per_window
 from predictors.train import ModelOutput, as_output
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 
 __all__ = ["EXACT_EVAL_SECTORS", "batched_outputs", "eval_batch"]
 

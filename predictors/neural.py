@@ -76,7 +76,7 @@ from predictors.data import (
 from predictors.graph_ops import default_adjacency, num_parameters
 from predictors.inference import EXACT_EVAL_SECTORS, batched_outputs, eval_batch
 from predictors.train import TrainConfig, as_output, train_model
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
 
 __all__ = ["DATA_OPTIONS", "NeuralPredictor", "default_adjacency", "num_parameters"]

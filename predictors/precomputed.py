@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from predictors.base import Predictor
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
 
 CHECKED_FRAMES = 64  # trailing frames compared before a lookup

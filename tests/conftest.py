@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from warehouse_env.distances import DistanceTable
-from warehouse_env.mapfile import BUNDLED_MAPS_DIR
-from warehouse_env.roadmap import Roadmap
-from warehouse_env.sectors import SectorGraph, sector_centres
 from warehouse_env.types import NodeRole
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.distances import DistanceTable
+from warehouse_env.world.mapfile import BUNDLED_MAPS_DIR
+from warehouse_env.world.roadmap import Roadmap
+from warehouse_env.world.sectors import SectorGraph, sector_centres
+from warehouse_env.world.warehouse import Warehouse
 
 # Property tests draw the same examples on every run (a deterministic suite, in CI too); set
 # HYPOTHESIS_PROFILE=explore to search new examples.
@@ -22,7 +22,7 @@ settings.register_profile("default", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False, max_examples=500)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
-# The real maps ship with the package (warehouse_env/maps/): a plain clone has them.
+# The real maps ship with the package (warehouse_env/world/maps/): a plain clone has them.
 MAPS_DIR = BUNDLED_MAPS_DIR
 
 

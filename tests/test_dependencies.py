@@ -48,7 +48,7 @@ def test_dependencies__warehouse_env_imports_without_torch() -> None:
         "            raise ImportError('torch is blocked in this test')\n"
         "sys.meta_path.insert(0, Block())\n"
         "import warehouse_env, allocators\n"
-        "from warehouse_env.scenario import preset_scenario\n"
+        "from warehouse_env.sim.scenario import preset_scenario\n"
         "assert 'torch' not in sys.modules\n"
         "print('ok')\n"
     )

@@ -5,7 +5,8 @@ This package imports neither ``predictors`` nor ``allocators`` and works without
 
 from typing import Any
 
-from warehouse_env.allocation import (
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.sim.allocation import (
     AllocationView,
     Allocator,
     AssignKind,
@@ -13,16 +14,15 @@ from warehouse_env.allocation import (
     AssignmentError,
     FutureTasks,
 )
-from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.layouts import PRESETS, LayoutConfig, Preset, generate_layout
-from warehouse_env.mapfile import MapFormatError, load_octile_map
-from warehouse_env.metrics import EpisodeMetrics, Trace, compute_metrics
-from warehouse_env.roadmap import Roadmap, RoadmapError
-from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
-from warehouse_env.sectors import SectorGraph, gaussian_adjacency, partition_storage
-from warehouse_env.simulator import EpisodeResult, SimConfig, Simulator
+from warehouse_env.sim.metrics import EpisodeMetrics, Trace, compute_metrics
+from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
+from warehouse_env.sim.simulator import EpisodeResult, SimConfig, Simulator
 from warehouse_env.types import Forecast, NodeRole, RobotState, TaskSet
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.layouts import PRESETS, LayoutConfig, Preset, generate_layout
+from warehouse_env.world.mapfile import MapFormatError, load_octile_map
+from warehouse_env.world.roadmap import Roadmap, RoadmapError
+from warehouse_env.world.sectors import SectorGraph, gaussian_adjacency, partition_storage
+from warehouse_env.world.warehouse import Warehouse
 
 __version__ = "0.1.0"
 

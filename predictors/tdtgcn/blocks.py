@@ -31,9 +31,9 @@ from predictors.graph_ops import (
 from predictors.graph_wavenet.model import DiffusionGraphConv, GatedTCN
 from predictors.tdtgcn.hypergraph import (
     DualHypergraphGCN,
+    GraphTensors,
     HypergraphConv,
     IncidencePairs,
-    PairPattern,
     incidence_pairs,
 )
 from predictors.tdtgcn.temporal import (
@@ -94,7 +94,7 @@ class GraphStructures(NamedTuple):
 def graph_structures(adjacency: np.ndarray, strong_quantile: float = 0.5) -> GraphStructures:
     """Everything TDTGCN needs from the sector adjacency ``A`` (deterministic).
 
-    * Hyperedges (the dual transformation of DDSTGCN, as ``warehouse_env.sectors`` builds it):
+    * Hyperedges (the dual transformation of DDSTGCN, as ``warehouse_env.world.sectors`` builds it):
       every unordered pair ``{i, j}`` with ``A_ij > 0`` or ``A_ji > 0``.
     * Edge distance: Eq. 1 is ``A_ij = exp(-d_ij^2 / sigma^2)``, so ``d_ij / sigma =
       sqrt(-ln A_ij)`` (clipped at 0 for weights above 1); a hyperedge's feature is the mean over
@@ -144,33 +144,6 @@ def graph_structures(adjacency: np.ndarray, strong_quantile: float = 0.5) -> Gra
         relations=relations,
         relation_transitions=relation_transitions.astype(np.float32),
     )
-
-
-class GraphTensors(NamedTuple):
-    """The graph matrices of one forward pass, handed to every block.
-
-    Attributes:
-        supports: ``[P_f, P_b]`` and ``A_adp`` for the D-GCN (each (N, N)); empty when off.
-        incidence: ``H``. # (N, E)
-        edge_rows: Node of each nonzero of ``H``. # (nnz,)
-        edge_cols: Hyperedge of each nonzero of ``H``. # (nnz,)
-        edge_distance: ``X_dist``. # (E,)
-        relation_transitions: One transition per relation type: a (R, N, N) tensor, or on large
-            sparse graphs a list of R (N, N), the sparse ones as CSR.
-        pairs: The ordered end pairs of every hyperedge (:func:`incidence_pairs`), or None
-            (then rebuilt from ``incidence`` where needed).
-        pair_pattern: The pairs as a sparse pattern (the hypergraph operators applied by their
-            nonzeros), or None (dense products).
-    """
-
-    supports: list[torch.Tensor]
-    incidence: torch.Tensor
-    edge_rows: torch.Tensor
-    edge_cols: torch.Tensor
-    edge_distance: torch.Tensor
-    relation_transitions: torch.Tensor | list[torch.Tensor]
-    pairs: IncidencePairs | None = None
-    pair_pattern: PairPattern | None = None
 
 
 # ------------------------------------------------------------------------------- graphs

@@ -23,7 +23,7 @@ Every tensor is laid out ``(batch, channels, nodes, frames)`` unless said otherw
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -32,11 +32,9 @@ from torch import nn
 from predictors.graph_ops import SPARSE_MAX_DENSITY, SPARSE_MIN_NODES, diffuse
 from predictors.sparse_products import SparseMatrix, SparsePattern, matmul_nodes
 
-if TYPE_CHECKING:
-    from predictors.tdtgcn.blocks import GraphTensors
-
 __all__ = [
     "DualHypergraphGCN",
+    "GraphTensors",
     "HypergraphConv",
     "IncidencePairs",
     "PairPattern",
@@ -134,6 +132,33 @@ def pair_pattern(pairs: IncidencePairs, num_nodes: int) -> PairPattern | None:
     if pattern.nnz > SPARSE_MAX_DENSITY * num_nodes * num_nodes:
         return None
     return pattern.to(pairs.rows.device)
+
+
+class GraphTensors(NamedTuple):
+    """The graph matrices of one forward pass, handed to every block.
+
+    Attributes:
+        supports: ``[P_f, P_b]`` and ``A_adp`` for the D-GCN (each (N, N)); empty when off.
+        incidence: ``H``. # (N, E)
+        edge_rows: Node of each nonzero of ``H``. # (nnz,)
+        edge_cols: Hyperedge of each nonzero of ``H``. # (nnz,)
+        edge_distance: ``X_dist``. # (E,)
+        relation_transitions: One transition per relation type: a (R, N, N) tensor, or on large
+            sparse graphs a list of R (N, N), the sparse ones as CSR.
+        pairs: The ordered end pairs of every hyperedge (:func:`incidence_pairs`), or None
+            (then rebuilt from ``incidence`` where needed).
+        pair_pattern: The pairs as a sparse pattern (the hypergraph operators applied by their
+            nonzeros), or None (dense products).
+    """
+
+    supports: list[torch.Tensor]
+    incidence: torch.Tensor
+    edge_rows: torch.Tensor
+    edge_cols: torch.Tensor
+    edge_distance: torch.Tensor
+    relation_transitions: torch.Tensor | list[torch.Tensor]
+    pairs: IncidencePairs | None = None
+    pair_pattern: PairPattern | None = None
 
 
 class HypergraphConv(nn.Module):

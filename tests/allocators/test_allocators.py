@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import allocators
-from warehouse_env.allocation import Assignment
-from warehouse_env.simulator import Simulator
+from warehouse_env.sim.allocation import Assignment
+from warehouse_env.sim.simulator import Simulator
 from warehouse_env.types import TaskSet
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.warehouse import Warehouse
 
 
 def test_registry__lists_and_makes_the_builtin_policies() -> None:

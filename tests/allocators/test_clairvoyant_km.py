@@ -7,8 +7,8 @@ import pytest
 
 import allocators
 from tests.allocators.test_hybrid_km import corridor_sim
-from warehouse_env.allocation import AssignKind
-from warehouse_env.simulator import Simulator
+from warehouse_env.sim.allocation import AssignKind
+from warehouse_env.sim.simulator import Simulator
 from warehouse_env.types import RobotState
 
 

@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 import allocators
-from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
+from warehouse_env.world.warehouse import Warehouse
 
 GOLDEN = Path(__file__).with_name("golden_episodes.json")
 HORIZON = 10

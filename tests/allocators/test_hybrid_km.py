@@ -19,13 +19,13 @@ from allocators.hybrid_terms import (
     uncertainty_cost,
 )
 from tests.conftest import corridor_warehouse
-from warehouse_env.allocation import AssignKind
-from warehouse_env.matching import BIG, match_or_stay
-from warehouse_env.metrics import SegmentKind, compute_metrics
-from warehouse_env.scenario import ScenarioConfig, build_scenario
-from warehouse_env.simulator import Simulator
+from warehouse_env.sim.allocation import AssignKind
+from warehouse_env.sim.matching import BIG, match_or_stay
+from warehouse_env.sim.metrics import SegmentKind, compute_metrics
+from warehouse_env.sim.scenario import ScenarioConfig, build_scenario
+from warehouse_env.sim.simulator import Simulator
 from warehouse_env.types import Forecast, RobotState, TaskSet
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.warehouse import Warehouse
 
 
 class FrameForecaster:

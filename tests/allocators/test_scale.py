@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import allocators
-from warehouse_env.scenario import ScenarioConfig, build_scenario
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.sim.scenario import ScenarioConfig, build_scenario
+from warehouse_env.world.warehouse import Warehouse
 
 ROBOTS, TASKS = 500, 3_000
 

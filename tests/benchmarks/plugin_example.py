@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import allocators
-from warehouse_env.allocation import Allocator
+from warehouse_env.sim.allocation import Allocator
 
 
 def make_policy(**options: Any) -> Allocator:

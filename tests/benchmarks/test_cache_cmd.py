@@ -8,8 +8,8 @@ import time
 from pathlib import Path
 
 from benchmarks.cli import main
-from warehouse_env.distance_cache import cache_entries
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.distance_cache import cache_entries
+from warehouse_env.world.warehouse import Warehouse
 
 DAY_S = 86400.0
 

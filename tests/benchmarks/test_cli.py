@@ -10,7 +10,7 @@ import pytest
 
 from benchmarks.cli import main
 from tests.conftest import MAPS_DIR
-from warehouse_env.datasets import load_npz
+from warehouse_env.flow.formats import load_npz
 
 MAPS = MAPS_DIR
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 
 __all__ = ["gaussian_adjacency", "kernel_adjacency", "random_dataset"]
 

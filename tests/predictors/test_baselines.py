@@ -7,7 +7,7 @@ import pytest
 
 import predictors
 from predictors.baselines import HistoricalAverage, SeasonalNaive
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 
 FRAME_S = 600.0  # 10-minute frames: 144 per day, so a few days stay tiny
 DAY = 144

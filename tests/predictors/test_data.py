@@ -17,7 +17,7 @@ from predictors.data import (
     subsample_evenly,
     window_starts,
 )
-from warehouse_env.datasets import TaskFlowDataset, save_csv, save_npz
+from warehouse_env.flow.formats import TaskFlowDataset, save_csv, save_npz
 
 torch.set_num_threads(1)
 

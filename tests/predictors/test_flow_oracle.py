@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import predictors
-from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.flowprofiles import generate_dataset
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.flow.profiles import generate_dataset
 
 
 def test_flow_oracle__forecasts_what_the_generator_knows() -> None:

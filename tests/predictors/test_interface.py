@@ -15,8 +15,8 @@ from tests.predictors.test_d2stgnn import SMALL_FIELDS as D2STGNN_SMALL
 from tests.predictors.test_ddstgcn import SMALL_OPTIONS as DDSTGCN_SMALL
 from tests.predictors.test_stsgcn import SMALL_FIELDS as STSGCN_SMALL
 from tests.predictors.test_train import FAST, TinyModel, overfit_loss_drop  # registers "tiny"
-from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.flowprofiles import generate_dataset
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.flow.profiles import generate_dataset
 from warehouse_env.types import Forecast
 
 torch.set_num_threads(1)
@@ -179,7 +179,7 @@ def test_checkpoint__mismatched_setting_fails_clearly(tmp_path) -> None:
 @pytest.mark.parametrize("name", ["stgcn", "graph-wavenet"])
 def test_learned__repeated_predict_is_identical_at_29_sectors(name: str) -> None:
     # Inference has no dropout or other randomness: the env may call predict any number of times.
-    # (Its speed is measured by benchmarks/perf_hybrid.py, not asserted here.)
+    # (Its speed is measured by benchmarks/perf/hybrid.py, not asserted here.)
     data = _random(29, frames=300)
     model = predictors.make(name, epochs=1, max_windows=8, max_val_windows=8, progress=False)
     model.fit(data)  # the default (paper-size) configuration
@@ -205,7 +205,7 @@ def test_integration__real_model_fits_evaluates_and_round_trips(name: str, tmp_p
 @pytest.mark.parametrize("name", ["historical-average", "tiny"])
 def test_interface__environment_forecast_wrapper_accepts_a_predictor(name: str) -> None:
     from warehouse_env.envs import PreScheduleEnv
-    from warehouse_env.wrappers import ForecastObservation
+    from warehouse_env.envs.wrappers import ForecastObservation
 
     model = _make(name, epochs=1) if name == "tiny" else predictors.make(name)
     model.fit(generate_dataset("synthetic-bb", days=1.0, seed=2))  # 6 sectors, 30 s frames

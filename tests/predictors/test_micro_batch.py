@@ -17,7 +17,7 @@ from predictors.micro_batch import (
 )
 from predictors.train import TrainConfig
 from tests.predictors.test_train import FAST, TinyConfig, TinyModel
-from warehouse_env.flowprofiles import generate_dataset
+from warehouse_env.flow.profiles import generate_dataset
 
 torch.set_num_threads(1)
 
@@ -170,7 +170,7 @@ def test_eval_batch__512_windows_up_to_32_sectors_then_a_training_micro_batch() 
 )
 def test_default_budget__keeps_a_29_sector_batch_of_64_in_one_pass(name) -> None:
     # The largest preset has 29 sectors: its batches must not be split (bit for bit as before).
-    from benchmarks.perf_predictors import random_dataset
+    from benchmarks.perf.predictors import random_dataset
     from predictors.data import prepare
 
     dataset = random_dataset(29, 300, 30.0, 6, 0)

@@ -10,7 +10,7 @@ import predictors
 from predictors.precomputed import PrecomputedForecaster
 from tests.predictors.helpers import random_dataset
 from tests.predictors.test_interface import _make
-from warehouse_env.datasets import TaskFlowDataset
+from warehouse_env.flow.formats import TaskFlowDataset
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +87,8 @@ def test_precomputed__rejects_a_first_frame_outside_the_data_set(data: TaskFlowD
 def test_precomputed__hybrid_km_decides_the_same_with_batched_and_per_frame_forecasts() -> None:
     import allocators
     from benchmarks.runs import episode_counts
-    from warehouse_env.scenario import ScenarioConfig, build_scenario
-    from warehouse_env.warehouse import Warehouse
+    from warehouse_env.sim.scenario import ScenarioConfig, build_scenario
+    from warehouse_env.world.warehouse import Warehouse
 
     warehouse = Warehouse.from_preset("small")
     config = ScenarioConfig(robots=10, tasks=300, arrival_window_s=1800.0)

@@ -103,7 +103,7 @@ def test_models__sparse_fixed_supports_give_the_dense_forward(monkeypatch) -> No
 def test_fit__large_sparse_graph_with_micro_batches_trains() -> None:
     # The fit's output check fills the CSR cache before the micro-batch probe copies the model.
     import predictors
-    from benchmarks.perf_predictors import random_dataset
+    from benchmarks.perf.predictors import random_dataset
 
     dataset = random_dataset(160, 300, 3600.0, 6, 0)
     predictor = predictors.make(

@@ -13,7 +13,7 @@ import torch
 import predictors
 from predictors.neural import NeuralPredictor
 from tests.predictors.test_interface import _random
-from warehouse_env.flowprofiles import generate_dataset
+from warehouse_env.flow.profiles import generate_dataset
 
 torch.set_num_threads(1)
 
@@ -94,7 +94,7 @@ def test_tdtgcn__uncertainty_is_the_calibrated_mixture_spread(tmp_path) -> None:
 
 def test_tdtgcn__repeated_predict_is_identical_at_29_sectors() -> None:
     # The default configuration has no MC dropout (the spread is the mixture's), so inference is
-    # deterministic; its speed is measured by benchmarks/perf_hybrid.py, not asserted here.
+    # deterministic; its speed is measured by benchmarks/perf/hybrid.py, not asserted here.
     data = _random(29, frames=300)
     model = predictors.make("tdtgcn", epochs=1, max_windows=8, max_val_windows=8, progress=False)
     model.fit(data)

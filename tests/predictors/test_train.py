@@ -18,8 +18,8 @@ import predictors
 from predictors.data import prepare
 from predictors.neural import NeuralPredictor
 from predictors.train import TrainConfig
-from warehouse_env.datasets import TaskFlowDataset
-from warehouse_env.flowprofiles import generate_dataset
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.flow.profiles import generate_dataset
 
 torch.set_num_threads(1)
 

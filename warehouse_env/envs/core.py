@@ -1,9 +1,10 @@
 """The decision core shared by the Gymnasium and PettingZoo adapters.
 
 One decision step of the environments is one allocation round of the simulator
-(:mod:`warehouse_env.simulator`). The core turns the simulator state into fixed-shape arrays
-(observations), a per-robot discrete action into an :class:`~warehouse_env.allocation.Assignment`,
-and the step into a reward. The adapters only wrap it in their APIs.
+(:mod:`warehouse_env.sim.simulator`). The core turns the simulator state into fixed-shape arrays
+(observations), a per-robot discrete action into an
+:class:`~warehouse_env.sim.allocation.Assignment`, and the step into a reward. The adapters only
+wrap it in their APIs.
 
 Candidates of robot ``r`` (the action of one robot is an index into them):
 
@@ -15,8 +16,8 @@ Candidates of robot ``r`` (the action of one robot is an index into them):
 * ``K + λ + 1 .. K + λ + λ·C``: pre-position at node candidate ``c`` of sector ``s`` (index
   ``K + λ + 1 + s·C + c``), serving that sector. The ``C = node_candidates`` candidates of a
   sector are its first anchor nodes (greedy p-median of its storage nodes,
-  :mod:`warehouse_env.placement`): where the sector's next task is likely. The set is fixed per
-  map, so the spaces stay bounded; their coordinates are in the observation.
+  :mod:`warehouse_env.world.placement`): where the sector's next task is likely. The set is fixed
+  per map, so the spaces stay bounded; their coordinates are in the observation.
 
 Invalid choices never crash and never corrupt state: a masked or out-of-range choice is treated
 as keep-current and counted in ``info["invalid_actions"]``; a task slot chosen by several robots
@@ -34,22 +35,22 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from warehouse_env.allocation import AssignKind, Assignment
-from warehouse_env.distances import NodeDistances
-from warehouse_env.layouts import DEFAULT_LOAD, PRESETS, check_load, preset
-from warehouse_env.mapfile import bundled_maps, resolve_map_path
-from warehouse_env.mapscenario import (
+from warehouse_env.sim.allocation import AssignKind, Assignment
+from warehouse_env.sim.mapscenario import (
     MAP_FILE_ROBOTS,
     MAP_FILE_TASKS,
     cached_calibration,
     estimated_window_s,
 )
-from warehouse_env.metrics import EpisodeMetrics
-from warehouse_env.placement import sector_anchors
-from warehouse_env.scenario import Scenario, ScenarioConfig, build_scenario, load_window_s
-from warehouse_env.simulator import SimConfig, Simulator
+from warehouse_env.sim.metrics import EpisodeMetrics
+from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, load_window_s
+from warehouse_env.sim.simulator import SimConfig, Simulator
 from warehouse_env.types import RobotState
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.distances import NodeDistances
+from warehouse_env.world.layouts import DEFAULT_LOAD, PRESETS, check_load, preset
+from warehouse_env.world.mapfile import bundled_maps, resolve_map_path
+from warehouse_env.world.placement import sector_anchors
+from warehouse_env.world.warehouse import Warehouse
 
 HISTORY_FRAMES = 12
 MAX_COUNT = 1.0e4  # upper bound of a count in an observation (Box spaces need finite bounds)
@@ -69,7 +70,7 @@ class EnvConfig:
         arrival_window_s: Publish window (when None: the preset's window at ``load``, scaled to
             the fleet and tasks; for a map file, the window of ``load`` from the map's cached
             load calibration, else an estimate with a warning: :func:`map_file_window_s`).
-        load: The load (:data:`~warehouse_env.layouts.LOADS`), default ``moderate``.
+        load: The load (:data:`~warehouse_env.world.layouts.LOADS`), default ``moderate``.
         decision_interval_s: Seconds per step.
         frame_s: Frame of the task flow (history window, forecasts).
         horizon_frames: How long a pre-positioning holds, and the forecast horizon.
@@ -175,9 +176,9 @@ def episode_of(np_random: np.random.Generator, options: dict[str, Any] | None) -
 
 def map_file_window_s(warehouse: Warehouse, config: EnvConfig) -> float:
     """The arrival window of ``config.load`` on a map file: the map's load calibration for the
-    fleet and task count when one is cached (:mod:`warehouse_env.mapscenario`; this package cannot
-    run classic-km to measure it), else the uncalibrated estimate, with a warning saying how to
-    measure it once."""
+    fleet and task count when one is cached (:mod:`warehouse_env.sim.mapscenario`; this package
+    cannot run classic-km to measure it), else the uncalibrated estimate, with a warning saying how
+    to measure it once."""
     robots, tasks = config.robots or MAP_FILE_ROBOTS, config.tasks or MAP_FILE_TASKS
     calibration = cached_calibration(warehouse, robots, tasks)
     if calibration is not None:
@@ -462,8 +463,8 @@ class DecisionCore:
 
     def render(self, mode: str) -> np.ndarray | None:
         """Draws the current frame (``rgb_array``: returned; ``human``: shown when a display
-        exists, see :mod:`warehouse_env.viewer`)."""
-        from warehouse_env.viewer import Viewer
+        exists, see :mod:`warehouse_env.envs.viewer`)."""
+        from warehouse_env.envs.viewer import Viewer
 
         if self._viewer is None:
             self._viewer = Viewer(self.warehouse)

@@ -6,7 +6,7 @@ id is registered, but the limit the envs document is the scenario's own (its arr
 ``decision_interval_s`` keywords given to ``gymnasium.make``. And ``gymnasium.make(...,
 max_episode_steps=N)`` only wraps the env in a ``TimeLimit``: it never passes ``N`` to the env,
 whose observation bounds (``task_wait_s``) and evaluation helper
-(:func:`benchmarks.rl.run_env_episode`) read the limit from the env's config.
+(:func:`benchmarks.rl.ppo.run_env_episode`) read the limit from the env's config.
 
 So the ids are registered with no ``max_episode_steps`` and with :class:`ScenarioTimeLimit` as an
 additional wrapper, which ``gymnasium.make`` puts on top of everything else. It takes the limit from

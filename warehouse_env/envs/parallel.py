@@ -10,7 +10,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from warehouse_env.envs.core import DecisionCore, EnvConfig
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.warehouse import Warehouse
 
 SHARED_KEYS = (
     "robot_xy",

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from warehouse_env.envs.core import DecisionCore, EnvConfig, episode_of
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.warehouse import Warehouse
 
 
 class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -21,7 +21,7 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     fetch one of the open real tasks, or pre-position where tasks are expected (a sector's centre,
     or one of its node candidates, where its next task is likely): the
     hybrid allocation decision of *Foresee and Act Ahead* (Cao et al.). Motion, service times and
-    metrics come from :mod:`warehouse_env.simulator`; collisions are not modelled (v0).
+    metrics come from :mod:`warehouse_env.sim.simulator`; collisions are not modelled (v0).
 
     ## Action Space
     ``MultiDiscrete([1 + K + λ + λ·C] * R)``: for each of the ``R`` robots a candidate index.
@@ -57,7 +57,7 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     |  |  | pickup, sector centre and node candidate; 0 on padding |
     | ``action_mask`` | (R, 1 + K + λ + λ·C) MultiBinary | valid candidates per robot |
 
-    With :class:`~warehouse_env.wrappers.ForecastObservation`, also ``forecast_mean`` and
+    With :class:`~warehouse_env.envs.wrappers.ForecastObservation`, also ``forecast_mean`` and
     ``forecast_std`` of shape (λ, horizon).
 
     ## Starting State
@@ -80,7 +80,7 @@ class PreScheduleEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     plus 4 hours of steps (``ceil((arrival_window_s + 14400) / decision_interval_s)``, so it
     follows the ``tasks`` / ``arrival_window_s`` / ``robots`` / ``decision_interval_s``
     keywords). ``gymnasium.make(..., max_episode_steps=N)`` sets it in the env's config too
-    (observation bounds, :func:`benchmarks.rl.run_env_episode`); see
+    (observation bounds, :func:`benchmarks.rl.ppo.run_env_episode`); see
     :mod:`warehouse_env.envs.limits`.
 
     ## Arguments

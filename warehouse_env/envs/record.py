@@ -3,8 +3,8 @@
 ``RecordEpisode(env, "runs/episode-{episode}.rec")`` snapshots the simulator behind any of the
 package's environments (the per-robot ``PreSchedule`` env, the residual ``PreScheduleSectors``
 env, with or without wrappers) after every ``step``, exactly as ``warehouse-bench simulate
---record`` does for an allocator (:class:`~warehouse_env.recording.EpisodeRecorder`), and when
-the episode ends (terminated or truncated) writes the recording there and puts its path in the
+--record`` does for an allocator (:class:`~warehouse_env.recording.episode.EpisodeRecorder`), and
+when the episode ends (terminated or truncated) writes the recording there and puts its path in the
 final step's ``info["recording"]``. ``warehouse-bench replay`` plays it beside any other
 recording of the same scenario. The wrapper changes no observation, action or reward.
 
@@ -20,9 +20,9 @@ from typing import Any
 
 import gymnasium as gym
 
-from warehouse_env.metrics import compute_metrics
-from warehouse_env.recording import EpisodeRecorder, save_recording
-from warehouse_env.simulator import EpisodeResult, Simulator
+from warehouse_env.recording.episode import EpisodeRecorder, save_recording
+from warehouse_env.sim.metrics import compute_metrics
+from warehouse_env.sim.simulator import EpisodeResult, Simulator
 
 __all__ = ["RecordEpisode"]
 

@@ -4,7 +4,7 @@ The per-robot environment (:mod:`warehouse_env.envs.preschedule`) asks an agent 
 robot's move every 5 s: a large, mostly trivial decision (real tasks are best served by a
 matching). Here the agent only decides what foresight adds on top of ``null-km`` (Hybrid-KM with
 a zero forecast): once per prediction frame, how many robots to hold in each sector. Real tasks
-are always served by ``null-km``'s matcher (:class:`~warehouse_env.matching.RealTaskMatcher`,
+are always served by ``null-km``'s matcher (:class:`~warehouse_env.sim.matching.RealTaskMatcher`,
 the code ``allocators`` uses too), so an agent that always answers 0 plays ``null-km``'s episode
 bit for bit, and what it gains or loses is attributable to where it holds robots.
 
@@ -13,7 +13,7 @@ step: (1) the real-task matcher decides on the allocation view, as ``null-km`` w
 robots it left idle fill the held targets by a min-cost matching (``linear_sum_assignment`` on
 the distance once free): a sector short of its target gets robots sent, empty, to its free
 anchor nodes (the ``k``-th held robot of a sector waits at its ``k``-th anchor, a greedy p-median
-of its storage nodes, :mod:`warehouse_env.placement`, as Hybrid-KM places its robots), held
+of its storage nodes, :mod:`warehouse_env.world.placement`, as Hybrid-KM places its robots), held
 until told otherwise; a sector over its target gives up the robots at its last anchors, which
 may fill another sector or are released. (1) and (2) go to the simulator as one assignment. A
 held robot is a candidate of the real-task matcher like any robot not carrying a task: it takes
@@ -32,14 +32,14 @@ import numpy as np
 from gymnasium import spaces
 from scipy.optimize import linear_sum_assignment
 
-from warehouse_env.allocation import AllocationView, Assignment
 from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig, episode_of
-from warehouse_env.layouts import DEFAULT_LOAD
-from warehouse_env.matching import BIG, RealTaskMatcher
-from warehouse_env.metrics import EpisodeMetrics
-from warehouse_env.placement import sector_anchors
+from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.matching import BIG, RealTaskMatcher
+from warehouse_env.sim.metrics import EpisodeMetrics
 from warehouse_env.types import RobotState
-from warehouse_env.warehouse import Warehouse
+from warehouse_env.world.layouts import DEFAULT_LOAD
+from warehouse_env.world.placement import sector_anchors
+from warehouse_env.world.warehouse import Warehouse
 
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
 
@@ -142,7 +142,7 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | ``clock`` | (1,) | time / (max_episode_steps * frame_s), in [0, 1] |
 
     A node outside the sectors (aisle, station) counts for the sector whose centre is nearest.
-    With :class:`~warehouse_env.wrappers.ForecastObservation`, also ``forecast_mean`` and
+    With :class:`~warehouse_env.envs.wrappers.ForecastObservation`, also ``forecast_mean`` and
     ``forecast_std`` of shape (λ, horizon), divided by ``count_scale`` too.
 
     ## Rewards

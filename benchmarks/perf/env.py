@@ -1,0 +1,84 @@
+"""Environment steps per second with random valid actions (single env and a vector env).
+
+``python -m benchmarks.perf.env [--presets small large] [--steps 2000] [--vector 8]``. Each robot
+picks uniformly among its valid candidates (from ``action_mask``) every step; episodes are reset
+when they end. Reported: median steps/s over ``--repeats`` timed runs after a warm-up, for one
+env in this process and for an ``AsyncVectorEnv`` of ``--vector`` envs (steps counted per env).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import warehouse_env  # noqa: F401  (registers the environments)
+
+
+def valid_random_action(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One uniformly random valid candidate per robot. mask: (..., robots, candidates)."""
+    weights = rng.random(mask.shape) * mask
+    return np.argmax(weights, axis=-1).astype(np.int64)
+
+
+def time_single(env_id: str, steps: int, seed: int) -> float:
+    env = gym.make(env_id)
+    rng = np.random.default_rng(seed)
+    obs, _ = env.reset(seed=seed)
+    for _ in range(50):  # warm-up
+        obs, *_ = env.step(valid_random_action(obs["action_mask"], rng))
+    start = time.perf_counter()
+    for _ in range(steps):
+        obs, _, term, trunc, _ = env.step(valid_random_action(obs["action_mask"], rng))
+        if term or trunc:
+            obs, _ = env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def time_vector(env_id: str, steps: int, seed: int, n: int) -> float:
+    envs = gym.vector.AsyncVectorEnv([lambda: gym.make(env_id) for _ in range(n)])
+    rng = np.random.default_rng(seed)
+    obs, _ = envs.reset(seed=list(range(seed, seed + n)))
+    for _ in range(10):
+        obs, *_ = envs.step(valid_random_action(obs["action_mask"], rng))
+    start = time.perf_counter()
+    for _ in range(steps):
+        obs, *_ = envs.step(valid_random_action(obs["action_mask"], rng))
+    elapsed = time.perf_counter() - start
+    envs.close()
+    return n * steps / elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="+", default=["small", "large"])
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--vector", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    rows = []
+    for name in args.presets:
+        env_id = f"warehouse_env/PreSchedule-{name}-v0"
+        single = [time_single(env_id, args.steps, seed) for seed in range(args.repeats)]
+        vector = [
+            time_vector(env_id, max(1, args.steps // args.vector), seed, args.vector)
+            for seed in range(args.repeats)
+        ]
+        rows.append(
+            {
+                "preset": name,
+                "single_steps_per_s": statistics.median(single),
+                f"vector{args.vector}_steps_per_s": statistics.median(vector),
+            }
+        )
+        print(json.dumps(rows[-1]), flush=True)
+
+
+if __name__ == "__main__":
+    main()

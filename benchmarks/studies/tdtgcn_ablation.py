@@ -1,0 +1,103 @@
+"""TDTGCN ablation: the full model and the model without each component, on one profile.
+
+``python -m benchmarks.studies.tdtgcn_ablation --profile synthetic-bb --days 10 --epochs 3
+--max-windows 800 --seed 0 [--flow wave|poisson]`` trains every variant with the same data,
+windows and seed, prints MAE and WMAPE per horizon (with historical-average's WMAPE as the
+reference line and each variant's skill against it, ``1 - WMAPE / WMAPE_HA``, at horizon 3),
+parameter counts and seconds per epoch, then times one 29-sector forecast on CPU (20 calls,
+median). Keep ``--days`` at 10 or more so that the test part falls on weekdays.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import predictors
+from predictors.base import forecast_split
+from predictors.data import load_dataset
+from predictors.metrics import horizon_metrics
+from predictors.tdtgcn.config import ABLATION_FLAGS
+from predictors.train import TrainConfig
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.flow.waves import FLOWS
+
+
+def forecast_latency_ms(sectors: int = 29, calls: int = 20) -> float:
+    """Median wall time of one ``predict`` at ``sectors`` sectors (a briefly fitted model)."""
+    counts = np.random.default_rng(0).poisson(0.6, size=(2000, sectors)).astype(np.float32)
+    data = TaskFlowDataset(name=f"random-{sectors}", counts=counts, interval_s=30.0)
+    model = predictors.make("tdtgcn", epochs=1, max_windows=32, max_val_windows=32, progress=False)
+    model.fit(data)
+    model.predict(data)
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        model.predict(data)
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", default="synthetic-bb")
+    parser.add_argument("--days", type=float, default=10.0)
+    parser.add_argument("--epochs", type=int, default=3)
+    parser.add_argument("--max-windows", type=int, default=800)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--flow", choices=FLOWS, default="wave")
+    parser.add_argument("--out", default="results/tdtgcn/ablation.json")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    data = load_dataset(args.profile, days=args.days, seed=args.seed, flow=args.flow)
+    variants: dict[str, dict[str, bool]] = {"full": {}}
+    variants.update({f"no {flag[4:]}": {flag: False} for flag in ABLATION_FLAGS})
+    report: dict[str, object] = {"settings": vars(args)}
+    baseline = predictors.make("historical-average")
+    baseline.fit(data)
+    _, y_true, y_pred = forecast_split(baseline, data, "test", max_windows=500)
+    ha = horizon_metrics(y_true, y_pred, (3, 5, 10, 15))
+    report["historical-average"] = {"metrics": {str(h): v for h, v in ha.items()}}
+    print(
+        f"{'historical-average':22s} WMAPE h3/15 {ha[3]['wmape']:.3f} / {ha[15]['wmape']:.3f}",
+        flush=True,
+    )
+    for label, flags in variants.items():
+        config = TrainConfig(
+            epochs=args.epochs,
+            max_windows=args.max_windows,
+            max_val_windows=args.max_windows,
+            seed=args.seed,
+            progress=False,
+            device="cpu",
+        )
+        model = predictors.make("tdtgcn", **flags)
+        fit = model.fit(data, config)
+        _, y_true, y_pred = forecast_split(model, data, "test", max_windows=500)
+        metrics = horizon_metrics(y_true, y_pred, (3, 5, 10, 15))
+        report[label] = {
+            "metrics": {str(h): v for h, v in metrics.items()},
+            "params": fit.num_parameters,
+            "s_per_epoch": fit.mean_epoch_seconds,
+        }
+        maes = " / ".join(f"{metrics[h]['mae']:.3f}" for h in (3, 5, 10, 15))
+        skill = 1.0 - metrics[3]["wmape"] / ha[3]["wmape"]
+        print(
+            f"{label:22s} MAE h3/5/10/15 {maes}  WMAPE h3/15 {metrics[3]['wmape']:.3f} / "
+            f"{metrics[15]['wmape']:.3f}  skill h3 {skill:+.3f}  {fit.num_parameters:,} params  "
+            f"{fit.mean_epoch_seconds:.1f} s/epoch",
+            flush=True,
+        )
+    report["latency_ms_29_sectors"] = forecast_latency_ms()
+    print(f"one 29-sector forecast: {report['latency_ms_29_sectors']:.1f} ms (median of 20)")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(report, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,283 @@
+"""The cells of each table: the sweep's scales and what each table plans to run.
+
+A plan is a list of cell dicts (:mod:`benchmarks.tables.cells` runs one); planning runs
+nothing, so ``tables --dry-run``-style checks and the tests can read a whole sweep cheaply.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarks.tables.ablation import plan_table6
+from benchmarks.tables.cells import checkpoint_path, flow_fields
+from benchmarks.tables.headroom import HEADROOM_LOADS
+from benchmarks.tables.render import PROFILES, REFERENCE_PREDICTORS, TABLE2_HORIZONS
+from warehouse_env.flow.waves import check_flow
+from warehouse_env.world.layouts import DEFAULT_LOAD, check_load
+
+__all__ = [
+    "BACKBONES",
+    "BUILTIN_POLICIES",
+    "SCALES",
+    "TABLE3_HORIZONS",
+    "TABLES",
+    "Scale",
+    "default_predictors",
+    "plan_table2",
+    "plan_table3",
+    "plan_table4",
+    "plan_table5",
+    "plan_table6",
+]
+
+
+BACKBONES = ("stgcn", "graph-wavenet", "ddstgcn", "stsgcn", "d2stgnn")
+TABLE3_HORIZONS = (5, 10, 15)
+BUILTIN_POLICIES = ("greedy", "classic-km", "null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
+TABLES = ("2", "3", "4", "5", "6")
+TABLE5_PREDICTORS = ("historical-average",)  # plus the sweep's --predictor
+
+
+@dataclass(frozen=True)
+class Scale:
+    """The size of a sweep.
+
+    Attributes:
+        name: ``smoke`` or ``paper``.
+        dataset_days: Days of each synthetic data set (Table II).
+        predict_epochs: Training epochs of Table II's learned predictors (early stopping on).
+        predict_windows: Training windows per epoch (``None``: all).
+        eval_windows: Test windows scored (``None``: all).
+        maps: Presets of Table III.
+        scenarios: Scenario seeds per map.
+        runs: Runs (robot starts) per scenario.
+        train_epochs: Epochs of the hybrid-km predictor on each scenario's past.
+        train_windows: Its training windows per epoch (``None``: all).
+        history_days: Days of each scenario's past it is fitted on.
+        lifelong_map: The preset of Table IV.
+        lifelong_days: Days of simulated time in Table IV.
+        load: The load of Tables III and VI (Table V sweeps every load).
+        loads: The loads of Table V.
+        first_seed: The first scenario seed (seeds ``first_seed .. first_seed + scenarios - 1``):
+            a sweep on seeds an allocator was not tuned on.
+        train_loss: The loss the hybrid-km predictor is trained with: ``"mae"`` (the paper's;
+            it fits the median, which for sparse counts is below the mean) or ``"mse"`` (the
+            mean, which Hybrid-KM's expected saving reads).
+        flow: The task flow of every scenario and synthetic data set: ``"wave"`` (the default)
+            or ``"poisson"`` (the legacy flow; its cells keep the keys they had before the wave
+            flow, so older results stores stay valid for it).
+    """
+
+    name: str
+    dataset_days: float
+    predict_epochs: int
+    predict_windows: int | None
+    eval_windows: int | None
+    scenarios: int
+    runs: int
+    train_epochs: int
+    train_windows: int | None
+    history_days: float
+    lifelong_days: float
+    maps: tuple[str, ...] = ("small", "middle", "large")
+    lifelong_map: str = "small"
+    load: str = DEFAULT_LOAD
+    loads: tuple[str, ...] = HEADROOM_LOADS
+    first_seed: int = 0
+    train_loss: str = "mae"
+    flow: str = "wave"
+
+    @property
+    def seeds(self) -> range:
+        return range(self.first_seed, self.first_seed + self.scenarios)
+
+    def __post_init__(self) -> None:
+        for name in ("predict_epochs", "scenarios", "runs", "train_epochs"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"Scale.{name} must be >= 1, got {getattr(self, name)}")
+        for load in (self.load, *self.loads):
+            check_load(load)
+        if self.train_loss not in ("mae", "mse"):
+            raise ValueError(f"Scale.train_loss must be 'mae' or 'mse', got {self.train_loss!r}")
+        check_flow(self.flow)
+        if self.first_seed < 0:
+            raise ValueError(f"Scale.first_seed must be >= 0, got {self.first_seed}")
+        for name in ("dataset_days", "history_days", "lifelong_days"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"Scale.{name} must be > 0, got {getattr(self, name)}")
+
+
+SCALES = {
+    "smoke": Scale(
+        name="smoke",
+        dataset_days=10.0,
+        predict_epochs=1,
+        predict_windows=256,
+        eval_windows=512,
+        scenarios=2,
+        runs=1,
+        train_epochs=2,
+        train_windows=1000,
+        history_days=7.0,
+        lifelong_days=2.0,
+    ),
+    "paper": Scale(
+        name="paper",
+        dataset_days=60.0,
+        predict_epochs=20,
+        predict_windows=4000,
+        eval_windows=None,
+        scenarios=5,
+        runs=5,
+        train_epochs=10,
+        train_windows=4000,
+        history_days=14.0,
+        lifelong_days=7.0,
+    ),
+}
+
+
+def _is_learned(name: str) -> bool:
+    import predictors
+    from benchmarks.plugins import ensure_predictor
+    from predictors.neural import NeuralPredictor
+
+    ensure_predictor(name)
+    return isinstance(predictors.make(name), NeuralPredictor)
+
+
+def default_predictors(flow: str = "wave") -> list[str]:
+    """Table II's rows: the reference baselines (with ``flow-oracle`` on the wave flow, the only
+    one whose generator it can read), each backbone plain and embedded, TDTGCN."""
+    from predictors.registry import EMBEDDED, available
+
+    names = [n for n in REFERENCE_PREDICTORS if n != "flow-oracle" or flow == "wave"]
+    for backbone in BACKBONES:
+        if backbone in available():
+            names.append(backbone)
+            if EMBEDDED.get(backbone) in available():
+                names.append(EMBEDDED[backbone])
+    return [*names, "tdtgcn"]
+
+
+# ---------------------------------------------------------------------------------- planning
+def plan_table2(scale: Scale, predictors: Sequence[str], seed: int = 0) -> list[dict[str, Any]]:
+    """One ``predict`` cell per data set and predictor."""
+    return [
+        {
+            "table": "2",
+            "kind": "predict",
+            "dataset": profile,
+            "days": scale.dataset_days,
+            "seed": seed,
+            "predictor": name,
+            "epochs": scale.predict_epochs,
+            "max_windows": scale.predict_windows,
+            "max_eval_windows": scale.eval_windows,
+            "horizons": list(TABLE2_HORIZONS),
+        }
+        for profile in PROFILES
+        for name in predictors
+    ]
+
+
+def _train_cell(
+    scale: Scale, map_name: str, scenario: str, seed: int, predictor: str, load: str
+) -> dict[str, Any]:
+    return {
+        "table": "train",
+        "kind": "train",
+        "map": map_name,
+        "scenario": scenario,
+        "load": load,
+        "seed": seed,
+        "predictor": predictor,
+        "epochs": scale.train_epochs,
+        "max_windows": scale.train_windows,
+        "history_days": scale.history_days,
+        # Only a non-default loss enters the key, so the stores of MAE runs stay valid.
+        **({"loss": scale.train_loss} if scale.train_loss != "mae" else {}),
+        **flow_fields(scale.flow),
+    }
+
+
+def _policy_cells(
+    base: dict[str, Any],
+    scale: Scale,
+    predictor: str,
+    learned: bool,
+    horizons: Sequence[int],
+    extra_policies: Sequence[str],
+    train: dict[str, Any],
+) -> list[dict[str, Any]]:
+
+    cells = [{**base, "policy": p} for p in ("greedy", "classic-km", "null-km")]
+    for h in horizons:
+        hybrid = {**base, "policy": "hybrid-km", "predictor": predictor, "horizon": h}
+        hybrid["history_days"] = scale.history_days  # the past the forecasts start from
+        if learned:
+            hybrid["checkpoint"] = str(checkpoint_path(Path("."), train))
+            if train.get("loss"):
+                hybrid["train_loss"] = train["loss"]
+        cells.append(hybrid)
+        cells += [{**base, "policy": p, "horizon": h} for p in ("oracle-km", "clairvoyant-km")]
+    cells += [{**base, "policy": p} for p in extra_policies]
+    return cells
+
+
+def plan_table3(
+    scale: Scale,
+    predictor: str,
+    extra_policies: Sequence[str] = (),
+    horizons: Sequence[int] = TABLE3_HORIZONS,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(train cells, simulate cells)`` of Table III (at ``scale.load``)."""
+    from benchmarks.tables.cells import simulate_cell
+
+    learned = _is_learned(predictor)
+    trains, sims = [], []
+    for map_name in scale.maps:
+        for seed in scale.seeds:
+            train = _train_cell(scale, map_name, "preset", seed, predictor, scale.load)
+            if learned:
+                trains.append(train)
+            for run in range(scale.runs):
+                base = simulate_cell("3", map_name, seed, scale.load, run=run)
+                sims += _policy_cells(
+                    base, scale, predictor, learned, horizons, extra_policies, train
+                )
+    return trains, sims
+
+
+def plan_table4(
+    scale: Scale, predictor: str, extra_policies: Sequence[str] = (), horizon: int = 10
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(train cells, lifelong cells)`` of Table IV (one map, one long scenario)."""
+    learned = _is_learned(predictor)
+    scenario = f"lifelong-{scale.lifelong_days:g}d"
+    train = _train_cell(scale, scale.lifelong_map, scenario, 0, predictor, "saturated")
+    base = {"table": "4", "kind": "lifelong", "map": scale.lifelong_map, "seed": 0, "run": 0}
+    base.update(scenario=scenario, load="saturated")
+    cells = _policy_cells(base, scale, predictor, learned, (horizon,), extra_policies, train)
+    return ([train] if learned else []), cells
+
+
+def plan_table5(scale: Scale, predictor: str) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``(train cells, simulate cells)`` of Table V (:mod:`benchmarks.tables.headroom`)."""
+    from benchmarks.tables import headroom
+
+    names = list(dict.fromkeys([*TABLE5_PREDICTORS, predictor]))
+    learned = {name: _is_learned(name) for name in names}
+
+    def train(map_name: str, seed: int, name: str, load: str) -> dict[str, Any]:
+        return _train_cell(scale, map_name, "preset", seed, name, load)
+
+    return headroom.plan_table5(
+        scale.maps, scale.loads, scale.seeds, names, learned, train, scale.history_days
+    )
+
+
+# --------------------------------------------------------------------------------------- CLI

@@ -1,0 +1,349 @@
+"""Rendering the tables of a sweep: Markdown laid out like the paper's, CSV, JSON.
+
+Table III / IV cells are aggregated per (map, policy label, horizon): each scenario's runs are
+averaged first (runs share the scenario's tasks, so they are not independent samples), then the
+mean and 95 % interval (Student t) are taken over the scenarios. Best **bold**, second
+underlined, reference rows (greedy and the bounds) in italics.
+
+Both ERR readings are shown, named so that nobody confuses them: **ERR** is the paper's
+equation taken literally (idle or empty robot-time over all robot-time; with a fixed task set it
+moves only with the makespan), **ERR (pickup)** the robot-time driving empty toward published
+tasks over the same denominator (the reading under which the paper's own Tables III/IV are
+consistent; see :mod:`warehouse_env.sim.metrics`).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from benchmarks.runs import policy_label as _options_label
+from benchmarks.tables.formatting import Cell, csv_table, mark_best, markdown_table, mean_ci
+from benchmarks.tables.store import ResultsStore, cell_key
+
+PROFILES = ("synthetic-tg", "synthetic-ja", "synthetic-bb")
+REFERENCE_PREDICTORS = ("flow-oracle", "historical-average", "seasonal-naive", "last-value")
+PRIVILEGED_PREDICTORS = ("flow-oracle",)  # reads the generator: a bound, never ranked
+TABLE2_HORIZONS = (3, 5, 10, 15)
+REFERENCE_POLICIES = ("greedy", "oracle-km", "clairvoyant-km")
+METRICS = (
+    ("err", "ERR (%)", 100.0),
+    ("err_pickup", "ERR (pickup) (%)", 100.0),
+    ("mpt_min", "MPT (min)", 1.0),
+    ("mtr", "MTR (%)", 100.0),
+)
+POLICY_ORDER = ("classic-km", "null-km", "hybrid-km", "greedy", "oracle-km", "clairvoyant-km")
+POLICY_NOTE = (
+    "Policies: classic-km is the paper's classic (Hungarian over idle robots and waiting tasks, "
+    "no re-matching, no age term); null-km is Hybrid-KM's matcher with a zero forecast "
+    "(re-matching, no foresight): the control, so a gain over it is foresight alone; "
+    "oracle-km (true future counts per sector) and clairvoyant-km (the true future tasks, node "
+    "by node, h frames ahead) are the bounds. ERR is the paper's equation taken literally (it "
+    "moves only with the makespan), ERR (pickup) the robot-time driving empty to published "
+    "tasks.\n"
+)
+
+Key = tuple[str, str, int | None]
+
+
+def rows_of(store: ResultsStore, cells: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The stored rows of exactly these cells (a store may hold other sweeps too)."""
+    rows = (store.get(cell_key(c)) for c in cells)
+    return [r for r in rows if r is not None]
+
+
+def policy_label(config: dict[str, Any]) -> str:
+    """``hybrid-km (tdtgcn)``, ``classic-km (rematch, age 0.5)``, ...: a policy's row name."""
+    if config["policy"] == "hybrid-km" and config.get("predictor"):
+        loss = f", {config['train_loss']} loss" if config.get("train_loss") else ""
+        base = f"hybrid-km ({config['predictor']}{loss})"
+        return base if not config.get("options") else f"{base} {config['options']}"
+    return _options_label(str(config["policy"]), config.get("options"))
+
+
+def policy_order(label: str) -> tuple[int, str]:
+    for i, prefix in enumerate(POLICY_ORDER):
+        if label.startswith(prefix):
+            return (i, label)
+    return (len(POLICY_ORDER), label)
+
+
+def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[Cell | str]]]:
+    """Table II as header and rows (marks per data set and column, references unmarked).
+
+    Per horizon: MAE, RMSE, WMAPE and the **skill** against historical-average, ``1 - WMAPE /
+    WMAPE_HA`` (above 0: better than the calendar average; the same for every model, so
+    comparable across data sets); then each model's **rank** in its data set by mean WMAPE over
+    the horizons (``flow-oracle``, privileged, is not ranked), and the paper's WMAPE at horizons
+    3 and 15 where it has the model (:mod:`benchmarks.tables.paper_table2`).
+    """
+    from benchmarks.tables.paper_table2 import paper_wmape
+
+    header = ["Data set", "Model"]
+    for h in TABLE2_HORIZONS:
+        header += [f"H{h} MAE", f"H{h} RMSE", f"H{h} WMAPE", f"H{h} skill"]
+    header += ["rank", "paper H3 WMAPE", "paper H15 WMAPE"]
+    body: list[list[Cell | str]] = []
+    for profile in PROFILES:
+        block = [r for r in rows if r["config"]["dataset"] == profile]
+        if not block:
+            continue
+        names = [r["config"]["predictor"] for r in block]
+        wmape = {
+            n: [r["metrics"].get(f"h{h}", {}).get("wmape") for h in TABLE2_HORIZONS]
+            for n, r in zip(names, block, strict=True)
+        }
+        base = wmape.get("historical-average")
+        values = []
+        for r, name in zip(block, names, strict=True):
+            row: list[float | None] = []
+            for k, h in enumerate(TABLE2_HORIZONS):
+                row += [r["metrics"].get(f"h{h}", {}).get(m) for m in _P_METRICS]
+                w, b = wmape[name][k], None if base is None else base[k]
+                row.append(None if w is None or not b else 1.0 - w / b)
+            values.append(row)
+        reference = [n in REFERENCE_PREDICTORS for n in names]
+        columns = list(zip(*values, strict=True))
+        skill_col = {4 * k + 3 for k in range(len(TABLE2_HORIZONS))}
+        marks_by_col = [
+            mark_best(
+                [
+                    None if ref or v is None else (-v if j in skill_col else v)
+                    for v, ref in zip(col, reference, strict=True)
+                ]
+            )
+            for j, col in enumerate(columns)
+        ]
+        mean_w = {
+            n: float(sum(w) / len(w)) if all(x is not None for x in w) else None
+            for n, w in wmape.items()
+        }
+        ranked = sorted(
+            (n for n in names if n not in PRIVILEGED_PREDICTORS and mean_w[n] is not None),
+            key=lambda n: mean_w[n],  # type: ignore[arg-type, return-value]
+        )
+        for i, name in enumerate(names):
+            cells: list[Cell | str] = [profile if i == 0 else "", name]
+            for j, v in enumerate(values[i]):
+                mark = "reference" if reference[i] else marks_by_col[j][i]
+                text = "-" if v is None else (f"{v:+.3f}" if j in skill_col else f"{v:.4f}")
+                cells.append(Cell(text, v, mark))
+            cells.append(str(ranked.index(name) + 1) if name in ranked else "-")
+            for h in (3, 15):
+                p = paper_wmape(profile, name, h)
+                cells.append("-" if p is None else f"{p:.4f}")
+            body.append(cells)
+    return header, body
+
+
+_P_METRICS = ("mae", "rmse", "wmape")
+
+
+def scenario_means(members: Sequence[dict[str, Any]], metric: str, factor: float) -> list[float]:
+    """One value per scenario seed (its runs averaged), or per run when there is one seed.
+
+    A metric stored as ``None`` (NaN: e.g. no task delivered) is left out."""
+    by_seed: dict[Any, list[float]] = {}
+    for m in members:
+        value = m["metrics"].get(metric)
+        if value is not None:
+            by_seed.setdefault(m["config"].get("seed", 0), []).append(factor * value)
+    if len({m["config"].get("seed", 0) for m in members}) > 1:
+        return [sum(v) / len(v) for v in by_seed.values()]
+    return [x for v in by_seed.values() for x in v]
+
+
+def aggregate(rows: Sequence[dict[str, Any]]) -> dict[Key, dict[str, Any]]:
+    """``(map, policy label, horizon) -> {metric: (mean, ci, n)}`` (module docstring)."""
+    groups: dict[Key, list[dict[str, Any]]] = {}
+    for row in rows:
+        c = row["config"]
+        groups.setdefault((c["map"], policy_label(c), c.get("horizon")), []).append(row)
+    out: dict[Key, dict[str, Any]] = {}
+    for key, members in groups.items():
+        stats: dict[str, Any] = {}
+        for metric, _, factor in METRICS:
+            values = scenario_means(members, metric, factor)
+            stats[metric] = (*mean_ci(values), len(values)) if values else None
+        out[key] = stats
+    return out
+
+
+TRUNCATED_MARK = " †"
+TRUNCATED_NOTE = "† some runs of this cell were cut before every task was delivered.\n"
+
+
+def truncated(rows: Sequence[dict[str, Any]]) -> set[Key]:
+    """The ``(map, policy label, horizon)`` groups with a run that did not deliver every task."""
+    cut = set()
+    for row in rows:
+        m, c = row["metrics"], row["config"]
+        if m.get("truncated") or m.get("tasks_delivered", 0) < m.get("tasks_total", 0):
+            cut.add((c["map"], policy_label(c), c.get("horizon")))
+    return cut
+
+
+def stat_cell(
+    stat: tuple[float, float, int] | None, n_max: int, mark: str, cut: bool = False
+) -> Cell:
+    """``mean ± half-width`` (just the mean for one sample), ``(n=k)`` when samples are
+    missing."""
+    if stat is None:
+        return Cell("-")
+    mean, ci, n = stat
+    text = f"{mean:.2f} ± {ci:.2f}" if n > 1 else f"{mean:.2f}"
+    if n < n_max:
+        text += f" (n={n})"
+    if cut:
+        text += TRUNCATED_MARK
+    return Cell(text, mean, mark)
+
+
+def n_max(agg: dict[Key, dict[str, Any]]) -> int:
+    return max((st[2] for v in agg.values() for st in v.values() if st is not None), default=0)
+
+
+def _is_reference(label: str) -> bool:
+    return label.split(" ")[0] in REFERENCE_POLICIES
+
+
+def render_table3(
+    rows: Sequence[dict[str, Any]], maps: Sequence[str]
+) -> tuple[list[str], list[list[Cell | str]]]:
+    """Table III as the paper lays it out: a row per metric and policy, a column per map and
+    horizon (``-`` for the policies without one); mean ± 95 % interval; per metric and map the
+    best non-reference cell bold, the second underlined."""
+    agg = aggregate(rows)
+    most = n_max(agg)
+    cut = truncated(rows)
+    labels = sorted({k[1] for k in agg}, key=policy_order)
+    header = ["Metric", "Policy"]
+    columns: list[tuple[str, int | None]] = []
+    for m in maps:
+        hs = sorted({k[2] for k in agg if k[0] == m and k[2] is not None})
+        columns += [(m, None)] + [(m, h) for h in hs]
+        header += [f"{m} -"] + [f"{m} h={h}" for h in hs]
+    body: list[list[Cell | str]] = []
+    for metric, title, _ in METRICS:
+        grid: dict[tuple[str, tuple[str, int | None]], tuple[float, float, int]] = {}
+        for label in labels:
+            for col in columns:
+                stat = agg.get((col[0], label, col[1]), {}).get(metric)
+                if stat is not None:
+                    grid[(label, col)] = stat
+        marks: dict[tuple[str, tuple[str, int | None]], str] = {}
+        for m in maps:
+            keys = [k for k in grid if k[1][0] == m and not _is_reference(k[0])]
+            for k, mark in zip(keys, mark_best([grid[k][0] for k in keys]), strict=True):
+                marks[k] = mark
+        for i, label in enumerate(labels):
+            line: list[Cell | str] = [title if i == 0 else "", label]
+            for col in columns:
+                stat = grid.get((label, col))
+                if stat is None:
+                    line.append(Cell(""))
+                    continue
+                mark = "reference" if _is_reference(label) else marks.get((label, col), "")
+                line.append(stat_cell(stat, most, mark, (col[0], label, col[1]) in cut))
+            body.append(line)
+    return header, body
+
+
+def render_table4(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[Cell | str]]]:
+    """Table IV: a row per policy, ERR, ERR (pickup), MPT and MTR; the bounds and greedy are
+    reference rows, the others ranked."""
+    agg = aggregate(rows)
+    most = n_max(agg)
+    cut = truncated(rows)
+    keys = sorted(agg, key=lambda k: (policy_order(k[1]), k[2] or 0))
+    header = ["Policy"] + [title for _, title, _ in METRICS]
+    ranked = [k for k in keys if not _is_reference(k[1])]
+    marks: dict[str, dict[Key, str]] = {}
+    for metric, _, _ in METRICS:
+        scored = [k for k in ranked if agg[k][metric] is not None]
+        marks[metric] = dict(
+            zip(scored, mark_best([agg[k][metric][0] for k in scored]), strict=True)
+        )
+    body: list[list[Cell | str]] = []
+    for k in keys:
+        line: list[Cell | str] = [k[1] + (f" h={k[2]}" if k[2] else "")]
+        for metric, _, _ in METRICS:
+            mark = "reference" if _is_reference(k[1]) else marks[metric].get(k, "")
+            line.append(stat_cell(agg[k][metric], most, mark, k in cut))
+        body.append(line)
+    return header, body
+
+
+def table_records(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The aggregated numbers of Tables III / IV for the JSON file (not rounded)."""
+    records = []
+    for (map_name, label, horizon), stats in sorted(
+        aggregate(rows).items(), key=lambda kv: (kv[0][0], policy_order(kv[0][1]), kv[0][2] or 0)
+    ):
+        record: dict[str, Any] = {"map": map_name, "policy": label, "horizon": horizon}
+        for metric, _, factor in METRICS:
+            stat = stats[metric]
+            unit = "percent" if factor == 100.0 else "min"
+            record[metric] = (
+                None
+                if stat is None
+                else {"mean": stat[0], "ci95": stat[1], "n": stat[2], "unit": unit}
+            )
+        records.append(record)
+    return records
+
+
+def provenance_note(rows: Sequence[dict[str, Any]]) -> str:
+    """Which code made these rows; a warning when the rows come from several commits."""
+    commits = sorted({str(r.get("git_commit", "unknown")) for r in rows})
+    versions = sorted({str(r.get("version", "unknown")) for r in rows})
+    note = f"{len(rows)} cells; version {', '.join(versions)}; commit {', '.join(commits)}"
+    if len(commits) > 1:
+        note += " (**warning: cells from several commits**: remove the store to recompute)"
+    return note + "\n"
+
+
+def write_table(
+    out: Path,
+    stem: str,
+    title: str,
+    table: tuple[list[str], list[list[Any]]],
+    rows: Sequence[dict[str, Any]],
+    records: list[dict[str, Any]],
+    left: int = 2,
+    note: str | None = None,
+) -> str:
+    """Writes ``stem``.md (Markdown), .csv (the same table, every row complete) and .json (the
+    numbers unrounded, with the provenance); returns the Markdown."""
+    header, body = table
+    if note is None:
+        note = (
+            "Mean ± 95 % interval (Student t) over the scenarios of each cell (each scenario's "
+            "runs averaged first); lower is better; best **bold**, second <u>underlined</u>, "
+            "reference rows in *italics*.\n"
+            if stem != "table2"
+            else "Lower is better; best **bold**, second <u>underlined</u> per data set, "
+            "statistical reference rows in *italics*.\n"
+        )
+    md = f"## {title}\n\n" + markdown_table(header, body, left=left)
+    if any(isinstance(c, Cell) and c.text.endswith(TRUNCATED_MARK) for row in body for c in row):
+        note += TRUNCATED_NOTE
+    md += "\n" + note + "\n" + provenance_note(rows)
+    (out / f"{stem}.md").write_text(md)
+    plain = []
+    carried = [""] * left
+    for row in body:
+        texts = [c.text if isinstance(c, Cell) else c for c in row]
+        carried = [t or carried[i] for i, t in enumerate(texts[:left])]
+        plain.append(carried + texts[left:])
+    (out / f"{stem}.csv").write_text(csv_table(header, plain))
+    payload = {
+        "title": title,
+        "results": records,
+        "cells": len(rows),
+        "commits": sorted({str(r.get("git_commit")) for r in rows}),
+    }
+    (out / f"{stem}.json").write_text(json.dumps(payload, indent=2))
+    return md
