@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli_args import add_load_arg, progress_wanted
 from benchmarks.runs import run_policy, training_options
 from warehouse_env.sim.scenario import preset_scenario
 from warehouse_env.world.layouts import LOADS, PRESETS, check_load
@@ -35,10 +36,6 @@ QUICKSTART_POLICIES = (
 )
 QUICKSTART_PREDICTOR = "tdtgcn"
 REPLAYED = ("classic-km", "hybrid-km")  # recorded (<policy>.rec) and played in replay.html
-
-
-def _progress_wanted(args: argparse.Namespace) -> bool:
-    return not getattr(args, "json", False) and sys.stderr.isatty()
 
 
 TABLE_COLUMNS = (
@@ -172,7 +169,7 @@ def _quickstart_predictor(
 def cmd_quickstart(args: argparse.Namespace) -> int:
     from benchmarks.plots import plot_maps, plot_policy_bars
 
-    progress = _progress_wanted(args)
+    progress = progress_wanted(args)
     check_load(args.load)
     print(
         f"warehouse-bench quickstart: preset '{args.preset}', seed {args.seed}, load {args.load}",
@@ -239,3 +236,45 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     pngs = ", ".join(p.name for p in sorted(out_dir.glob("*.png")))
     print(f"results written to {out_dir / 'metrics.json'}; plots: {pngs}")
     return 0
+
+
+def add_quickstart_parser(sub: Any) -> None:
+    """Adds the ``quickstart`` subcommand."""
+    quick = sub.add_parser(
+        "quickstart",
+        help="the main job: compare the allocation policies on the small preset",
+        description=(
+            "Generates the task history of a scenario of the small preset (moderate load), "
+            "trains a predictor on it briefly, runs greedy, classic-km, null-km (the control: "
+            "the same matcher with no forecast), hybrid-km (with that predictor), oracle-km and "
+            "clairvoyant-km (the bounds) on the scenario and prints their metrics side by side; "
+            "writes metrics.json, metrics.png, map.png and forecast.png to --out."
+        ),
+    )
+    quick.add_argument("--preset", choices=sorted(PRESETS), default="small")
+    quick.add_argument("--seed", type=int, default=0)
+    add_load_arg(quick)
+    quick.add_argument(
+        "--policies",
+        nargs="+",
+        default=list(QUICKSTART_POLICIES),
+        metavar="NAME",
+        help=f"policies to compare (default: {' '.join(QUICKSTART_POLICIES)})",
+    )
+    quick.add_argument(
+        "--predictor",
+        default=QUICKSTART_PREDICTOR,
+        metavar="NAME_OR_CHECKPOINT",
+        help=f"predictor of hybrid-km, trained on the scenario's past (default "
+        f"{QUICKSTART_PREDICTOR}), or a saved checkpoint",
+    )
+    quick.add_argument(
+        "--train-epochs", type=int, default=2, help="epochs of a learned predictor (default 2)"
+    )
+    quick.add_argument(
+        "--history-days", type=float, default=7.0, help="days of past task flow to train on"
+    )
+    quick.add_argument("--horizon", type=int, default=10, help="prediction horizon, frames")
+    quick.add_argument("--out", default="results/quickstart", help="output folder")
+    quick.add_argument("--json", action="store_true", help="print one JSON object only")
+    quick.set_defaults(func=cmd_quickstart)

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 import allocators
+from benchmarks.labels import agent_name, policy_label
 from benchmarks.studies.load_calibration import map_load_scenario
 from warehouse_env.flow.waves import FlowName, WaveFlowModel
 from warehouse_env.sim.mapscenario import MAP_FILE_ROBOTS, MAP_FILE_TASKS
@@ -37,19 +38,6 @@ from warehouse_env.world.warehouse import Warehouse
 
 PRESCHEDULING = ("null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
-
-
-def policy_label(policy: str, options: dict[str, Any] | None = None) -> str:
-    """The row name of a policy with its options: ``classic-km (rematch, age 0.5)``."""
-    if not options:
-        return policy
-    if policy == "classic-km":
-        parts = (["rematch"] if options.get("rematch") else []) + (
-            [f"age {options['age_weight']:g}"] if options.get("age_weight") else []
-        )
-    else:
-        parts = [f"{k}={v}" for k, v in sorted(options.items())]
-    return f"{policy} ({', '.join(parts)})" if parts else policy
 
 
 def run_policy(
@@ -163,7 +151,9 @@ def run_on_scenario(
     """
     identity: dict[str, Any] = {
         "policy": policy,
-        "policy_label": policy_label(policy, options),
+        "policy_label": policy_label(
+            {"policy": policy, "options": options, "agent": agent_name(policy)}
+        ),
         "map": scenario.warehouse.name,
         "seed": scenario.seed,
         "run": scenario.run,

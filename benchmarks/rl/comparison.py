@@ -26,9 +26,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.labels import policy_label
 from benchmarks.tables.ablation import null_mpt, paired_map_stats
 from benchmarks.tables.formatting import mean_ci
-from benchmarks.tables.render import policy_label, scenario_means
+from benchmarks.tables.render import scenario_means
 from benchmarks.tables.store import ResultsStore
 
 

@@ -53,6 +53,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--eval-max-steps", type=int, help="cut the evaluation episodes here")
     parser.add_argument("--out", default="results/rl/maskable_small", help="output folder")
+    parser.add_argument(
+        "--name",
+        help="the agent's name in tables and the leaderboard (default: the --out folder's name)",
+    )
     return parser.parse_args(argv)
 
 
@@ -76,7 +80,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     if args.robots is not None:
         world["robots"] = args.robots
-    settings: dict[str, Any] = {"kind": KIND, "env": world}
+    name = args.name or Path(args.out).name
+    settings: dict[str, Any] = {"kind": KIND, "name": name, "env": world}
     env = make_env(settings)
     settings.update(describe_env(env))  # the fleet and map the model is tied to
     eval_env = ReturnTracker(make_env(settings))

@@ -55,6 +55,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--eval-max-steps", type=int, help="cut the evaluation episodes here")
     parser.add_argument("--out", default="results/rl/residual_small", help="output folder")
+    parser.add_argument(
+        "--name",
+        help="the agent's name in tables and the leaderboard (default: the --out folder's name)",
+    )
     return parser.parse_args(argv)
 
 
@@ -75,7 +79,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         world["tasks"] = args.tasks
     if args.window_h is not None:
         world["arrival_window_s"] = args.window_h * 3600.0
-    settings: dict[str, Any] = {"kind": KIND, "env": world, "forecast": args.forecast}
+    name = args.name or Path(args.out).name
+    settings: dict[str, Any] = {"kind": KIND, "name": name, "env": world, "forecast": args.forecast}
     env = make_env(settings)
     settings.update(describe_env(env))  # the fleet and map the model is tied to
     eval_env = ReturnTracker(make_env(settings))

@@ -18,8 +18,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.labels import policy_label
 from benchmarks.tables.formatting import Cell, mean_ci
-from benchmarks.tables.render import policy_label, scenario_means
+from benchmarks.tables.render import scenario_means
 
 HEADROOM_LOADS = ("light", "moderate", "heavy", "saturated")
 HEADROOM_HORIZON = 10

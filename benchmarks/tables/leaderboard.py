@@ -22,18 +22,33 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import statistics
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks.labels import policy_label
 from benchmarks.tables.cells import cell_flow
 from benchmarks.tables.formatting import Cell, mark_best, markdown_table
 from benchmarks.tables.render import PRIVILEGED_PREDICTORS
 from benchmarks.tables.store import ResultsStore
+from warehouse_env.world.layouts import DEFAULT_LOAD
 
-__all__ = ["add_leaderboard_parser", "collect_rows", "rank_policies", "rank_predictors"]
+__all__ = [
+    "DEFAULT_HORIZON",
+    "PolicyGroup",
+    "add_leaderboard_parser",
+    "collect_rows",
+    "policy_groups",
+    "rank_entries",
+    "rank_policies",
+    "rank_predictors",
+    "render_leaderboard",
+]
+
+DEFAULT_HORIZON = 10
+"""The horizon (frames) of ``simulate`` and the quickstart: a policy's default setting."""
 
 
 def collect_rows(results: Path) -> list[dict[str, Any]]:
@@ -48,32 +63,6 @@ def collect_rows(results: Path) -> list[dict[str, Any]]:
     return list(rows.values())
 
 
-def _label(config: dict[str, Any]) -> str:
-    """The policy's row name, with its predictor's training budget and its options: hybrid-km
-    rows of different checkpoints, and a policy run with other settings (an ablation variant,
-    ``--option KEY=VALUE``), are different entries."""
-    label = str(config["policy"])
-    kind, _, model = label.partition(":")
-    if model and kind.endswith("ppo"):  # a trained agent: name it by its folder and file
-        label = f"{kind}:{'/'.join(Path(model).parts[-2:])}"
-    if label == "hybrid-km" and config.get("predictor"):
-        budget = ""
-        if config.get("checkpoint"):
-            stem = Path(config["checkpoint"]).stem
-            found = re.search(r"e\d+-w[^-]+-d[^-]+(-m[as]e)?$", stem)
-            budget = ", " + (found.group(0) if found else stem)
-        elif config.get("history_days") is not None:
-            budget = f", {config['history_days']:g} days"
-        label += f" ({config['predictor']}{budget})"
-    if config.get("horizon") is not None:
-        label += f" h={config['horizon']}"
-    if config.get("variant") and config.get("options"):
-        label += f" [{config['variant']}]"  # a Table VI ablation variant
-    elif config.get("options"):
-        label += " [" + ", ".join(f"{k}={v}" for k, v in sorted(config["options"].items())) + "]"
-    return label
-
-
 def _span(values: set[int]) -> str:
     ordered = sorted(values)
     if ordered == list(range(ordered[0], ordered[-1] + 1)) and len(ordered) > 1:
@@ -81,29 +70,63 @@ def _span(values: set[int]) -> str:
     return ",".join(map(str, ordered))
 
 
-def rank_policies(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
-    """Per map, load, scenario kind and set of (seed, run) pairs, the policies by mean MPT then
-    ERR (pickup).
+@dataclass
+class PolicyGroup:
+    """The policies run on exactly the same scenarios and runs of one map, load and flow.
 
-    Policies are only ranked against policies run on exactly the same scenarios and runs, so a
-    plug-in run on two scenarios is not compared with built-ins averaged over twenty-five.
-    ``oracle-km`` and ``clairvoyant-km`` (which read the true future) are listed as references,
-    not ranked.
+    Attributes:
+        title: ``small, moderate load, wave flow: scenarios 10-19 x runs 0``.
+        map: The map (a preset or a map file's name).
+        scenario: ``preset`` or the lifelong scenario's kind.
+        load: The load's name, or None for cells stored without one.
+        flow: ``wave`` or ``poisson``.
+        runs: Per entry label (:func:`~benchmarks.labels.policy_label`, qualified), the rows of
+            each ``(seed, run)`` pair.
+        defaults: The labels at their default settings: no option, no ablation variant, the
+            default horizon.
     """
-    by_policy: dict[tuple[str, str], dict[tuple[int, int], dict[str, Any]]] = {}
+
+    title: str
+    map: str
+    scenario: str
+    load: str | None
+    flow: str
+    runs: dict[str, dict[tuple[int, int], dict[str, Any]]]
+    defaults: set[str]
+
+    @property
+    def is_default_setting(self) -> bool:
+        """The default flow and load on a preset scenario: the leaderboard's lead section."""
+        return self.flow == "wave" and self.load == DEFAULT_LOAD and self.scenario == "preset"
+
+
+def _is_default_entry(config: dict[str, Any]) -> bool:
+    horizon = config.get("horizon")
+    return not config.get("options") and horizon in (None, DEFAULT_HORIZON)
+
+
+def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
+    """The policy rows grouped by map, scenario kind, load, flow and set of (seed, run) pairs.
+
+    Policies are only compared with policies run on exactly the same scenarios and runs, so a
+    plug-in run on two scenarios is not compared with built-ins averaged over twenty-five.
+    """
+    by_policy: dict[tuple[Any, ...], dict[tuple[int, int], dict[str, Any]]] = {}
+    defaults: set[tuple[Any, ...]] = set()
     for row in rows:
         config = row["config"]
         if config.get("kind") not in ("simulate", "lifelong") or "err" not in row["metrics"]:
             continue
-        scenario = config.get("scenario", "preset")
-        where = config["map"] if scenario == "preset" else f"{config['map']} ({scenario})"
-        if config.get("load"):
-            where += f", {config['load']} load"
-        where += f", {cell_flow(config)} flow"
+        scenario = str(config.get("scenario", "preset"))
+        where = (str(config["map"]), scenario, config.get("load"), cell_flow(config))
+        label = policy_label(config, qualified=True)
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
-        by_policy.setdefault((where, _label(config)), {})[pair] = row["metrics"]
-    groups: dict[str, dict[str, list[dict[str, Any]]]] = {}
-    for (where, label), runs in by_policy.items():
+        by_policy.setdefault((*where, label), {})[pair] = row
+        if _is_default_entry(config):
+            defaults.add((*where, label))
+    groups: dict[tuple[Any, ...], PolicyGroup] = {}
+    for key, runs in by_policy.items():
+        map_name, scenario, load, flow, label = key
         seeds = {p[0] for p in runs}
         run_ids = {p[1] for p in runs}
         full = len(runs) == len(seeds) * len(run_ids)
@@ -112,19 +135,37 @@ def rank_policies(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, An
             if full
             else ("runs " + ", ".join(f"{s}/{r}" for s, r in sorted(runs)))
         )
-        groups.setdefault(f"{where}: {sample}", {})[label] = list(runs.values())
-    ranked: dict[str, list[dict[str, Any]]] = {}
-    for group, policies in groups.items():
-        entries = []
-        for label, metrics in policies.items():
-            entry: dict[str, Any] = {"policy": label, "runs": len(metrics)}
-            entry["reference"] = label.startswith(("oracle-km", "clairvoyant-km"))
-            for metric in ("err", "err_pickup", "mpt_min", "mtr"):
-                entry[metric] = _mean([m.get(metric) for m in metrics])
-            entries.append(entry)
-        entries.sort(key=lambda e: (e["reference"], e["mpt_min"], e["err_pickup"], e["policy"]))
-        ranked[group] = entries
-    return dict(sorted(ranked.items()))
+        place = map_name if scenario == "preset" else f"{map_name} ({scenario})"
+        if load:
+            place += f", {load} load"
+        title = f"{place}, {flow} flow: {sample}"
+        group = groups.setdefault(
+            (title,), PolicyGroup(title, map_name, scenario, load, flow, {}, set())
+        )
+        group.runs[label] = runs
+        if key in defaults:
+            group.defaults.add(label)
+    return [groups[k] for k in sorted(groups)]
+
+
+def rank_entries(group: PolicyGroup, labels: Sequence[str]) -> list[dict[str, Any]]:
+    """These entries of a group by mean MPT, then ERR (pickup); ``oracle-km`` and
+    ``clairvoyant-km`` (which read the true future) last, as references, not ranked."""
+    entries = []
+    for label in labels:
+        metrics = [r["metrics"] for r in group.runs[label].values()]
+        entry: dict[str, Any] = {"policy": label, "runs": len(metrics)}
+        entry["reference"] = label.startswith(("oracle-km", "clairvoyant-km"))
+        for metric in ("err", "err_pickup", "mpt_min", "mtr"):
+            entry[metric] = _mean([m.get(metric) for m in metrics])
+        entries.append(entry)
+    entries.sort(key=lambda e: (e["reference"], e["mpt_min"], e["err_pickup"], e["policy"]))
+    return entries
+
+
+def rank_policies(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """Per group (:func:`policy_groups`), every entry ranked (:func:`rank_entries`)."""
+    return {g.title: rank_entries(g, list(g.runs)) for g in policy_groups(rows)}
 
 
 def _mean(values: list[float | None]) -> float:
@@ -132,10 +173,18 @@ def _mean(values: list[float | None]) -> float:
     return statistics.fmean(finite) if finite else math.inf
 
 
-def rank_predictors(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+def rank_predictors(
+    rows: Sequence[dict[str, Any]], flow: str | None = None
+) -> dict[str, list[dict[str, Any]]]:
     """Per data set, flow and budget, the predictors by mean WMAPE then mean MAE over horizons;
-    ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked."""
+    ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked.
+
+    Args:
+        rows: The stored rows (others than ``predict`` cells are skipped).
+        flow: Only the data sets of this task flow (all when None).
+    """
     ranked: dict[str, list[dict[str, Any]]] = {}
+    flows: dict[str, str] = {}
     for row in rows:
         config = row["config"]
         if config.get("kind") != "predict":
@@ -147,6 +196,7 @@ def rank_predictors(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, 
         horizons = [k for k in row["metrics"] if k.startswith("h") and k[1:].isdigit()]
         horizons.sort(key=lambda k: int(k[1:]))
         per = {k: row["metrics"][k] for k in horizons}
+        flows[budget] = cell_flow(config)
         ranked.setdefault(budget, []).append(
             {
                 "predictor": config["predictor"],
@@ -159,70 +209,126 @@ def rank_predictors(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, 
         )
     for entries in ranked.values():
         entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
-    return dict(sorted(ranked.items()))
+    return {k: v for k, v in sorted(ranked.items()) if flow is None or flows[k] == flow}
+
+
+def _policy_table(entries: Sequence[dict[str, Any]]) -> str:
+    header = ["Rank", "Policy", "MPT (min)", "ERR (pickup) (%)", "ERR (%)", "MTR (%)", "Runs"]
+    mpt_marks = mark_best([None if e["reference"] else e["mpt_min"] for e in entries])
+    pickup_marks = mark_best([None if e["reference"] else e["err_pickup"] for e in entries])
+    body = []
+    for i, e in enumerate(entries):
+        ref = "reference" if e["reference"] else ""
+        pickup = e["err_pickup"]
+        body.append(
+            [
+                "ref" if ref else str(i + 1),
+                e["policy"],
+                Cell(f"{e['mpt_min']:.2f}", e["mpt_min"], ref or mpt_marks[i]),
+                Cell(
+                    f"{100 * pickup:.2f}" if math.isfinite(pickup) else "-",
+                    pickup if math.isfinite(pickup) else None,
+                    ref or pickup_marks[i],
+                ),
+                f"{100 * e['err']:.2f}",
+                f"{100 * e['mtr']:.2f}",
+                str(e["runs"]),
+            ]
+        )
+    return markdown_table(header, body, left=2)
+
+
+def _predictor_table(entries: Sequence[dict[str, Any]]) -> str:
+    horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
+    header = ["Rank", "Predictor", "mean WMAPE", "mean MAE"]
+    header += [f"{h.upper()} MAE" for h in horizons] + ["Parameters"]
+    marks = mark_best([None if e["reference"] else e["wmape"] for e in entries])
+    body = []
+    for i, e in enumerate(entries):
+        line: list[Cell | str] = [
+            "ref" if e["reference"] else str(i + 1),
+            e["predictor"],
+            Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
+            f"{e['mae']:.4f}",
+        ]
+        line += [f"{e['per_horizon'].get(h, {}).get('mae', float('nan')):.4f}" for h in horizons]
+        line.append(f"{e['num_parameters']:,}")
+        body.append(line)
+    return markdown_table(header, body, left=2)
+
+
+def _groups_part(groups: Sequence[PolicyGroup], defaults_only: bool) -> list[str]:
+    parts = []
+    for group in groups:
+        labels = [lb for lb in group.runs if (lb in group.defaults) == defaults_only]
+        if labels:
+            parts.append(f"### {group.title}\n\n" + _policy_table(rank_entries(group, labels)))
+    return parts
+
+
+def _predictors_part(predictors: dict[str, list[dict[str, Any]]]) -> list[str]:
+    return [f"### {group}\n\n" + _predictor_table(e) for group, e in predictors.items()]
 
 
 def render_leaderboard(rows: Sequence[dict[str, Any]]) -> str:
-    """The Markdown of ``LEADERBOARD.md``."""
+    """The Markdown of ``LEADERBOARD.md``: the default flow and load first, one row per policy at
+    its default settings; then the variants, the other loads, lifelong scenarios and the legacy
+    Poisson flow, each in a section of its own."""
+    groups = policy_groups(rows)
+    lead = [g for g in groups if g.is_default_setting]
+    other_loads = [
+        g for g in groups if g.flow == "wave" and g.scenario == "preset" and g not in lead
+    ]
+    lifelong = [g for g in groups if g.flow == "wave" and g.scenario != "preset"]
+    legacy = [g for g in groups if g.flow != "wave"]
     parts = [
         "# Leaderboard\n",
-        "Generated by `warehouse-bench leaderboard` from the results "
-        "stores; lower is better everywhere. Policies are ranked by MPT, then ERR (pickup) "
-        "(robot-time driving empty to published tasks; literal ERR moves only with the "
-        "makespan). Best **bold**, second <u>underlined</u>; oracle-km and clairvoyant-km, "
-        "which read the true future, are *references* and not ranked.\n",
+        "Generated by `warehouse-bench leaderboard` from the results stores; lower is better "
+        "everywhere. Policies are ranked by MPT, then ERR (pickup) (robot-time driving empty to "
+        "published tasks; literal ERR moves only with the makespan), only against policies run "
+        "on exactly the same scenarios and runs. Best **bold**, second <u>underlined</u>; "
+        "oracle-km and clairvoyant-km, which read the true future, are *references* and not "
+        "ranked. The first section is the default setting: the wave flow at the moderate load, "
+        f"each policy at its defaults (no option, horizon {DEFAULT_HORIZON}); variants, other "
+        "loads, lifelong scenarios and the legacy Poisson flow follow in sections of their "
+        "own.\n",
+        f"## Policies: wave flow, {DEFAULT_LOAD} load\n",
     ]
-    policies = rank_policies(rows)
-    parts.append("## Policies\n")
-    if not policies:
-        parts.append("No policy runs in the stores yet (`warehouse-bench tables --table 3`).\n")
-    for group, entries in policies.items():
-        header = ["Rank", "Policy", "MPT (min)", "ERR (pickup) (%)", "ERR (%)", "MTR (%)", "Runs"]
-        mpt_marks = mark_best([None if e["reference"] else e["mpt_min"] for e in entries])
-        pickup_marks = mark_best([None if e["reference"] else e["err_pickup"] for e in entries])
-        body = []
-        for i, e in enumerate(entries):
-            ref = "reference" if e["reference"] else ""
-            pickup = e["err_pickup"]
-            body.append(
-                [
-                    "ref" if ref else str(i + 1),
-                    e["policy"],
-                    Cell(f"{e['mpt_min']:.2f}", e["mpt_min"], ref or mpt_marks[i]),
-                    Cell(
-                        f"{100 * pickup:.2f}" if math.isfinite(pickup) else "-",
-                        pickup if math.isfinite(pickup) else None,
-                        ref or pickup_marks[i],
-                    ),
-                    f"{100 * e['err']:.2f}",
-                    f"{100 * e['mtr']:.2f}",
-                    str(e["runs"]),
-                ]
-            )
-        parts.append(f"### {group}\n\n" + markdown_table(header, body, left=2))
-    predictors = rank_predictors(rows)
-    parts.append("## Predictors\n")
-    if not predictors:
-        parts.append("No predictor runs in the stores yet (`warehouse-bench tables --table 2`).\n")
-    for group, entries in predictors.items():
-        horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
-        header = ["Rank", "Predictor", "mean WMAPE", "mean MAE"]
-        header += [f"{h.upper()} MAE" for h in horizons] + ["Parameters"]
-        marks = mark_best([None if e["reference"] else e["wmape"] for e in entries])
-        body = []
-        for i, e in enumerate(entries):
-            line: list[Cell | str] = [
-                "ref" if e["reference"] else str(i + 1),
-                e["predictor"],
-                Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
-                f"{e['mae']:.4f}",
-            ]
-            line += [
-                f"{e['per_horizon'].get(h, {}).get('mae', float('nan')):.4f}" for h in horizons
-            ]
-            line.append(f"{e['num_parameters']:,}")
-            body.append(line)
-        parts.append(f"### {group}\n\n" + markdown_table(header, body, left=2))
+    lead_parts = _groups_part(lead, defaults_only=True)
+    parts += lead_parts or [
+        "No policy runs at the default setting in the stores yet "
+        "(`warehouse-bench tables --table 3`).\n"
+    ]
+    wave_predictors = rank_predictors(rows, flow="wave")
+    parts.append("## Predictors: wave flow\n")
+    parts += _predictors_part(wave_predictors) or [
+        "No predictor runs in the stores yet (`warehouse-bench tables --table 2`).\n"
+    ]
+    variants = _groups_part(lead + other_loads + lifelong, defaults_only=False)
+    if variants:
+        parts.append(
+            "## Variants: other horizons, options and ablation variants\n\n"
+            "Each ranked among the variants of its group; the defaults are in the tables "
+            "above.\n"
+        )
+        parts += variants
+    others = _groups_part(other_loads, defaults_only=True)
+    if others:
+        parts += ["## Other loads\n", *others]
+    lifelong_parts = _groups_part(lifelong, defaults_only=True)
+    if lifelong_parts:
+        parts += ["## Lifelong scenarios\n", *lifelong_parts]
+    legacy_predictors = rank_predictors(rows, flow="poisson")
+    if legacy or legacy_predictors:
+        parts.append(
+            "## Legacy Poisson flow\n\n"
+            "Runs on the legacy task flow (`--flow poisson`, the default before the wave flow), "
+            "every entry of a group in one table.\n"
+        )
+        parts += [
+            f"### {g.title}\n\n" + _policy_table(rank_entries(g, list(g.runs))) for g in legacy
+        ]
+        parts += _predictors_part(legacy_predictors)
     return "\n".join(parts)
 
 

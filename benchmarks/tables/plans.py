@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks.labels import agent_name
 from benchmarks.tables.ablation import plan_table6
 from benchmarks.tables.cells import checkpoint_path, flow_fields
 from benchmarks.tables.headroom import HEADROOM_LOADS
@@ -204,6 +205,12 @@ def _train_cell(
     }
 
 
+def _policy_fields(policy: str) -> dict[str, Any]:
+    """A cell's policy, and for a trained RL agent the name given at training (its label)."""
+    name = agent_name(policy)
+    return {"policy": policy, **({"agent": name} if name else {})}
+
+
 def _policy_cells(
     base: dict[str, Any],
     scale: Scale,
@@ -224,7 +231,7 @@ def _policy_cells(
                 hybrid["train_loss"] = train["loss"]
         cells.append(hybrid)
         cells += [{**base, "policy": p, "horizon": h} for p in ("oracle-km", "clairvoyant-km")]
-    cells += [{**base, "policy": p} for p in extra_policies]
+    cells += [{**base, **_policy_fields(p)} for p in extra_policies]
     return cells
 
 

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.runs import policy_label as _options_label
+from benchmarks.labels import policy_label
 from benchmarks.tables.formatting import Cell, csv_table, mark_best, markdown_table, mean_ci
 from benchmarks.tables.store import ResultsStore, cell_key
 
@@ -52,15 +52,6 @@ def rows_of(store: ResultsStore, cells: Sequence[dict[str, Any]]) -> list[dict[s
     """The stored rows of exactly these cells (a store may hold other sweeps too)."""
     rows = (store.get(cell_key(c)) for c in cells)
     return [r for r in rows if r is not None]
-
-
-def policy_label(config: dict[str, Any]) -> str:
-    """``hybrid-km (tdtgcn)``, ``classic-km (rematch, age 0.5)``, ...: a policy's row name."""
-    if config["policy"] == "hybrid-km" and config.get("predictor"):
-        loss = f", {config['train_loss']} loss" if config.get("train_loss") else ""
-        base = f"hybrid-km ({config['predictor']}{loss})"
-        return base if not config.get("options") else f"{base} {config['options']}"
-    return _options_label(str(config["policy"]), config.get("options"))
 
 
 def policy_order(label: str) -> tuple[int, str]:

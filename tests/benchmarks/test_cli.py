@@ -131,7 +131,9 @@ def test_cli__bad_map_file_is_a_clear_error(
 
 
 def test_cli__every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
-    for command in ("quickstart", "map-info", "simulate", "taskflow", "tables", "leaderboard"):
+    commands = ("quickstart", "map-info", "simulate", "taskflow", "render", "replay", "tables",
+                "leaderboard", "report", "cache")  # fmt: skip
+    for command in commands:
         with pytest.raises(SystemExit) as stop:
             main([command, "--help"])
         assert stop.value.code == 0

@@ -623,8 +623,8 @@ def test_leaderboard__an_ablation_variant_is_its_own_entry_not_the_default(
 
 
 def test_plan_table3__train_loss_mse_enters_the_training_key_checkpoint_and_row_name() -> None:
+    from benchmarks.labels import policy_label
     from benchmarks.tables.cells import checkpoint_path
-    from benchmarks.tables.render import policy_label
 
     smoke = dataclasses.replace(SCALES["smoke"], maps=("small",), scenarios=1)
     trains_mae, sims_mae = plan_table3(smoke, "tdtgcn", horizons=(10,))

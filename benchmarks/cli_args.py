@@ -1,0 +1,97 @@
+"""The arguments and output helpers the ``warehouse-bench`` commands share.
+
+Each command lives in a module of its own beside what it runs (``map_info``, ``simulate``,
+``taskflow``, ``render``, ``quickstart``, ``predict``, ``cache``, ``tables.command``,
+``tables.leaderboard``, ``tables.report``, ``replay.command``); :mod:`benchmarks.cli` puts their
+parsers together. What more than one of them needs is here: the map, load and flow arguments,
+``--json`` output, and whether to show progress bars.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from warehouse_env.flow.profiles import FLOWS
+from warehouse_env.world.layouts import DEFAULT_LOAD, LOADS, PRESETS
+from warehouse_env.world.warehouse import Warehouse
+
+__all__ = [
+    "add_flow_arg",
+    "add_load_arg",
+    "add_map_args",
+    "load_warehouse",
+    "print_json",
+    "progress_wanted",
+]
+
+
+def progress_wanted(args: argparse.Namespace) -> bool:
+    """Progress bars only on a terminal, and never with ``--json``."""
+    return not getattr(args, "json", False) and sys.stderr.isatty()
+
+
+def print_json(payload: dict[str, Any]) -> None:
+    """The one JSON object a ``--json`` command prints."""
+    print(json.dumps(payload, indent=2, sort_keys=False))
+
+
+def load_warehouse(args: argparse.Namespace, progress: bool) -> Warehouse:
+    """The ``--map`` file, or else the ``--preset``."""
+    if args.map:
+        return Warehouse.from_file(
+            args.map, sectors=args.sectors, connectivity=args.connectivity, progress=progress
+        )
+    if args.sectors is not None:
+        raise SystemExit("--sectors applies to --map files; presets have their own sector count")
+    return Warehouse.from_preset(args.preset, progress=progress)
+
+
+def add_map_args(parser: argparse.ArgumentParser) -> None:
+    """``--preset``, ``--map``, ``--sectors`` and ``--connectivity``."""
+    parser.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="small",
+        help="generated layout (default small)",
+    )
+    parser.add_argument(
+        "--map",
+        metavar="FILE",
+        help="an octile .map file, a roadmap .json, or a bundled map by name "
+        "(warehouse_small, warehouse_large)",
+    )
+    parser.add_argument(
+        "--sectors",
+        type=int,
+        metavar="K",
+        help="number of sectors for --map (default about sqrt(storage/10))",
+    )
+    parser.add_argument(
+        "--connectivity", type=int, choices=(4, 8), default=4, help="grid moves for --map files"
+    )
+
+
+def add_load_arg(parser: argparse.ArgumentParser) -> None:
+    """``--load``: a preset's load, named by classic-km's utilisation."""
+    names = ", ".join(f"{k} (~{100 * v:.0f}%%)" for k, v in LOADS.items())  # %% for argparse
+    parser.add_argument(
+        "--load",
+        default=DEFAULT_LOAD,
+        metavar="NAME",
+        help=f"the preset's load, named by classic-km's utilisation: {names}; "
+        f"default {DEFAULT_LOAD}",
+    )
+
+
+def add_flow_arg(parser: argparse.ArgumentParser) -> None:
+    """``--flow``: the task flow behind scenarios and synthetic profiles."""
+    parser.add_argument(
+        "--flow",
+        choices=FLOWS,
+        default="wave",
+        help="task flow: wave (the default: orders released by the WMS in paced waves) or "
+        "poisson (the legacy non-homogeneous Poisson flow, to reproduce earlier results)",
+    )

@@ -1,0 +1,326 @@
+"""``warehouse-bench report``: the results page, generated from results stores, never pasted.
+
+``warehouse-bench report --results DIR [DIR ...] --out docs/results.md`` reads the results
+stores (``results.jsonl`` files, or folders searched for them; :mod:`benchmarks.tables.store`)
+and writes one Markdown page:
+
+* **Stores**: each store's path, its cells, the commits and package versions that made them and
+  when they finished, so every figure on the page can be traced to a store and a commit;
+* **Policies**, per map, load, flow and set of scenarios (the leaderboard's groups,
+  :func:`benchmarks.tables.leaderboard.policy_groups`): each policy's MPT, ERR (pickup), ERR
+  and MTR as the mean and 95 % interval over the scenarios, and the **paired comparison** with
+  the control ``null-km`` on the same scenarios: the MPT reduction ``100 (1 - policy /
+  null-km)`` per scenario, its mean and 95 % interval, and the share of ``oracle-km``'s
+  reduction it reaches; with a bar plot of the reductions per group (``--no-plots``: none);
+* **Predictors**, per data set and training budget: WMAPE at each horizon and its mean.
+
+The page holds nothing but what the stores hold (no date of its own), so rendering the same
+stores again gives the same page byte for byte; the tests re-render ``docs/results.md`` from
+the committed stores and compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from benchmarks.tables.formatting import markdown_table, mean_ci
+from benchmarks.tables.leaderboard import PolicyGroup, policy_groups, rank_entries, rank_predictors
+from benchmarks.tables.store import ResultsStore
+
+__all__ = ["add_report_parser", "load_stores", "paired_reductions", "render_report", "run_report"]
+
+CONTROL = "null-km"
+FLOOR_PCT = 60.0  # the plots' axis stops here below zero
+ORACLE_PREFIX = "oracle-km"
+
+
+def _store_files(path: Path) -> list[Path]:
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise FileNotFoundError(
+            f"no results at {path}: give a results .jsonl file or a folder holding some "
+            "(`warehouse-bench tables --out DIR` writes DIR/results.jsonl)"
+        )
+    files = sorted(path.rglob("*.jsonl"))
+    if not files:
+        raise FileNotFoundError(f"{path} holds no results store (*.jsonl)")
+    return files
+
+
+def load_stores(paths: Sequence[str | Path]) -> list[tuple[Path, list[dict[str, Any]]]]:
+    """Each store under ``paths`` with its readable rows, in the order given (a folder's stores
+    sorted by path).
+
+    Raises:
+        FileNotFoundError: A path that does not exist, or a folder without a store.
+        ValueError: A store that holds an unreadable line (cut short or corrupt), naming it.
+    """
+    stores = []
+    for path in paths:
+        for file in _store_files(Path(path)):
+            store = ResultsStore(file)
+            store.load()
+            if store.skipped_lines:
+                raise ValueError(
+                    f"{file}: line(s) {store.skipped_lines[:5]} are not readable results (an "
+                    "interrupted run?); rerun its sweep to complete it, or remove the lines"
+                )
+            rows = [
+                r
+                for r in store.rows()
+                if isinstance(r.get("config"), dict) and isinstance(r.get("metrics"), dict)
+            ]
+            stores.append((file, rows))
+    return stores
+
+
+def _short(commit: str) -> str:
+    return commit[:7] if re.fullmatch(r"[0-9a-f]{40}(-dirty)?", commit[:40]) else commit
+
+
+def _stores_table(stores: Sequence[tuple[Path, list[dict[str, Any]]]]) -> str:
+    body = []
+    for file, rows in stores:
+        commits = sorted({_short(str(r.get("git_commit", "unknown"))) for r in rows})
+        versions = sorted({str(r.get("version", "unknown")) for r in rows})
+        finished = sorted(str(r["finished_at"])[:10] for r in rows if r.get("finished_at"))
+        span = "-" if not finished else " to ".join(sorted({finished[0], finished[-1]}))
+        cell_s = sum(float(r.get("wall_s") or 0.0) for r in rows)
+        body.append(
+            [
+                f"`{file.as_posix()}`",
+                str(len(rows)),
+                ", ".join(commits),
+                ", ".join(versions),
+                span,
+                f"{cell_s / 60:.0f}",
+            ]
+        )
+    header = ["Store", "Cells", "Commits", "Versions", "Finished", "Cell time (min)"]
+    return markdown_table(header, body, left=1)
+
+
+def _by_seed(runs: dict[tuple[int, int], dict[str, Any]], metric: str) -> dict[int, float]:
+    """Per scenario seed, the metric averaged over its runs (runs without it left out)."""
+    values: dict[int, list[float]] = {}
+    for (seed, _), row in runs.items():
+        value = row["metrics"].get(metric)
+        if value is not None and math.isfinite(value):
+            values.setdefault(seed, []).append(float(value))
+    return {s: sum(v) / len(v) for s, v in values.items()}
+
+
+def paired_reductions(
+    group: PolicyGroup, metric: str = "mpt_min"
+) -> dict[str, tuple[float, float, int]]:
+    """Per entry of the group, the reduction against ``null-km`` on the same scenarios:
+    ``100 (1 - policy / null-km)`` per scenario seed (runs averaged first), then its mean, 95 %
+    interval half-width and the number of scenarios. Empty when the group has no ``null-km``."""
+    control = group.runs.get(CONTROL)
+    if control is None:
+        return {}
+    base = _by_seed(control, metric)
+    out: dict[str, tuple[float, float, int]] = {}
+    for label, runs in group.runs.items():
+        mine = _by_seed(runs, metric)
+        values = [100.0 * (1.0 - mine[s] / base[s]) for s in sorted(mine) if base.get(s)]
+        if values:
+            mean, ci = mean_ci(values)
+            out[label] = (mean, ci, len(values))
+    return out
+
+
+def _interval(mean: float, ci: float, n: int, digits: int) -> str:
+    return f"{mean:.{digits}f} ± {ci:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
+
+
+def _scenario_stat(runs: dict[tuple[int, int], dict[str, Any]], metric: str, factor: float) -> str:
+    values = [factor * v for v in _by_seed(runs, metric).values()]
+    if not values:
+        return "-"
+    mean, ci = mean_ci(values)
+    return _interval(mean, ci, len(values), 2)
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
+
+
+def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> str:
+    entries = rank_entries(group, list(group.runs))
+    paired = paired_reductions(group)
+    oracle = next((paired[e["policy"]] for e in entries if e["policy"] in paired and
+                   e["policy"].startswith(ORACLE_PREFIX)), None)  # fmt: skip
+    header = [
+        "Policy",
+        "MPT (min)",
+        "MPT vs null-km (%)",
+        "share of oracle-km's gain",
+        "ERR (pickup) (%)",
+        "ERR (%)",
+        "MTR (%)",
+        "Runs",
+    ]
+    body = []
+    for e in entries:
+        runs = group.runs[e["policy"]]
+        red = paired.get(e["policy"])
+        share = "-"
+        if red is not None and oracle is not None and oracle[0] > 0:
+            share = f"{100 * red[0] / oracle[0]:.0f} %"
+        name = f"{e['policy']} (reference)" if e["reference"] else e["policy"]
+        body.append(
+            [
+                name,
+                _scenario_stat(runs, "mpt_min", 1.0),
+                "-" if red is None else _interval(*red, 1),
+                share,
+                _scenario_stat(runs, "err_pickup", 100.0),
+                _scenario_stat(runs, "err", 100.0),
+                _scenario_stat(runs, "mtr", 100.0),
+                str(e["runs"]),
+            ]
+        )
+    commits = sorted(
+        {
+            _short(str(r.get("git_commit", "unknown")))
+            for v in group.runs.values()
+            for r in v.values()
+        }
+    )
+    text = f"### {group.title}\n\n" + markdown_table(header, body, left=1)
+    text += f"\nCommit {', '.join(commits)}.\n"
+    if img_dir is not None and paired:
+        path = img_dir / f"results-{_slug(group.title)}.png"
+        _plot_reductions(group.title, paired, entries, path)
+        text += f"\n![{group.title}: MPT against null-km]({path.relative_to(out_dir).as_posix()})\n"
+    return text
+
+
+def _plot_reductions(
+    title: str,
+    paired: dict[str, tuple[float, float, int]],
+    entries: Sequence[dict[str, Any]],
+    path: Path,
+) -> None:
+    """A horizontal bar per policy: its paired MPT reduction against null-km, with the 95 %
+    interval, references hatched."""
+    from benchmarks.plots import pyplot, save_figure
+
+    shown = [e for e in entries if e["policy"] in paired and e["policy"] != CONTROL]
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 0.45 * len(shown) + 1.2))
+    for i, e in enumerate(shown):
+        mean, ci, _ = paired[e["policy"]]
+        ax.barh(i, mean, xerr=ci, capsize=3, color="#bbbbbb" if e["reference"] else "#4c72b0",
+                hatch="//" if e["reference"] else None)  # fmt: skip
+    # A policy far below the control (greedy: -200 %) would flatten every other bar: the axis
+    # stops at -FLOOR_PCT and such a bar is labelled with its value at the edge.
+    highs = [paired[e["policy"]][0] + paired[e["policy"]][1] for e in shown]
+    left = max(-FLOOR_PCT, min([-5.0, *(paired[e["policy"]][0] for e in shown)]))
+    ax.set_xlim(left * 1.05, max([5.0, *highs]) * 1.05)
+    for i, e in enumerate(shown):
+        mean = paired[e["policy"]][0]
+        if mean < left:
+            ax.text(left, i, f" {mean:.0f} %", va="center", ha="left", fontsize=7, color="white")
+    ax.set_yticks(range(len(shown)), [e["policy"] for e in shown], fontsize=7)
+    ax.invert_yaxis()
+    ax.axvline(0.0, color="black", lw=0.8)
+    ax.set_xlabel("MPT reduction against null-km (%), mean ± 95 % interval over scenarios")
+    ax.set_title(title, fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    save_figure(fig, path)
+
+
+def _predictor_section(group: str, entries: Sequence[dict[str, Any]]) -> str:
+    horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
+    header = ["Predictor", *[f"{h.upper()} WMAPE" for h in horizons], "mean WMAPE"]
+    body = []
+    for e in entries:
+        cells = [f"{e['per_horizon'].get(h, {}).get('wmape', math.nan):.3f}" for h in horizons]
+        name = f"{e['predictor']} (reference)" if e["reference"] else e["predictor"]
+        body.append([name, *cells, f"{e['wmape']:.3f}"])
+    return f"### {group}\n\n" + markdown_table(header, body, left=1)
+
+
+def render_report(
+    stores: Sequence[tuple[Path, list[dict[str, Any]]]],
+    command: str,
+    out: Path,
+    plots: bool = True,
+) -> str:
+    """The Markdown of the results page (and its plots under ``out``'s folder, in ``img/``).
+
+    Args:
+        stores: :func:`load_stores`'s result.
+        command: The command line that made the page, printed at its top.
+        out: Where the page goes; plot paths are relative to its folder.
+        plots: Draw the plots (``False``: the page names none).
+    """
+    rows = [r for _, rows in stores for r in rows]
+    out_dir = out.parent
+    img_dir = out_dir / "img" if plots else None
+    parts = [
+        "# Results\n",
+        f"Generated by `{command}` from the results stores listed below; do not edit it by "
+        "hand: rerun the command. Every figure is the mean over scenarios (each scenario's runs "
+        "averaged first) with its 95 % interval (Student t); the paired comparison is against "
+        "`null-km` (Hybrid-KM's matcher with no forecast, the control) on the same scenarios, "
+        "`100 (1 - policy / null-km)` per scenario, so a positive figure is a gain. "
+        "`oracle-km` and `clairvoyant-km` read the true future: they are bounds, not "
+        "competitors. Lower is better for every other column.\n",
+        "## Stores\n",
+        _stores_table(stores),
+    ]
+    groups = policy_groups(rows)
+    groups.sort(key=lambda g: (not g.is_default_setting, g.flow != "wave", g.title))
+    parts.append("## Policies\n")
+    parts += [_group_section(g, img_dir, out_dir) for g in groups] or ["No policy runs.\n"]
+    predictors = rank_predictors(rows)
+    parts.append("## Predictors\n")
+    parts += [_predictor_section(k, v) for k, v in predictors.items()] or ["No predictor runs.\n"]
+    return "\n".join(parts)
+
+
+def add_report_parser(sub: Any) -> None:
+    """Adds the ``report`` subcommand."""
+    parser = sub.add_parser(
+        "report",
+        help="write the results page from results stores",
+        description=(
+            "Writes a Markdown results page (the stores and their commits, every policy group "
+            "with its paired comparison against null-km and a plot, every predictor group) "
+            "from the results stores given, so every figure can be traced to a store."
+        ),
+    )
+    parser.add_argument(
+        "--results",
+        nargs="+",
+        required=True,
+        metavar="DIR",
+        help="results .jsonl files, or folders searched for them",
+    )
+    parser.add_argument("--out", default="docs/results.md", help="the page (default %(default)s)")
+    parser.add_argument("--no-plots", action="store_true", help="draw no plots")
+    parser.set_defaults(func=run_report)
+
+
+def run_report(args: argparse.Namespace) -> int:
+    """The ``report`` subcommand."""
+    stores = load_stores(args.results)
+    out = Path(args.out)
+    command = "warehouse-bench report --results " + " ".join(args.results) + f" --out {args.out}"
+    if args.no_plots:
+        command += " --no-plots"
+    text = render_report(stores, command, out, plots=not args.no_plots)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    cells = sum(len(rows) for _, rows in stores)
+    print(f"wrote {out} from {len(stores)} store(s), {cells} cells")
+    return 0

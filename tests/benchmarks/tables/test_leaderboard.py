@@ -1,0 +1,82 @@
+"""The leaderboard's layout: the default flow and load first, one row per policy at its
+defaults; variants, other loads and the legacy flow in sections of their own."""
+
+from __future__ import annotations
+
+from benchmarks.tables.leaderboard import policy_groups, render_leaderboard
+from benchmarks.tables.store import cell_key
+
+
+def _sim(policy: str, mpt: float, *, load: str | None = "moderate", flow: str = "wave",
+         **extra: object) -> list[dict]:  # fmt: skip
+    rows = []
+    for seed in (10, 11):
+        config = {"kind": "simulate", "map": "small", "seed": seed, "run": 0, "policy": policy,
+                  "flow": flow, **({"load": load} if load else {}), **extra}  # fmt: skip
+        metrics = {"err": 0.5, "err_pickup": 0.2, "mpt_min": mpt, "mtr": 0.0}
+        rows.append({"key": cell_key(config), "config": config, "metrics": metrics})
+    return rows
+
+
+def _predict(name: str, flow: str, wmape: float) -> dict:
+    config = {"kind": "predict", "dataset": "synthetic-bb", "days": 60.0, "epochs": 5,
+              "max_windows": 1000, "seed": 0, "predictor": name, "flow": flow}  # fmt: skip
+    metrics = {"h3": {"mae": 1.0, "rmse": 1.0, "wmape": wmape}}
+    return {"key": cell_key(config), "config": config, "metrics": metrics}
+
+
+ROWS = [
+    *_sim("null-km", 1.0),
+    *_sim("classic-km", 1.2),
+    *_sim("hybrid-km", 0.8, predictor="p", horizon=10, history_days=7.0),
+    *_sim("hybrid-km", 0.9, predictor="p", horizon=5, history_days=7.0),  # a variant
+    *_sim("hybrid-km", 0.7, predictor="p", horizon=10, history_days=7.0, options={"x": 1}),
+    *_sim("oracle-km", 0.5, horizon=10),
+    *_sim("null-km", 3.0, load="heavy"),
+    *_sim("null-km", 2.0, flow="poisson"),
+    _predict("p", "wave", 0.4),
+    _predict("q", "poisson", 0.6),
+]
+
+
+def _section(text: str, heading: str) -> str:
+    return text.split(f"## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_leaderboard__leads_with_the_default_flow_and_load_at_default_settings() -> None:
+    text = render_leaderboard(ROWS)
+    headings = [line for line in text.splitlines() if line.startswith("## ")]
+    assert headings == [
+        "## Policies: wave flow, moderate load",
+        "## Predictors: wave flow",
+        "## Variants: other horizons, options and ablation variants",
+        "## Other loads",
+        "## Legacy Poisson flow",
+    ]
+    lead = _section(text, "Policies: wave flow, moderate load")
+    assert "### small, moderate load, wave flow: scenarios 10-11 x runs 0" in lead
+    names = [line.split(" | ")[1] for line in lead.splitlines() if line.startswith("| ")][1:]
+    assert names == ["hybrid-km (p, 7 days) h=10", "null-km", "classic-km", "oracle-km h=10"]
+    variants = _section(text, "Variants: other horizons, options and ablation variants")
+    assert "| 1 | hybrid-km (p, 7 days) h=10 [x=1] | **0.70** |" in variants
+    assert "| 2 | hybrid-km (p, 7 days) h=5 | <u>0.90</u> |" in variants
+    assert "null-km" not in variants
+    assert "### small, heavy load, wave flow" in _section(text, "Other loads")
+    legacy = _section(text, "Legacy Poisson flow")
+    assert "### small, moderate load, poisson flow" in legacy and "| 1 | q |" in legacy
+    assert "| 1 | p |" in _section(text, "Predictors: wave flow")
+
+
+def test_policy_groups__a_group_knows_its_map_load_flow_and_defaults() -> None:
+    groups = {g.title: g for g in policy_groups(ROWS)}
+    lead = groups["small, moderate load, wave flow: scenarios 10-11 x runs 0"]
+    assert (lead.map, lead.load, lead.flow, lead.is_default_setting) == (
+        "small", "moderate", "wave", True,
+    )  # fmt: skip
+    assert lead.defaults == {
+        "null-km",
+        "classic-km",
+        "hybrid-km (p, 7 days) h=10",
+        "oracle-km h=10",
+    }
+    assert not groups["small, heavy load, wave flow: scenarios 10-11 x runs 0"].is_default_setting
