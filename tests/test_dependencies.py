@@ -59,15 +59,25 @@ def test_dependencies__warehouse_env_imports_without_torch() -> None:
     assert done.stdout.strip() == "ok"
 
 
-def test_packaging__pyproject_lists_every_package() -> None:
+def test_packaging__pyproject_finds_every_package() -> None:
+    """Every folder of Python modules is a package (has ``__init__.py``: setuptools' ``find``
+    skips a folder without one, and a wheel would silently lack its modules) matched by
+    pyproject's ``include`` patterns."""
+    import fnmatch
+
     import tomllib
 
-    listed = set(
-        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
-    )
-    found = {
-        ".".join(init.parent.relative_to(ROOT).parts)
+    find = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    patterns = find["find"]["include"]
+    folders = {
+        path.parent
         for top in ("warehouse_env", "predictors", "allocators", "benchmarks")
-        for init in (ROOT / top).rglob("__init__.py")
+        for path in (ROOT / top).rglob("*.py")
     }
-    assert listed == found
+    assert (
+        sorted(str(f.relative_to(ROOT)) for f in folders if not (f / "__init__.py").exists()) == []
+    )
+    packages = {".".join(f.relative_to(ROOT).parts) for f in folders}
+    unmatched = {p for p in packages if not any(fnmatch.fnmatchcase(p, pat) for pat in patterns)}
+    assert unmatched == set()
+    assert not any(fnmatch.fnmatchcase("tests", pat) for pat in patterns)
