@@ -68,7 +68,7 @@ from predictors.data import HORIZON, load_dataset
 from predictors.metrics import HORIZONS, format_table, horizon_metrics
 from predictors.neural import NeuralPredictor
 from predictors.train import TrainConfig
-from warehouse_env.flow.waves import FLOWS
+from warehouse_env.flow.common import FLOWS
 
 __all__ = [
     "DEFAULT_MODELS",

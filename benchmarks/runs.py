@@ -28,7 +28,8 @@ import numpy as np
 
 import allocators
 from benchmarks.studies.load_calibration import map_load_scenario
-from warehouse_env.flow.waves import FlowName, WaveFlowModel
+from warehouse_env.flow.common import FlowName
+from warehouse_env.flow.waves import WaveFlowModel
 from warehouse_env.sim.mapscenario import MAP_FILE_ROBOTS, MAP_FILE_TASKS
 from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.sim.simulator import SimConfig

@@ -24,7 +24,7 @@ import statistics
 import time
 
 import allocators
-from warehouse_env.flow.waves import FLOWS
+from warehouse_env.flow.common import FLOWS
 from warehouse_env.sim.mapscenario import (
     DEFAULT_METHOD,
     LoadCalibration,

@@ -24,8 +24,8 @@ from predictors.data import load_dataset
 from predictors.metrics import horizon_metrics
 from predictors.tdtgcn.config import ABLATION_FLAGS
 from predictors.train import TrainConfig
+from warehouse_env.flow.common import FLOWS
 from warehouse_env.flow.formats import TaskFlowDataset
-from warehouse_env.flow.waves import FLOWS
 
 
 def forecast_latency_ms(sectors: int = 29, calls: int = 20) -> float:

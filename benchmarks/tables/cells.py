@@ -32,7 +32,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from warehouse_env.flow.waves import FlowName, check_flow
+from warehouse_env.flow.common import FlowName, check_flow
 
 __all__ = ["FLOW_FRAMES", "FLOW_SECTORS", "checkpoint_path", "execute", "flow_sample_path"]
 

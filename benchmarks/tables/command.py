@@ -67,7 +67,7 @@ from benchmarks.tables.render import (
 )
 from benchmarks.tables.store import ResultsStore, cell_key
 from benchmarks.tables.sweep import run_cells
-from warehouse_env.flow.waves import FLOWS
+from warehouse_env.flow.common import FLOWS
 from warehouse_env.world.layouts import LOADS
 
 __all__ = ["add_tables_parser", "run_tables"]

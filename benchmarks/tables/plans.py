@@ -15,7 +15,7 @@ from benchmarks.tables.ablation import plan_table6
 from benchmarks.tables.cells import checkpoint_path, flow_fields
 from benchmarks.tables.headroom import HEADROOM_LOADS
 from benchmarks.tables.render import PROFILES, REFERENCE_PREDICTORS, TABLE2_HORIZONS
-from warehouse_env.flow.waves import check_flow
+from warehouse_env.flow.common import check_flow
 from warehouse_env.world.layouts import DEFAULT_LOAD, check_load
 
 __all__ = [

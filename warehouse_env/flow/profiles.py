@@ -22,16 +22,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from warehouse_env.flow.common import FLOWS, FlowName, check_flow
 from warehouse_env.flow.dataset import TaskFlowDataset
-from warehouse_env.flow.poisson import POISSON_PROFILES, TaskFlowConfig, generate_poisson_dataset
-from warehouse_env.flow.waves import (
-    FLOWS,
-    FlowName,
-    FlowSource,
-    WaveFlowConfig,
-    WaveFlowModel,
-    check_flow,
-)
+from warehouse_env.flow.merchant_config import TaskFlowConfig
+from warehouse_env.flow.poisson import POISSON_PROFILES, generate_poisson_dataset
+from warehouse_env.flow.wave_config import WaveFlowConfig
+from warehouse_env.flow.waves import FlowSource, WaveFlowModel
 
 __all__ = ["FLOWS", "PROFILES", "generate_dataset", "profile"]
 

@@ -10,7 +10,7 @@ below what any model reaches on Poisson counts. The model, per merchant ``j = 1.
 * **Orders** arrive with the merchant's daily and weekly shape ``g_j(t)`` (shifts, night floor,
   weekday weights, merchant jitter) and its sector affinity ``a_j`` (clustered around a home
   sector on a map), exactly the calendar of the legacy generator
-  (:class:`~warehouse_env.flow.poisson.TaskFlowModel`, whose ``order_profile`` this model reads);
+  (:class:`~warehouse_env.flow.merchants.TaskFlowModel`, whose ``order_profile`` this model reads);
   a share ``s_j`` of the regular volume is the merchant's.
 * **Waves**: the WMS releases the merchant's orders every ``P_j`` (drawn per merchant from
   ``wave_period_min`` and rounded so a day holds a whole number of waves) at a fixed phase: the
@@ -43,169 +43,39 @@ calendar; of a wave yet to start it knows only the expected size and the merchan
 and of noise and bursts yet to start only their mean rate. It is the reference of what is
 predictable (the ``flow-oracle`` predictor).
 
-Three profiles, ``synthetic-tg``, ``synthetic-ja`` and ``synthetic-bb`` (:mod:`.flowprofiles`),
-are **synthetic stand-ins** for the paper's private factory data sets TG, JA and BB (2 months at
-30 s, 172,800 frames), calibrated to the statistics the paper's Table II implies. They are not
-the real data, and numbers measured on them are not comparable with the paper's tables.
+Three profiles, ``synthetic-tg``, ``synthetic-ja`` and ``synthetic-bb``
+(:mod:`~warehouse_env.flow.profiles`), are **synthetic stand-ins** for the paper's private
+factory data sets TG, JA and BB (2 months at 30 s, 172,800 frames), calibrated to the statistics
+the paper's Table II implies. They are not the real data, and numbers measured on them are not
+comparable with the paper's tables.
+
+The configuration (:class:`~warehouse_env.flow.wave_config.WaveFlowConfig`) and the records of a
+realisation (:class:`~warehouse_env.flow.wave_events.Releases`,
+:class:`~warehouse_env.flow.wave_events.FlowEvents`) live in modules of their own and are
+re-exported here, with the model, as the wave flow's public names.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
 
 import numpy as np
 
-from warehouse_env.flow.poisson import FRAME_S, TaskFlowConfig, TaskFlowModel, check_range, is_real
+from warehouse_env.flow.common import DAY_S, check_range, is_real
+from warehouse_env.flow.merchants import TaskFlowModel
+from warehouse_env.flow.wave_config import WaveFlowConfig
+from warehouse_env.flow.wave_events import FlowEvents, Releases
 
 __all__ = [
-    "FLOWS",
-    "FRAME_S",
     "FlowEvents",
-    "FlowName",
     "FlowSource",
     "Releases",
     "WaveFlowConfig",
     "WaveFlowModel",
 ]
 
-FLOWS: tuple[str, ...] = ("wave", "poisson")
-"""The task flows: this module's (the default) and the legacy Poisson one (``--flow poisson``)."""
-FlowName = Literal["wave", "poisson"]
-
-_DAY_S = 86_400.0
 _DURATION_QUANTILES = 16  # points of the wave-duration law the oracle's expectation averages
-
-
-def _bad(name: str, value: Any, want: str) -> ValueError:
-    return ValueError(f"WaveFlowConfig.{name} must be {want}, got {value!r}")
-
-
-@dataclass(frozen=True)
-class WaveFlowConfig:
-    """Parameters of the wave-released task flow (see the module docstring for the model).
-
-    Attributes:
-        calendar: The merchants' order calendar and bursts: shifts, weekday weights, jitter,
-            sector affinity, burst rate, size and length, ``num_sectors``, ``frame_s``,
-            ``num_merchants``, ``mean_rate``, ``start`` (a legacy config; its ``wave_*``,
-            ``noise_share`` and ``dispersion`` fields are not used here).
-        wave_period_min: ``(low, high)`` minutes between a merchant's waves (0 < low <= high
-            <= 1440); each merchant's is drawn uniformly and rounded to divide a day.
-        wave_duration: ``(low, high)`` share of the period a wave's release lasts
-            (0 < low <= high <= 1).
-        wave_size_shape: Gamma shape of a wave's size factor (> 0); ``inf``: Poisson sizes.
-        wave_concentration: Dirichlet concentration ``c`` of a wave's sector mix around the
-            merchant's affinity (> 0); smaller means fewer sectors per wave.
-        noise_share: Share of the regular volume that is Poisson background noise, ``[0, 1)``.
-    """
-
-    calendar: TaskFlowConfig
-    wave_period_min: tuple[float, float] = (10.0, 30.0)
-    wave_duration: tuple[float, float] = (0.7, 1.0)
-    wave_size_shape: float = 4.0
-    wave_concentration: float = 0.3
-    noise_share: float = 0.05
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.calendar, TaskFlowConfig):
-            raise _bad("calendar", self.calendar, "a TaskFlowConfig")
-        for name, high in (("wave_period_min", 1440.0), ("wave_duration", 1.0)):
-            pair = getattr(self, name)
-            ok = isinstance(pair, (tuple, list)) and len(pair) == 2
-            ok = ok and all(is_real(x) and math.isfinite(x) for x in pair)
-            if not ok or not 0 < pair[0] <= pair[1] <= high:
-                raise _bad(name, pair, f"(low, high) with 0 < low <= high <= {high:g}")
-            object.__setattr__(self, name, (float(pair[0]), float(pair[1])))
-        shape = self.wave_size_shape
-        if not (is_real(shape) and not math.isnan(shape) and shape > 0):
-            raise _bad("wave_size_shape", shape, "a number > 0 (inf for Poisson sizes)")
-        conc = self.wave_concentration
-        if not (is_real(conc) and math.isfinite(conc) and conc > 0):
-            raise _bad("wave_concentration", conc, "a finite number > 0")
-        noise = self.noise_share
-        if not (is_real(noise) and math.isfinite(noise) and 0 <= noise < 1):
-            raise _bad("noise_share", noise, "a finite number in [0, 1)")
-
-    @classmethod
-    def for_sectors(
-        cls, num_sectors: int, frame_s: float = FRAME_S, **overrides: Any
-    ) -> WaveFlowConfig:
-        """The default wave flow over ``num_sectors`` sectors (what a scenario uses)."""
-        return cls(calendar=TaskFlowConfig(num_sectors=num_sectors, frame_s=frame_s), **overrides)
-
-    @property
-    def num_sectors(self) -> int:
-        return self.calendar.num_sectors
-
-    @property
-    def frame_s(self) -> float:
-        return float(self.calendar.frame_s)
-
-    @property
-    def mean_rate(self) -> float:
-        return float(self.calendar.mean_rate)
-
-    @property
-    def frames_per_day(self) -> float:
-        return self.calendar.frames_per_day
-
-    @property
-    def start(self) -> str:
-        return self.calendar.start
-
-
-@dataclass(frozen=True)
-class FlowEvents:
-    """Released tasks of a frame range, in time order.
-
-    Attributes:
-        time_s: Release time, seconds after frame 0. # (E,)
-        sector: Sector of each task. # (E,)
-        origin_s: Start of the task's wave or burst; NaN for background noise. # (E,)
-    """
-
-    time_s: np.ndarray  # (E,) float64
-    sector: np.ndarray  # (E,) int64
-    origin_s: np.ndarray  # (E,) float64
-
-    def counts(
-        self, start_frame: int, num_frames: int, num_sectors: int, frame_s: float
-    ) -> np.ndarray:
-        """Tasks per frame and sector. # (num_frames, num_sectors) int64"""
-        frame = np.floor(self.time_s / frame_s).astype(np.int64) - start_frame
-        keep = (frame >= 0) & (frame < num_frames)
-        flat = np.bincount(
-            frame[keep] * num_sectors + self.sector[keep], minlength=num_frames * num_sectors
-        )
-        return flat.reshape(num_frames, num_sectors)
-
-
-@dataclass(frozen=True)
-class Releases:
-    """The paced releases of one day's waves and bursts: one row per (wave or burst, sector).
-
-    The ``count`` tasks of a row are released at ``start_s + (i + offset) * duration_s /
-    count``, ``i = 0..count-1``.
-
-    Attributes:
-        start_s: Start of the wave or burst, seconds after frame 0. # (P,)
-        duration_s: How long its release lasts. # (P,)
-        sector: The sector. # (P,)
-        count: Tasks released to the sector. # (P,)
-        offset: Phase of the release within each slot, ``[0, 1)``. # (P,)
-        wave: Index of the wave (or burst, after the waves) within the day. # (P,)
-        burst: Whether the row is a burst's. # (P,)
-    """
-
-    start_s: np.ndarray  # (P,) float64
-    duration_s: np.ndarray  # (P,) float64
-    sector: np.ndarray  # (P,) int64
-    count: np.ndarray  # (P,) int64
-    offset: np.ndarray  # (P,) float64
-    wave: np.ndarray  # (P,) int64
-    burst: np.ndarray  # (P,) bool
 
 
 @dataclass(frozen=True, eq=False)
@@ -254,7 +124,7 @@ class WaveFlowModel:
         rng = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(*key, 1)))
         lo, hi = config.wave_period_min
         per_day = np.maximum(np.round(1440.0 / rng.uniform(lo, hi, calendar.num_merchants)), 1)
-        period = _DAY_S / per_day
+        period = DAY_S / per_day
         phase = rng.uniform(0.0, 1.0, calendar.num_merchants) * period
         return cls(config, orders, period, phase, entropy, key)  # type: ignore[arg-type]
 
@@ -281,7 +151,7 @@ class WaveFlowModel:
     def _day_start_s(self, day: int) -> float:
         """Seconds after frame 0 of the midnight that starts calendar day ``day``."""
         start = self.config.calendar.start_epoch_s
-        return (start // int(_DAY_S) + day) * _DAY_S - start
+        return (start // int(DAY_S) + day) * DAY_S - start
 
     def waves(self, day: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The wave calendar of day ``day``: who releases when, and how much is expected.
@@ -292,7 +162,7 @@ class WaveFlowModel:
         """
         day_start = self._day_start_s(day)
         merchant = np.repeat(
-            np.arange(self.wave_period_s.size), np.round(_DAY_S / self.wave_period_s).astype(int)
+            np.arange(self.wave_period_s.size), np.round(DAY_S / self.wave_period_s).astype(int)
         )
         first = np.concatenate([[0], np.cumsum(np.bincount(merchant))[:-1]])
         k = np.arange(merchant.size) - first[merchant]
@@ -365,7 +235,7 @@ class WaveFlowModel:
         # Background noise over the frames that start in this day.
         day_start = self._day_start_s(day)
         f0 = math.ceil(day_start / self.frame_s)
-        f1 = math.ceil((day_start + _DAY_S) / self.frame_s)
+        f1 = math.ceil((day_start + DAY_S) / self.frame_s)
         noise = rng.poisson(scale * self.noise_rate, (max(f1 - f0, 0), N))
         cell = np.repeat(np.arange(noise.size), noise.ravel())
         frame, noise_sector = np.divmod(cell, N)
@@ -532,12 +402,6 @@ class WaveFlowModel:
             unknown[:, k] = pending + prior
             mean[:, k] = known + unknown[:, k]
         return mean, np.sqrt(unknown)
-
-
-def check_flow(flow: str) -> None:
-    """Raise a ValueError naming the valid task flows unless ``flow`` is one."""
-    if flow not in FLOWS:
-        raise ValueError(f"unknown task flow {flow!r}; valid: {', '.join(FLOWS)}")
 
 
 @dataclass(frozen=True)

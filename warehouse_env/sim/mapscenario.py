@@ -59,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from warehouse_env.flow.waves import FlowName, check_flow
+from warehouse_env.flow.common import FlowName, check_flow
 from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario
 from warehouse_env.sim.simulator import SimConfig
 from warehouse_env.world.distances import default_cache_dir, resolve_cache_dir

@@ -36,9 +36,11 @@ from pathlib import Path
 
 import numpy as np
 
+from warehouse_env.flow.common import FlowName, check_flow
 from warehouse_env.flow.formats import TaskFlowDataset
-from warehouse_env.flow.poisson import TaskFlowConfig, TaskFlowModel
-from warehouse_env.flow.waves import FlowName, WaveFlowConfig, WaveFlowModel, check_flow
+from warehouse_env.flow.merchant_config import TaskFlowConfig
+from warehouse_env.flow.merchants import TaskFlowModel
+from warehouse_env.flow.waves import WaveFlowConfig, WaveFlowModel
 from warehouse_env.sim.simulator import SimConfig, Simulator
 from warehouse_env.types import NodeRole, TaskSet
 from warehouse_env.world.layouts import DEFAULT_LOAD, Preset, check_load, preset

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warehouse_env.flow.poisson import TaskFlowConfig
+from warehouse_env.flow.merchant_config import TaskFlowConfig
 from warehouse_env.flow.profiles import PROFILES, generate_dataset, profile
 from warehouse_env.flow.waves import FlowEvents, WaveFlowConfig, WaveFlowModel
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from warehouse_env.flow.poisson import TaskFlowModel
+from warehouse_env.flow.merchants import TaskFlowModel
 from warehouse_env.flow.waves import WaveFlowModel
 from warehouse_env.sim.scenario import preset_scenario
 
