@@ -1,6 +1,8 @@
 """The warehouse world: what robots drive on, and how far apart things are.
 
-* :mod:`~warehouse_env.world.roadmap`: the roadmap graph ``G = (V, E)`` as CSR arrays.
+* :mod:`~warehouse_env.world.roadmap`: the roadmap graph ``G = (V, E)`` as CSR arrays;
+  :mod:`~warehouse_env.world.roadmap_checks`: the checks of its arrays and ``RoadmapError``;
+  :mod:`~warehouse_env.world.roadmap_json`: its JSON format.
 * :mod:`~warehouse_env.world.layouts`: parametric layouts, the presets and their loads.
 * :mod:`~warehouse_env.world.mapfile`: octile ``.map`` files and the bundled maps (``maps/``).
 * :mod:`~warehouse_env.world.sectors`: sectors and the high-level graph ``G_H``.

@@ -5,19 +5,14 @@ with lengths, and the sector label of every storage node. It is immutable; every
 speed (distance tables, the simulator) reads its arrays directly. ``to_networkx()`` converts it
 for users who want networkx's algorithms; the package itself never calls networkx on a hot path.
 
-JSON format (``save_json`` / ``load_json``), columnar so that a user can write it from any tool::
-
-    {"format": "warehouse_env.world.roadmap", "version": 1, "name": "my-warehouse",
-     "nodes": {"x": [...], "y": [...], "role": ["aisle" | "storage" | "station" | "highway", ...],
-               "sector": [-1 | 0..K-1, ...],            # optional, -1 = not in a sector
-               "row": [...], "col": [...]},             # optional, grid cell of each node
-     "edges": {"source": [...], "target": [...], "length": [...]}}   # directed, metres
+The checks its arrays pass when built (and :class:`RoadmapError`, re-exported here) are
+:mod:`warehouse_env.world.roadmap_checks`; its columnar JSON format (``save_json`` /
+``load_json``) is :mod:`warehouse_env.world.roadmap_json`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -28,23 +23,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from warehouse_env.types import NodeRole
+from warehouse_env.world import roadmap_json
+from warehouse_env.world.roadmap_checks import ROLE_NAMES, RoadmapError, csr_arrays
 
-JSON_FORMAT = "warehouse_env.world.roadmap"
-JSON_VERSION = 1
-ROLE_NAMES = {role: role.name.lower() for role in NodeRole}
-ROLE_BY_NAME = {name: role for role, name in ROLE_NAMES.items()}
-
-
-class RoadmapError(ValueError):
-    """A roadmap that cannot be used: bad arrays, bad JSON, or unreachable storage/stations.
-
-    Attributes:
-        nodes: The offending node indices, when the error is about particular nodes.
-    """
-
-    def __init__(self, message: str, nodes: np.ndarray | None = None) -> None:
-        super().__init__(message)
-        self.nodes = np.zeros(0, dtype=np.int64) if nodes is None else np.asarray(nodes)
+__all__ = ["Roadmap", "RoadmapError"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,88 +92,18 @@ class Roadmap:
         Raises:
             RoadmapError: On any malformed array, naming the field and the first bad index.
         """
-        where = f"{source}: " if source else ""
-        xy = np.asarray(xy, dtype=np.float64)
-        if xy.ndim != 2 or xy.shape[1] != 2:
-            raise RoadmapError(
-                f"{where}node coordinates must have shape (num_nodes, 2); got {xy.shape}"
-            )
-        num_nodes = xy.shape[0]
-        if num_nodes == 0:
-            raise RoadmapError(f"{where}the roadmap has no nodes")
-        _check_finite(xy, "node coordinates", where)
-        role = np.asarray(role)
-        if role.shape != (num_nodes,):
-            raise RoadmapError(f"{where}role has shape {role.shape}; expected ({num_nodes},)")
-        valid_roles = np.array([int(r) for r in NodeRole])
-        bad = np.flatnonzero(~np.isin(role, valid_roles))
-        if bad.size:
-            raise RoadmapError(
-                f"{where}node {bad[0]} has role {role[bad[0]].item()!r}; expected one of "
-                f"{[int(r) for r in NodeRole]} ({', '.join(ROLE_NAMES.values())})",
-                bad,
-            )
-        role = role.astype(np.int8)
-        src = np.asarray(source_nodes)
-        dst = np.asarray(target_nodes)
-        if src.shape != dst.shape or src.ndim != 1:
-            raise RoadmapError(
-                f"{where}edge sources {src.shape} and targets {dst.shape} must be 1-D of equal "
-                "length"
-            )
-        for label, ends in (("source", src), ("target", dst)):
-            if ends.size and not np.issubdtype(ends.dtype, np.integer):
-                raise RoadmapError(f"{where}edge {label}s must be integers; got dtype {ends.dtype}")
-            bad = np.flatnonzero((ends < 0) | (ends >= num_nodes))
-            if bad.size:
-                raise RoadmapError(
-                    f"{where}edge {bad[0]} has {label} {ends[bad[0]]}, not a node index "
-                    f"(0..{num_nodes - 1})"
-                )
-        src = src.astype(np.int64)
-        dst = dst.astype(np.int64)
-        loops = np.flatnonzero(src == dst)
-        if loops.size:
-            raise RoadmapError(f"{where}edge {loops[0]} is a self-loop at node {src[loops[0]]}")
-        if length is None:
-            length = np.linalg.norm(xy[dst] - xy[src], axis=1)
-        length = np.asarray(length, dtype=np.float64)
-        if length.shape != src.shape:
-            raise RoadmapError(f"{where}length has shape {length.shape}; expected {src.shape}")
-        bad = np.flatnonzero(~np.isfinite(length) | (length <= 0))
-        if bad.size:
-            raise RoadmapError(
-                f"{where}edge {bad[0]} ({src[bad[0]]} -> {dst[bad[0]]}) has length "
-                f"{length[bad[0]]}; lengths must be finite and > 0"
-            )
-        order = np.lexsort((dst, src))
-        src, dst, length = src[order], dst[order], length[order]
-        dup = np.flatnonzero((src[1:] == src[:-1]) & (dst[1:] == dst[:-1]))
-        if dup.size:
-            raise RoadmapError(
-                f"{where}the edge {src[dup[0]]} -> {dst[dup[0]]} is listed more than once"
-            )
-        indptr = np.zeros(num_nodes + 1, dtype=np.int64)
-        np.cumsum(np.bincount(src, minlength=num_nodes), out=indptr[1:])
-        if sector is None:
-            sector = np.full(num_nodes, -1, dtype=np.int32)
-        sector = np.asarray(sector)
-        if sector.shape != (num_nodes,):
-            raise RoadmapError(f"{where}sector has shape {sector.shape}; expected ({num_nodes},)")
-        sector = sector.astype(np.int32)
-        if cell is not None:
-            cell = np.asarray(cell, dtype=np.int32)
-            if cell.shape != (num_nodes, 2):
-                raise RoadmapError(f"{where}cell has shape {cell.shape}; expected ({num_nodes}, 2)")
+        arrays = csr_arrays(
+            xy, role, source_nodes, target_nodes, length, sector=sector, cell=cell, source=source
+        )
         roadmap = cls(
             name=name,
-            xy=xy,
-            role=role,
-            indptr=indptr,
-            indices=dst.astype(np.int32),
-            length=length,
-            sector=sector,
-            cell=cell,
+            xy=arrays.xy,
+            role=arrays.role,
+            indptr=arrays.indptr,
+            indices=arrays.indices,
+            length=arrays.length,
+            sector=arrays.sector,
+            cell=arrays.cell,
             source=source,
         )
         roadmap._check_sector_labels()
@@ -432,30 +344,12 @@ class Roadmap:
 
     # ------------------------------------------------------------------ JSON
     def to_json_dict(self) -> dict[str, Any]:
-        nodes: dict[str, Any] = {
-            "x": self.xy[:, 0].tolist(),
-            "y": self.xy[:, 1].tolist(),
-            "role": [ROLE_NAMES[NodeRole(int(r))] for r in self.role],
-            "sector": self.sector.tolist(),
-        }
-        if self.cell is not None:
-            nodes["row"] = self.cell[:, 0].tolist()
-            nodes["col"] = self.cell[:, 1].tolist()
-        return {
-            "format": JSON_FORMAT,
-            "version": JSON_VERSION,
-            "name": self.name,
-            "nodes": nodes,
-            "edges": {
-                "source": self.edge_sources.tolist(),
-                "target": self.indices.tolist(),
-                "length": self.length.tolist(),
-            },
-        }
+        """The roadmap as the JSON object of :mod:`warehouse_env.world.roadmap_json`."""
+        return roadmap_json.to_json_dict(self)
 
     def save_json(self, path: str | Path) -> None:
-        """Writes the roadmap in the columnar JSON format of this module's docstring."""
-        Path(path).write_text(json.dumps(self.to_json_dict()))
+        """Writes the roadmap in the columnar JSON format (:mod:`.roadmap_json`)."""
+        roadmap_json.write_json(self, path)
 
     @classmethod
     def load_json(cls, path: str | Path) -> Roadmap:
@@ -465,104 +359,14 @@ class Roadmap:
             RoadmapError: Naming the file and the field when anything is missing or malformed.
         """
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, UnicodeDecodeError) as exc:
-            raise RoadmapError(f"{path}: cannot read roadmap JSON: {exc}") from exc
-        except json.JSONDecodeError as exc:
-            raise RoadmapError(f"{path}: not valid JSON (line {exc.lineno}): {exc.msg}") from exc
+        data = roadmap_json.read_json(path)
         return cls.from_json_dict(data, source=str(path))
 
     @classmethod
     def from_json_dict(cls, data: Any, source: str = "<json>") -> Roadmap:
-        if not isinstance(data, dict):
-            raise RoadmapError(f"{source}: the top level must be an object")
-        if data.get("format") != JSON_FORMAT:
-            raise RoadmapError(
-                f"{source}: 'format' is {data.get('format')!r}; expected {JSON_FORMAT!r}"
-            )
-        if data.get("version") != JSON_VERSION:
-            raise RoadmapError(
-                f"{source}: 'version' is {data.get('version')!r}; this package reads {JSON_VERSION}"
-            )
-        nodes = _json_section(data, "nodes", source)
-        edges = _json_section(data, "edges", source)
-        x = _json_array(nodes, "nodes", "x", source, float)
-        y = _json_array(nodes, "nodes", "y", source, float)
-        roles_raw = nodes.get("role")
-        if not isinstance(roles_raw, list) or len(roles_raw) != len(x):
-            raise RoadmapError(f"{source}: nodes.role must be a list of {len(x)} role names")
-        role = np.empty(len(roles_raw), dtype=np.int8)
-        for i, name in enumerate(roles_raw):
-            if name not in ROLE_BY_NAME:
-                raise RoadmapError(
-                    f"{source}: nodes.role[{i}] is {name!r}; expected one of {sorted(ROLE_BY_NAME)}"
-                )
-            role[i] = ROLE_BY_NAME[name]
-        if len(y) != len(x):
-            raise RoadmapError(f"{source}: nodes.y has {len(y)} entries; nodes.x has {len(x)}")
-        sector = _json_array(nodes, "nodes", "sector", source, int, optional=True, size=len(x))
-        cell = None
-        if "row" in nodes or "col" in nodes:
-            row = _json_array(nodes, "nodes", "row", source, int, size=len(x))
-            col = _json_array(nodes, "nodes", "col", source, int, size=len(x))
-            cell = np.stack([row, col], axis=1)
-        src = _json_array(edges, "edges", "source", source, int)
-        dst = _json_array(edges, "edges", "target", source, int, size=len(src))
-        length = _json_array(edges, "edges", "length", source, float, optional=True, size=len(src))
-        return cls.from_edges(
-            np.stack([x, y], axis=1),
-            role,
-            src,
-            dst,
-            length,
-            name=str(data.get("name", Path(source).stem)),
-            sector=sector,
-            cell=cell,
-            source=source,
-        )
+        """The roadmap of a JSON object in the format of :mod:`warehouse_env.world.roadmap_json`.
 
-
-def _check_finite(values: np.ndarray, label: str, where: str) -> None:
-    bad = np.argwhere(~np.isfinite(values))
-    if bad.size:
-        raise RoadmapError(f"{where}{label} at {tuple(bad[0].tolist())} is not finite")
-
-
-def _json_section(data: dict[str, Any], key: str, source: str) -> dict[str, Any]:
-    section = data.get(key)
-    if not isinstance(section, dict):
-        raise RoadmapError(f"{source}: missing object {key!r}")
-    return section
-
-
-def _json_array(
-    section: dict[str, Any],
-    section_name: str,
-    key: str,
-    source: str,
-    kind: type,
-    *,
-    optional: bool = False,
-    size: int | None = None,
-) -> Any:
-    if key not in section:
-        if optional:
-            return None
-        raise RoadmapError(f"{source}: missing list {section_name}.{key}")
-    values = section[key]
-    if not isinstance(values, list):
-        raise RoadmapError(f"{source}: {section_name}.{key} must be a list")
-    if size is not None and len(values) != size:
-        raise RoadmapError(
-            f"{source}: {section_name}.{key} has {len(values)} entries; expected {size}"
-        )
-    for i, value in enumerate(values):
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-        if kind is int:
-            ok = isinstance(value, int) and not isinstance(value, bool)
-        if not ok:
-            raise RoadmapError(
-                f"{source}: {section_name}.{key}[{i}] is {value!r}; expected a {kind.__name__}"
-            )
-    return np.asarray(values, dtype=np.float64 if kind is float else np.int64)
+        Raises:
+            RoadmapError: Naming ``source`` and the field when anything is missing or malformed.
+        """
+        return cls.from_edges(**roadmap_json.from_edges_arguments(data, source))

@@ -15,7 +15,8 @@ import pytest
 from warehouse_env.types import NodeRole
 from warehouse_env.world.distances import DistanceTable
 from warehouse_env.world.layouts import LayoutConfig, generate_layout
-from warehouse_env.world.roadmap import JSON_FORMAT, Roadmap, RoadmapError
+from warehouse_env.world.roadmap import Roadmap, RoadmapError
+from warehouse_env.world.roadmap_json import JSON_FORMAT
 from warehouse_env.world.sectors import partition_storage
 
 A, S, T, H = NodeRole.AISLE, NodeRole.STORAGE, NodeRole.STATION, NodeRole.HIGHWAY
