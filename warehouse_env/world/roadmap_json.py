@@ -2,7 +2,7 @@
 
 ::
 
-    {"format": "warehouse_env.world.roadmap", "version": 1, "name": "my-warehouse",
+    {"format": "warehouse_env.roadmap", "version": 1, "name": "my-warehouse",
      "nodes": {"x": [...], "y": [...], "role": ["aisle" | "storage" | "station" | "highway", ...],
                "sector": [-1 | 0..K-1, ...],            # optional, -1 = not in a sector
                "row": [...], "col": [...]},             # optional, grid cell of each node
@@ -36,7 +36,7 @@ __all__ = [
     "write_json",
 ]
 
-JSON_FORMAT = "warehouse_env.world.roadmap"
+JSON_FORMAT = "warehouse_env.roadmap"  # the id files carry (the module moved; the format did not)
 JSON_VERSION = 1
 
 
