@@ -52,11 +52,11 @@ from predictors.data import (
     HORIZON,
     INPUT_FRAMES,
     SPLIT_RATIOS,
-    calendar,
     check_history,
     check_split,
     split_bounds,
 )
+from predictors.features import calendar
 from predictors.train import TrainConfig
 from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast

@@ -9,21 +9,26 @@ Choices, in the order the data flows:
   frames (``round(0.7 T)`` and ``round(0.9 T)`` are the cut points). Windows never cross a cut:
   a window's input and target frames lie inside one part, so nothing of the validation or test
   period reaches training.
-* **Scaling** (:class:`Scaler`): z-score per sector (and per extra feature), fitted on the
-  training frames only; a constant series (standard deviation below ``1e-6``) gets a scale of 1,
-  so it never divides by zero. The time features are not scaled (they already lie in ``[0, 1)``).
-* **Features** (:func:`frame_features`): feature 0 is the scaled count, then the scaled extra
-  features of the data set, then (optional) the time of day in ``[0, 1)`` and the day of week / 7,
-  computed from the data set's ``start_time`` and ``interval_s`` exactly as
-  :meth:`TaskFlowDataset.time_of_day` / :meth:`~TaskFlowDataset.day_of_week` do.
-* **Windows** (:func:`window_starts`, :class:`WindowDataset`): window ``k`` starting at frame
-  ``s`` has inputs ``s .. s+I-1`` and targets ``s+I .. s+I+H-1`` (``I = 12`` input frames,
-  ``H = 15`` target frames by default, metrics read horizons 3, 5, 10, 15 from it). A window is
-  a pair of views into one shared tensor: no window copies the series.
+* **Scaling** (:class:`~predictors.features.Scaler`): z-score per sector (and per extra
+  feature), fitted on the training frames only; a constant series (standard deviation below
+  ``1e-6``) gets a scale of 1, so it never divides by zero. The time features are not scaled
+  (they already lie in ``[0, 1)``).
+* **Features** (:func:`~predictors.features.frame_features`): feature 0 is the scaled count,
+  then the scaled extra features of the data set, then (optional) the time of day in ``[0, 1)``
+  and the day of week / 7, computed from the data set's ``start_time`` and ``interval_s``
+  exactly as :meth:`TaskFlowDataset.time_of_day` / :meth:`~TaskFlowDataset.day_of_week` do.
+* **Windows** (:func:`window_starts`, :class:`~predictors.loaders.WindowDataset`): window ``k``
+  starting at frame ``s`` has inputs ``s .. s+I-1`` and targets ``s+I .. s+I+H-1`` (``I = 12``
+  input frames, ``H = 15`` target frames by default, metrics read horizons 3, 5, 10, 15 from it).
+  A window is a pair of views into one shared tensor: no window copies the series.
 * **Length needed** (:func:`check_split`): every part must hold one window of ``I + H`` frames,
   so a series needs at least ``(I + H) / 0.1`` frames: 270 for ``H = 15``, 130 for ``H = 1``.
   ``H`` is the predictor's ``horizon``; ``warehouse-bench predict`` sets it to the largest
   horizon asked for, so the length a data set needs follows the horizons.
+
+This module prepares a data set (:func:`prepare`: split, scaler, features, window starts); the
+features and the scaler themselves are :mod:`predictors.features` (the forecast path needs them
+too), the torch ``Dataset`` / ``DataLoader`` over the windows :mod:`predictors.loaders`.
 
 Errors say what and where: the part, its frame range and the frames a window needs.
 """
@@ -37,8 +42,9 @@ from typing import Any
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset
 
+from predictors.features import FeatureSpec, Scaler, frame_features
+from predictors.loaders import WindowDataset
 from warehouse_env.flow.formats import TaskFlowDataset, load
 
 __all__ = [
@@ -46,17 +52,11 @@ __all__ = [
     "INPUT_FRAMES",
     "PARTS",
     "SPLIT_RATIOS",
-    "FeatureSpec",
     "PreparedData",
-    "Scaler",
-    "WindowDataset",
-    "calendar",
     "check_history",
     "check_split",
     "forecast_frames",
-    "frame_features",
     "load_dataset",
-    "make_loader",
     "prepare",
     "split_bounds",
     "subsample_evenly",
@@ -68,8 +68,6 @@ HORIZON = 15
 SPLIT_RATIOS: tuple[float, float, float] = (0.7, 0.2, 0.1)
 PARTS: tuple[str, str, str] = ("train", "val", "test")
 _PART_LABEL = {"train": "training", "val": "validation", "test": "test"}
-_SECONDS_PER_DAY = 86_400
-_MIN_STD = 1e-6
 
 
 def load_dataset(
@@ -179,137 +177,6 @@ def subsample_evenly(starts: np.ndarray, max_windows: int | None) -> np.ndarray:
     return starts[index]
 
 
-def calendar(dataset: TaskFlowDataset, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Time of day and day of week of the given frames of ``dataset`` (any integers, also past
-    its end), with the formulas of :class:`TaskFlowDataset`.
-
-    Returns:
-        ``(time_of_day, day_of_week)``: float32 in ``[0, 1)`` and int64 with Monday = 0.
-    """
-    start = float(dataset.start_time.astype(np.int64))
-    seconds = start + np.asarray(frames, dtype=np.float64) * dataset.interval_s
-    tod = (np.mod(seconds, _SECONDS_PER_DAY) / _SECONDS_PER_DAY).astype(np.float32)
-    tod = np.minimum(tod, np.nextafter(np.float32(1.0), np.float32(0.0)))
-    days = np.floor(seconds / _SECONDS_PER_DAY).astype(np.int64)
-    return tod, np.mod(days + 3, 7)
-
-
-@dataclass(frozen=True)
-class FeatureSpec:
-    """Which input features a model sees.
-
-    Attributes:
-        num_extra: Extra per-frame features of the data set (after the counts).
-        time_of_day: Append the time of day in ``[0, 1)``.
-        day_of_week: Append the day of week / 7.
-    """
-
-    num_extra: int = 0
-    time_of_day: bool = True
-    day_of_week: bool = True
-
-    def __post_init__(self) -> None:
-        if isinstance(self.num_extra, bool) or self.num_extra < 0:
-            raise ValueError(f"num_extra must be an integer >= 0, got {self.num_extra!r}")
-
-    @property
-    def num_scaled(self) -> int:
-        """Channels z-scored by the scaler (counts and extra features)."""
-        return 1 + self.num_extra
-
-    @property
-    def in_features(self) -> int:
-        """Features per sector and frame that the model receives."""
-        return self.num_scaled + int(self.time_of_day) + int(self.day_of_week)
-
-
-@dataclass(frozen=True, eq=False)
-class Scaler:
-    """Per-sector z-score of the counts (and extra features), fitted on training frames only.
-
-    Attributes:
-        mean: Per sector and scaled channel. # (num_sectors, num_scaled)
-        std: Per sector and channel, ``> 0`` (a constant series gets 1). # (num_sectors, num_scaled)
-    """
-
-    mean: np.ndarray
-    std: np.ndarray
-
-    def __post_init__(self) -> None:
-        mean = np.asarray(self.mean, dtype=np.float32)
-        std = np.asarray(self.std, dtype=np.float32)
-        if mean.ndim != 2 or std.shape != mean.shape:
-            raise ValueError(
-                f"Scaler mean {mean.shape} and std {std.shape} must be equal 2-D shapes "
-                "(num_sectors, num_scaled)"
-            )
-        if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std > 0).all()):
-            raise ValueError("Scaler mean must be finite and std finite and > 0")
-        object.__setattr__(self, "mean", mean)
-        object.__setattr__(self, "std", std)
-
-    @classmethod
-    def fit(cls, values: np.ndarray) -> Scaler:
-        """Fit on ``values`` # (num_frames, num_sectors, num_scaled), the training frames only."""
-        values = np.asarray(values, dtype=np.float64)
-        if values.ndim != 3 or values.shape[0] == 0:
-            raise ValueError(
-                f"Scaler.fit needs (frames >= 1, sectors, channels); got {values.shape}"
-            )
-        mean = values.mean(axis=0)
-        std = values.std(axis=0)
-        std = np.where(std < _MIN_STD, 1.0, std)
-        return cls(mean=mean, std=std)
-
-    @property
-    def num_sectors(self) -> int:
-        return int(self.mean.shape[0])
-
-    def transform(self, values: np.ndarray) -> np.ndarray:
-        """Scale ``values`` # (..., num_sectors, num_scaled) -> same shape, float32."""
-        return ((np.asarray(values, dtype=np.float32) - self.mean) / self.std).astype(np.float32)
-
-    def inverse_counts(self, scaled: np.ndarray) -> np.ndarray:
-        """Counts on the original scale from scaled counts # (..., num_sectors)."""
-        return np.asarray(scaled, dtype=np.float32) * self.std[:, 0] + self.mean[:, 0]
-
-    def to_state(self) -> dict[str, torch.Tensor]:
-        return {
-            "mean": torch.from_numpy(self.mean.copy()),
-            "std": torch.from_numpy(self.std.copy()),
-        }
-
-    @classmethod
-    def from_state(cls, state: dict[str, Any]) -> Scaler:
-        return cls(mean=np.asarray(state["mean"]), std=np.asarray(state["std"]))
-
-
-def frame_features(
-    dataset: TaskFlowDataset, start: int, stop: int, spec: FeatureSpec, scaler: Scaler
-) -> np.ndarray:
-    """Model input features of frames ``start .. stop-1``.
-
-    Returns:
-        ``(stop - start, num_sectors, spec.in_features)`` float32: scaled counts, scaled extra
-        features, then time of day and day of week / 7 if enabled (equal across sectors).
-    """
-    n = stop - start
-    N = dataset.num_sectors
-    raw = dataset.counts[start:stop, :, None]
-    if spec.num_extra:
-        assert dataset.extra_features is not None
-        raw = np.concatenate([raw, dataset.extra_features[start:stop]], axis=2)
-    parts = [scaler.transform(raw)]
-    if spec.time_of_day or spec.day_of_week:
-        tod, dow = calendar(dataset, np.arange(start, stop))
-        if spec.time_of_day:
-            parts.append(np.broadcast_to(tod[:, None, None], (n, N, 1)))
-        if spec.day_of_week:
-            week = (dow.astype(np.float32) / np.float32(7.0))[:, None, None]
-            parts.append(np.broadcast_to(week, (n, N, 1)))
-    return np.ascontiguousarray(np.concatenate(parts, axis=2), dtype=np.float32)
-
-
 def check_history(
     history: Any, *, name: str, num_sectors: int, interval_s: float, needed: int, num_extra: int
 ) -> TaskFlowDataset:
@@ -337,55 +204,6 @@ def check_history(
     if history.num_frames < needed:
         raise ValueError(f"history has {history.num_frames} frames; {name} needs {needed}")
     return history
-
-
-class WindowDataset(Dataset[tuple[torch.Tensor, torch.Tensor]]):
-    """Sliding windows over one shared feature tensor; each item is a pair of views (no copy).
-
-    Args:
-        features: Scaled input features. # (num_frames, num_sectors, in_features) float32
-        targets: Scaled counts. # (num_frames, num_sectors) float32
-        starts: First frame of each window. # (num_windows,) int64
-        input_frames: Frames of input ``I``.
-        horizon: Frames of target ``H``.
-    """
-
-    def __init__(
-        self,
-        features: torch.Tensor,
-        targets: torch.Tensor,
-        starts: np.ndarray,
-        input_frames: int,
-        horizon: int,
-    ) -> None:
-        if features.shape[:2] != targets.shape:
-            raise ValueError(
-                f"features {tuple(features.shape)} and targets {tuple(targets.shape)} disagree "
-                "on (num_frames, num_sectors)"
-            )
-        starts = np.asarray(starts, dtype=np.int64)
-        if starts.size and (
-            starts.min() < 0 or starts.max() + input_frames + horizon > len(targets)
-        ):
-            raise ValueError(
-                f"window starts {int(starts.min())}..{int(starts.max())} run past the "
-                f"{len(targets)} frames for windows of {input_frames} + {horizon} frames"
-            )
-        self.features = features
-        self.targets = targets
-        self.starts = starts
-        self.input_frames = input_frames
-        self.horizon = horizon
-
-    def __len__(self) -> int:
-        return int(self.starts.shape[0])
-
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor]:
-        s = int(self.starts[index])
-        i = s + self.input_frames
-        x = self.features[s:i]  # (input_frames, num_sectors, in_features), a view
-        y = self.targets[i : i + self.horizon]  # (horizon, num_sectors), a view
-        return x, y
 
 
 @dataclass(frozen=True, eq=False)
@@ -499,13 +317,4 @@ def prepare(
         starts=starts,
         input_frames=input_frames,
         horizon=horizon,
-    )
-
-
-def make_loader(
-    windows: WindowDataset, batch_size: int, *, shuffle: bool, generator: torch.Generator | None
-) -> DataLoader[tuple[torch.Tensor, torch.Tensor]]:
-    """A single-process DataLoader; shuffling drawn from ``generator`` (seeded by the caller)."""
-    return DataLoader(
-        windows, batch_size=batch_size, shuffle=shuffle, generator=generator, num_workers=0
     )

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from predictors.data import FeatureSpec, Scaler, frame_features
+from predictors.features import FeatureSpec, Scaler, frame_features
 from predictors.micro_batch import choose_micro_batch, saved_bytes_per_window
 from predictors.train import ModelOutput, as_output
 from warehouse_env.flow.formats import TaskFlowDataset

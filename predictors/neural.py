@@ -64,15 +64,13 @@ from predictors.base import (
 from predictors.data import (
     HORIZON,
     INPUT_FRAMES,
-    FeatureSpec,
-    Scaler,
     check_history,
     forecast_frames,
-    frame_features,
     prepare,
     split_bounds,
     subsample_evenly,
 )
+from predictors.features import FeatureSpec, Scaler, frame_features
 from predictors.graph_ops import default_adjacency, num_parameters
 from predictors.inference import EXACT_EVAL_SECTORS, batched_outputs, eval_batch
 from predictors.train import TrainConfig, as_output, train_model

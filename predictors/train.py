@@ -49,7 +49,8 @@ from torch import nn
 from tqdm import tqdm
 
 from predictors.base import FORMAT_VERSION, read_checkpoint, write_checkpoint
-from predictors.data import PreparedData, make_loader
+from predictors.data import PreparedData
+from predictors.loaders import make_loader
 from predictors.micro_batch import choose_micro_batch, micro_batch_sizes, saved_bytes_per_window
 from predictors.train_config import RESUMABLE_FIELDS, TrainConfig
 

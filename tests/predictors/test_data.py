@@ -7,16 +7,14 @@ import pytest
 import torch
 
 from predictors.data import (
-    FeatureSpec,
-    Scaler,
-    WindowDataset,
-    frame_features,
     load_dataset,
     prepare,
     split_bounds,
     subsample_evenly,
     window_starts,
 )
+from predictors.features import FeatureSpec, Scaler, frame_features
+from predictors.loaders import WindowDataset
 from warehouse_env.flow.formats import TaskFlowDataset, save_csv, save_npz
 
 torch.set_num_threads(1)
