@@ -30,20 +30,20 @@ model's std of this forecast on the count scale and ``c`` (per sector and horizo
 after ``fit``) is ``rmse_val / sqrt(mean_val(std_model²))``: on the validation windows the
 calibrated variance averages to the squared validation error, while each forecast keeps the
 model's input-dependent shape (noisier history, wider spread). Where the model's std is zero on
-all validation windows the ``rmse_val`` term is kept.
+all validation windows the ``rmse_val`` term is kept. (The arithmetic of the std:
+:mod:`predictors.neural_uncertainty`.)
 
 **Checkpoint** (one ``torch.save`` file, read with ``weights_only=True``): format version, name,
 config (model config fields, training config, features), data-set signature (sectors, input
 features, input frames, horizon, frame length, feature flags), and the state: weights, scaler,
-adjacency and validation RMSE. Loading into another setting fails naming the file and the
-difference.
+adjacency and validation RMSE (:mod:`predictors.neural_state` writes and checks it). Loading into
+another setting fails naming the file and the difference.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-import zlib
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -73,6 +73,8 @@ from predictors.data import (
 from predictors.features import FeatureSpec, Scaler, frame_features
 from predictors.graph_ops import default_adjacency, num_parameters
 from predictors.inference import EXACT_EVAL_SECTORS, batched_outputs, eval_batch
+from predictors.neural_state import data_hash, fitted_state, load_weights, read_fitted_state
+from predictors.neural_uncertainty import mc_dropout_std, std_calibration, unexplained_std
 from predictors.train import TrainConfig, as_output, train_model
 from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
@@ -80,14 +82,6 @@ from warehouse_env.types import Forecast
 __all__ = ["DATA_OPTIONS", "NeuralPredictor", "default_adjacency", "num_parameters"]
 
 DATA_OPTIONS = ("input_frames", "horizon", "time_of_day", "day_of_week")
-_MC_SEED = 12345
-
-
-def _data_hash(dataset: TaskFlowDataset) -> str:
-    crc = zlib.crc32(np.ascontiguousarray(dataset.counts).tobytes())
-    if dataset.extra_features is not None:
-        crc = zlib.crc32(np.ascontiguousarray(dataset.extra_features).tobytes(), crc)
-    return f"{dataset.num_frames}x{dataset.num_sectors}:{crc:08x}:{dataset.start_time}"
 
 
 def _tuples(value: Any) -> Any:
@@ -202,7 +196,7 @@ class NeuralPredictor(Predictor):
             "config": self.config_dict(config),
             "signature": self.signature.to_dict(),
             "scaler": self.scaler.to_state(),
-            "data": _data_hash(dataset),
+            "data": data_hash(dataset),
         }
 
     # ------------------------------------------------------------------ fit
@@ -337,11 +331,7 @@ class NeuralPredictor(Predictor):
         _, std = self._outputs_at(dataset, frames)
         if std is None:
             return None
-        rms = np.sqrt(np.mean(std**2, axis=0)).T  # (N, H) counts
-        scale = np.full_like(rms, np.nan)
-        ok = rms > 1e-12
-        scale[ok] = self._resid[ok] / rms[ok]
-        return scale
+        return std_calibration(self._resid, std)
 
     def predict(self, history: TaskFlowDataset) -> Forecast:
         """Forecast the next ``horizon`` frames from the last ``input_frames`` of ``history``."""
@@ -358,30 +348,13 @@ class NeuralPredictor(Predictor):
             model_std = None if out.std is None else out.std[0].cpu().numpy()  # (H, N) scaled
             mc_samples = self.train_config.mc_samples
             if mc_samples > 0:
-                dropouts = [
-                    m for m in model.modules() if isinstance(m, nn.modules.dropout._DropoutNd)
-                ]
-                devices = [x.device] if x.device.type == "cuda" else []
-                with torch.random.fork_rng(devices=devices):
-                    torch.manual_seed(_MC_SEED)
-                    for m in dropouts:
-                        m.train()
-                    try:
-                        samples = (
-                            as_output(model(x.expand(mc_samples, *x.shape[1:]))).mean.cpu().numpy()
-                        )
-                    finally:
-                        for m in dropouts:
-                            m.eval()
-                mc_std = samples.std(axis=0) * self.scaler.std[:, 0]  # (H, N)
+                mc_std = mc_dropout_std(model, x, mc_samples, self.scaler.std[:, 0])  # (H, N)
             else:
                 mc_std = np.zeros_like(mean_scaled)
         mean = self.scaler.inverse_counts(mean_scaled).astype(np.float64)  # (H, N)
         resid = self._resid.T if self._resid is not None else np.zeros_like(mean)  # (H, N)
-        if model_std is not None and self._std_scale is not None:
-            own = model_std.astype(np.float64) * self.scaler.std[:, 0]  # (H, N) counts
-            scale = self._std_scale.T
-            resid = np.where(np.isfinite(scale), np.nan_to_num(scale) * own, resid)
+        own = None if model_std is None else model_std.astype(np.float64) * self.scaler.std[:, 0]
+        resid = unexplained_std(resid, self._std_scale, own)  # (H, N) counts
         std = np.sqrt(mc_std.astype(np.float64) ** 2 + resid**2)
         return self._forecast(history, mean.T, std.T)
 
@@ -400,10 +373,7 @@ class NeuralPredictor(Predictor):
         assert self.scaler is not None
         mean, model_std = self._outputs_at(dataset, frames)  # (W, H, N) counts
         resid = self._resid.T if self._resid is not None else np.zeros(mean.shape[1:])
-        std = np.broadcast_to(resid, mean.shape)
-        if model_std is not None and self._std_scale is not None:
-            scale = self._std_scale.T  # (H, N)
-            std = np.where(np.isfinite(scale), np.nan_to_num(scale) * model_std, resid)
+        std = unexplained_std(np.broadcast_to(resid, mean.shape), self._std_scale, model_std)
         mean = np.transpose(mean, (0, 2, 1))
         std = np.maximum(np.transpose(np.abs(std), (0, 2, 1)), MIN_STD)
         return np.maximum(mean, 0.0), std
@@ -448,15 +418,7 @@ class NeuralPredictor(Predictor):
     def _state(self, weights: dict[str, torch.Tensor] | None = None) -> dict[str, Any]:
         assert self.model is not None and self.scaler is not None and self.adjacency is not None
         state = weights if weights is not None else self.model.state_dict()
-        return {
-            "weights": {k: v.detach().cpu().clone() for k, v in state.items()},
-            "scaler": self.scaler.to_state(),
-            "adjacency": torch.from_numpy(np.ascontiguousarray(self.adjacency)),
-            "resid": None if self._resid is None else torch.from_numpy(self._resid.copy()),
-            "std_scale": None
-            if self._std_scale is None
-            else torch.from_numpy(self._std_scale.copy()),
-        }
+        return fitted_state(state, self.scaler, self.adjacency, self._resid, self._std_scale)
 
     def _payload(self, weights: dict[str, torch.Tensor] | None = None) -> dict[str, Any]:
         sig = self._require_fitted()
@@ -471,47 +433,13 @@ class NeuralPredictor(Predictor):
 
     def _restore(self, state: dict[str, Any], path: PathLike) -> None:
         sig = self._require_fitted()
-        where = f"checkpoint {str(path)!r}"
-        if (sig.input_frames, sig.horizon) != (self.input_frames, self.horizon):
-            raise ValueError(
-                f"{where}: signature has input_frames={sig.input_frames}, horizon={sig.horizon} "
-                f"but its config {self.input_frames}, {self.horizon}"
-            )
-        spec = FeatureSpec(sig.num_extra, sig.time_of_day, sig.day_of_week)
-        if spec.in_features != sig.in_features:
-            raise ValueError(
-                f"{where}: signature in_features={sig.in_features} disagrees with its feature "
-                f"flags ({spec.in_features})"
-            )
-        self.spec = spec
-        try:
-            scaler = Scaler.from_state(state["scaler"])
-            adjacency = np.asarray(state["adjacency"], dtype=np.float32)
-            weights = state["weights"]
-        except (KeyError, ValueError) as err:
-            raise ValueError(f"{where}: malformed state ({err})") from err
-        if scaler.mean.shape != (sig.num_sectors, spec.num_scaled):
-            raise ValueError(
-                f"{where}: scaler has shape {scaler.mean.shape}; the signature says "
-                f"({sig.num_sectors}, {spec.num_scaled})"
-            )
-        if adjacency.shape != (sig.num_sectors, sig.num_sectors):
-            raise ValueError(
-                f"{where}: adjacency has shape {adjacency.shape}; expected "
-                f"({sig.num_sectors}, {sig.num_sectors})"
-            )
-        model = self._build_model(sig.num_sectors, sig.in_features, adjacency)
-        try:
-            model.load_state_dict(weights)
-        except RuntimeError as err:
-            raise ValueError(
-                f"{where}: the weights do not fit {self.model_cls.__name__} built for "
-                f"{sig.num_sectors} sectors, {sig.in_features} features: {err}"
-            ) from err
-        model.eval()
-        self.model, self.scaler, self.adjacency = model, scaler, adjacency
+        restored = read_fitted_state(
+            state, sig, path, input_frames=self.input_frames, horizon=self.horizon
+        )
+        self.spec = restored.spec
+        model = self._build_model(sig.num_sectors, sig.in_features, restored.adjacency)
+        load_weights(model, restored.weights, sig, path)
+        self.model, self.scaler, self.adjacency = model, restored.scaler, restored.adjacency
         self._eval_chunk = None
-        resid = state.get("resid")
-        self._resid = None if resid is None else np.asarray(resid, dtype=np.float64)
-        std_scale = state.get("std_scale")
-        self._std_scale = None if std_scale is None else np.asarray(std_scale, dtype=np.float64)
+        self._resid = restored.resid
+        self._std_scale = restored.std_scale
