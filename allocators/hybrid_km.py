@@ -2,11 +2,12 @@
 
 **Rounds.** Whenever a new 30 s frame starts, the forecaster's ``predict(history)`` gives the
 expected tasks per sector over the next ``horizon_frames`` frames (``oracle-km``: the true
-counts; ``null-km``: zeros). Every decision step the forecast becomes **predicted tasks**
-(*slots*, :mod:`allocators.slots`): placed in time (the ``k``-th task of a sector is due when its
-cumulative expected count reaches ``k - 1/2``; tasks of the frame already published are taken
-off) and in space (the ``k``-th slot of a sector is served from its ``k``-th anchor node, a greedy
-p-median of the sector's past pickups, :mod:`warehouse_env.world.placement`; or its centre).
+counts; ``null-km``: zeros; :mod:`allocators.hybrid_rounds`). Every decision step the forecast
+becomes **predicted tasks** (*slots*, :mod:`allocators.slots`): placed in time (the ``k``-th task
+of a sector is due when its cumulative expected count reaches ``k - 1/2``; tasks of the frame
+already published are taken off) and in space (the ``k``-th slot of a sector is served from its
+``k``-th anchor node, a greedy p-median of the sector's past pickups,
+:mod:`warehouse_env.world.placement`; or its centre).
 
 **Cost.** The matching (``scipy.optimize.linear_sum_assignment``) is over the candidate robots
 (every robot not carrying a task; and, for slots only, loaded robots from their drop-off once
@@ -38,7 +39,8 @@ keeps every element, and here is what each does:
   for its ``k``-th slot (:meth:`HybridKMAllocator.slot_terms`); ``kappa`` the weight of a
   misguided trip; ``t_w`` the weight of driving farther than a robot from the stations would.
   The slot's cost is ``- beta * saving / scale``, and **a robot is sent only when its expected
-  saving is positive** (otherwise the pair is forbidden and it stays).
+  saving is positive** (otherwise the pair is forbidden and it stays). The slot columns of the
+  matrix are computed in :mod:`allocators.slot_costs`.
 * ``u``: ``Con`` is the forecast's relative uncertainty ``sqrt(sum_h std^2) / (E + sqrt(sum_h
   std^2))`` in [0, 1); ``EnScore`` the normalised entropy of the sector's recent counts (a
   steady history makes a forecast more trustworthy). ``alpha * u`` shifts a slot's cost.
@@ -66,26 +68,24 @@ with robots free now only (``plan_loaded=False``). ``benchmarks/tables/ablation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from scipy.special import ndtr
 
 from allocators.hybrid_config import HybridKMConfig
-from allocators.hybrid_terms import (
-    confidence_term,
-    entropy_score,
-    expected_saving,
-    saving_reach_m,
-    uncertainty_cost,
-)
+from allocators.hybrid_rounds import Forecaster, PredictionRound, round_forecast, round_terms
 from allocators.registry import register
-from allocators.slots import Slots, slots_from_forecast
+from allocators.slot_costs import (
+    held_robot_costs,
+    saving_gated_costs,
+    slot_reach_m,
+    stay_gated_costs,
+)
+from allocators.slots import Slots, centre_residual_m, slots_from_forecast
 from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.sim.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.sim.matching import (
-    BIG,
     RealTaskWeights,
     decision_signature,
     distance_scale,
@@ -94,26 +94,10 @@ from warehouse_env.sim.matching import (
 )
 from warehouse_env.types import Forecast, RobotState
 from warehouse_env.world.distances import NodeDistances
-from warehouse_env.world.placement import SectorAnchors, sector_anchors
+from warehouse_env.world.placement import sector_anchors
 from warehouse_env.world.warehouse import Warehouse
 
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
-
-
-class Forecaster(Protocol):
-    def predict(self, history: TaskFlowDataset) -> Forecast: ...
-
-
-@dataclass
-class _Round:
-    """What the current prediction round knows."""
-
-    frame: int = -1
-    mean: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (λ, H)
-    u: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (λ,)
-    spread: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (λ,) sqrt(sum_h std^2)
-    slots: Slots = field(default_factory=Slots.empty)  # v0: fixed for the round
-    new: bool = False
 
 
 class HybridKMAllocator:
@@ -158,7 +142,7 @@ class HybridKMAllocator:
             self.past = past.slice_frames(
                 past.num_frames - self.config.past_frames, past.num_frames
             )
-        self._round = _Round()
+        self._round = PredictionRound()
         self.last_forecast: Forecast | None = None
         self.rounds = 0
         self._signature: tuple[int, ...] = ()
@@ -166,7 +150,7 @@ class HybridKMAllocator:
 
     def reset(self, warehouse: Warehouse, num_robots: int) -> None:
         cfg = self.config
-        self._round = _Round()
+        self._round = PredictionRound()
         self.last_forecast = None
         self.rounds = 0
         self._signature = ()
@@ -178,48 +162,26 @@ class HybridKMAllocator:
             if cfg.placement == "centre":
                 centre = warehouse.sectors.centre.astype(np.int64)
                 self._nodes = centre[:, None]
-                self._residual = _centre_residual(warehouse, anchors)[:, None]
+                self._residual = centre_residual_m(warehouse)[:, None]
             else:
                 self._nodes, self._residual = anchors.nodes, anchors.residual_m
             self._to_slot_nodes = NodeDistances(warehouse.distances, self._nodes)
             self._anchors_for = warehouse
 
     # ------------------------------------------------------------------ forecasts
-    def _history(self, view: AllocationView) -> TaskFlowDataset:
-        frames = int(np.floor(view.now_s / view.frame_s))
-        episode = view.history(frames)
-        if self.past is not None:
-            return self.past.extended(episode)
-        return TaskFlowDataset(name="episode", counts=episode, interval_s=view.frame_s)
-
-    def _forecast(self, view: AllocationView) -> Forecast:
-        h = self.config.horizon_frames
-        if self.oracle:
-            future = view.future_counts(h).T.astype(np.float64)
-            return Forecast(future, np.zeros_like(future), frame=0, frame_s=view.frame_s)
-        assert self.forecaster is not None
-        forecast = self.forecaster.predict(self._history(view))
-        if forecast.num_sectors != self._lam or forecast.horizon_frames < h:
-            name = getattr(self.forecaster, "name", type(self.forecaster).__name__)
-            raise ValueError(
-                f"forecaster {name} returned shape {forecast.mean.shape}; hybrid-km needs "
-                f"({self._lam}, >= {h})"
-            )
-        return forecast
-
     def _new_round(self, view: AllocationView) -> None:
         cfg = self.config
-        forecast = self._forecast(view)
+        forecast = round_forecast(
+            view,
+            self.forecaster,
+            self.past,
+            oracle=self.oracle,
+            horizon_frames=cfg.horizon_frames,
+            num_sectors=self._lam,
+        )
         self.last_forecast = forecast
-        # Own C-ordered copies: the sums below then do not depend on how the forecaster laid
-        # out its arrays (a batched forecast and a per-frame one give the same decisions).
-        mean = np.ascontiguousarray(forecast.mean[:, : cfg.horizon_frames])
-        std = np.ascontiguousarray(forecast.std[:, : cfg.horizon_frames])
-        con = confidence_term(mean, std)
-        ens = entropy_score(view.history(cfg.entropy_frames))
+        mean, self._round.u, self._round.spread = round_terms(forecast, view, cfg)
         self._round.mean = mean
-        self._round.u = uncertainty_cost(con, ens, cfg.mu)
-        self._round.spread = np.sqrt((std**2).sum(axis=1))
         if not cfg.slot_timing:  # v0: round(E_S) slots per sector for the whole round, due now
             self._round.slots = self._place(
                 np.zeros(0), view.now_s, view.now_s, view.frame_s, mean, timed=False
@@ -355,54 +317,14 @@ class HybridKMAllocator:
             column = cfg.alpha * u + cfg.sigma * eta[slots.sector]  # (slots,)
             station = self._station_m[slots.sector]  # (slots,)
             if cfg.saving_gate:
-                # Only the pairs near enough to save anything are computed (about 1 in 7 at
-                # 500 robots); the others are forbidden, as they would be once computed.
-                block = np.full((n_rob, n_slot), BIG)
-                d_slot = np.take(d_node, where, axis=1)  # (robots, slots)
                 reach = self._reach(view, d_node, slots, station, confidence)  # (slots,)
-                pair = np.flatnonzero(d_slot < reach)
-                d, k = np.take(d_slot, pair), pair % n_slot  # (pairs,) each
-                arrival = d / speed
-                arrival += view.now_s
-                saving = expected_saving(
-                    d,
-                    arrival,
-                    slots.due_s[k],
-                    station[k],
-                    slots.residual_m[k],
-                    confidence[k],
-                    speed,
-                    cfg.misguide_weight,
-                    cfg.slack_weight,
+                block = saving_gated_costs(
+                    view, d_node, where, reach, column, slots, station, confidence, scale, cfg
                 )
-                # In place, each operation as in: saving -= t_w * (d - D_S);
-                # cost = where(saving > 0, alpha * u + sigma * eta - beta * saving / scale, BIG).
-                extra = np.subtract(d, station[k], out=arrival)
-                extra *= cfg.travel_weight
-                saving -= extra
-                gain = np.multiply(saving, cfg.beta, out=extra)
-                gain /= scale
-                value = np.subtract(column[k], gain, out=gain)
-                sent = saving > 0
-                np.put(block, pair[sent], value[sent])
             else:
-                block = column[None, :] + cfg.beta * np.take(d_node, where, axis=1) / scale
-                block = np.where(block < cfg.stay_cost, block - cfg.stay_cost, BIG)
+                block = stay_gated_costs(d_node, where, column, scale, cfg)
             if holding.any():
-                rows = np.flatnonzero(holding)
-                same = slots.sector[None, :] == sector[rows][:, None]
-                if not cfg.retarget:  # committed: only its own target's slots
-                    mine = slots.node[None, :] == view.robot_target_node[robots][rows][:, None]
-                    block[rows] = np.where(mine, block[rows], BIG)
-                if cfg.sector_lock:  # v0: a held robot keeps to its sector's slots
-                    block[rows] = np.where(same, block[rows], BIG)
-                else:  # moving to serve another sector makes the trip so far misguided
-                    switch = (
-                        cfg.leave_weight * cfg.beta * view.robot_pending_m[robots][rows] / scale
-                    )
-                    block[rows] += np.where(same, 0.0, switch[:, None])
-                here = same & (slots.node[None, :] == view.robot_target_node[robots][rows][:, None])
-                block[rows] -= np.where(here, cfg.hysteresis, 0.0)
+                held_robot_costs(block, view, robots, np.flatnonzero(holding), slots, scale, cfg)
             cost[:, n_real:] = block
         return cost, real_tasks
 
@@ -414,28 +336,9 @@ class HybridKMAllocator:
         station: np.ndarray,
         confidence: np.ndarray,
     ) -> np.ndarray:
-        """:func:`~allocators.hybrid_terms.saving_reach_m` of each slot (``station``: its
-        sector's station distance), with a tolerance of 1e-9 times the magnitudes the saving is
-        computed from (millions of times its rounding; the absolute time included, since the
-        arrival is ``now + d / speed``). # (slots,)"""
-        cfg = self.config
-        farthest = float(np.max(d_node, where=np.isfinite(d_node), initial=0.0))
-        magnitude = 1.0 + np.abs(station - slots.residual_m) + station + farthest
-        magnitude += np.abs(slots.due_s - view.now_s) * view.speed_mps
-        magnitude += abs(view.now_s) * view.speed_mps
-        weights = 1.0 + cfg.misguide_weight + cfg.slack_weight + cfg.travel_weight
-        return saving_reach_m(
-            slots.due_s,
-            view.now_s,
-            view.speed_mps,
-            station,
-            slots.residual_m,
-            confidence,
-            cfg.misguide_weight,
-            cfg.slack_weight,
-            cfg.travel_weight,
-            1e-9 * weights * magnitude,
-        )
+        """:func:`~allocators.slot_costs.slot_reach_m` of each slot at this policy's weights
+        (``station``: its sector's station distance). # (slots,)"""
+        return slot_reach_m(view, d_node, slots, station, confidence, self.config)
 
     def _to_assignment(
         self,
@@ -488,18 +391,6 @@ class HybridKMAllocator:
             np.concatenate([np.full(n_t, np.inf), np.full(n_n, hold_until), np.full(n_x, np.inf)]),
             np.concatenate([np.full(n_t, -1), node_s, np.full(n_x, -1)]).astype(np.int64),
         )
-
-
-def _centre_residual(warehouse: Warehouse, anchors: SectorAnchors) -> np.ndarray:
-    """Mean distance from each sector centre to the sector's storage nodes. # (λ,)"""
-    roadmap = warehouse.roadmap
-    storage = roadmap.storage_nodes
-    out = np.zeros(warehouse.sectors.num_sectors)
-    for s in range(out.size):
-        members = storage[roadmap.sector[storage] == s]
-        centre = warehouse.sectors.centre[s : s + 1]
-        out[s] = float(warehouse.distances.matrix(centre, members).mean())
-    return out
 
 
 def _make_hybrid(**kwargs: Any) -> HybridKMAllocator:

@@ -14,14 +14,19 @@ one needed in 5 minutes, and the matching can tell them apart.
 
 **In space.** The ``k``-th slot of a sector is served from the sector's ``k``-th anchor node
 (:mod:`warehouse_env.world.placement`; cycling when there are more slots than anchors), or from its
-centre. ``residual_m`` is the expected distance from that node to the sector's next pickup.
+centre. ``residual_m`` is the expected distance from that node to the sector's next pickup
+(:func:`centre_residual_m` for the centres).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from warehouse_env.world.warehouse import Warehouse
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,3 +151,16 @@ def slots_from_future(publish_s: np.ndarray, pickup: np.ndarray, sector: np.ndar
         rank=rank,
         expected=np.ones(sector.size) * np.inf,
     )
+
+
+def centre_residual_m(warehouse: Warehouse) -> np.ndarray:
+    """Mean distance from each sector centre to the sector's storage nodes: the ``residual_m``
+    of a slot served from its sector's centre. # (λ,)"""
+    roadmap = warehouse.roadmap
+    storage = roadmap.storage_nodes
+    out = np.zeros(warehouse.sectors.num_sectors)
+    for s in range(out.size):
+        members = storage[roadmap.sector[storage] == s]
+        centre = warehouse.sectors.centre[s : s + 1]
+        out[s] = float(warehouse.distances.matrix(centre, members).mean())
+    return out
