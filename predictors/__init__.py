@@ -6,10 +6,11 @@
 Forecast``, ``save(path)`` and ``load(path)``; ``predictors.load(path)`` reads any checkpoint.
 
 The ``Forecast`` they return lives in ``warehouse_env.types`` so that ``allocators`` never needs
-to import this package. Modules: :mod:`predictors.data` (split, scaler, windows),
-:mod:`predictors.metrics` (MAE / RMSE / WMAPE per horizon, unmasked), :mod:`predictors.baselines`,
-:mod:`predictors.train` (``TrainConfig``, the trainer), :mod:`predictors.neural`
-(``NeuralPredictor``, any model behind the interface).
+to import this package. Modules: :mod:`predictors.data` (loading, split, windows),
+:mod:`predictors.features` (scaler, input features), :mod:`predictors.metrics` (MAE / RMSE /
+WMAPE per horizon, unmasked), :mod:`predictors.baselines`, :mod:`predictors.train`
+(``TrainConfig``, the trainer), :mod:`predictors.neural` (``NeuralPredictor``, any model behind
+the interface).
 
 Example::
 
