@@ -33,7 +33,6 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:
-    from warehouse_env.sim.simulator import Simulator
     from warehouse_env.world.warehouse import Warehouse
 
 
@@ -189,8 +188,41 @@ class FutureTasks:
         return int(self.ids.shape[0])
 
 
+class ViewQueries(Protocol):
+    """The queries an :class:`AllocationView` passes on, answered as of the current time (the
+    simulator's methods of the same names)."""
+
+    def robot_positions(self, robots: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`AllocationView.robot_positions`."""
+        ...
+
+    def recent_completion(self, window_s: float) -> np.ndarray:
+        """See :meth:`AllocationView.recent_completion`."""
+        ...
+
+    def future_counts(self, frames: int) -> np.ndarray:
+        """See :meth:`AllocationView.future_counts`."""
+        ...
+
+    def future_tasks(self, horizon_s: float) -> FutureTasks:
+        """See :meth:`AllocationView.future_tasks`."""
+        ...
+
+    def published_since(self, t_s: float) -> np.ndarray:
+        """See :meth:`AllocationView.published_since`."""
+        ...
+
+    def published_history(self, frames: int) -> np.ndarray:
+        """See :meth:`AllocationView.history`."""
+        ...
+
+
 class AllocationView:
     """What an allocator sees at a decision step. Arrays are read-only views of the simulator.
+
+    The simulator builds it (:meth:`~warehouse_env.sim.simulator.Simulator.view`), handing over
+    its arrays and an object answering the :class:`ViewQueries` (itself); the view reads nothing
+    else.
 
     Attributes:
         now_s: Simulation time, seconds from the episode start.
@@ -216,29 +248,46 @@ class AllocationView:
         open_robot: Robot each open task is assigned to, -1 if none. # (k,) int64
     """
 
-    def __init__(self, sim: Simulator) -> None:
-        self._sim = sim
-        self.now_s = sim.now_s
-        self.warehouse: Warehouse = sim.warehouse
-        self.speed_mps = sim.config.speed_mps
-        self.robot_state = sim.robot_state
-        self.robot_task = sim.robot_task
-        self.robot_sector = sim.robot_sector
-        self.robot_target_node = sim.robot_target_node
-        self.robot_hold_until_s = sim.robot_hold_until_s
-        self.robot_pending_sector = sim._pending_sector
-        en_route = (sim.robot_state == 2) & ~sim.robot_arrived  # pre-positioning, on the way
-        driven = np.clip(
-            (sim.now_s - sim.robot_ready_s) * sim.config.speed_mps, 0.0, sim.robot_leg_m
-        )
-        self.robot_pending_m = sim._pending_m + np.where(en_route, driven, 0.0)
-        ids = sim.open_task_ids()
-        self.open_tasks = ids
-        self.open_pickup = sim.tasks.pickup[ids]
-        self.open_dropoff = sim.tasks.dropoff[ids]
-        self.open_sector = sim.tasks.sector[ids]
-        self.open_publish_s = sim.tasks.publish_s[ids]
-        self.open_robot = sim.task_robot[ids]
+    def __init__(
+        self,
+        *,
+        queries: ViewQueries,
+        now_s: float,
+        warehouse: Warehouse,
+        speed_mps: float,
+        frame_s: float,
+        robot_state: np.ndarray,
+        robot_task: np.ndarray,
+        robot_sector: np.ndarray,
+        robot_target_node: np.ndarray,
+        robot_hold_until_s: np.ndarray,
+        robot_pending_sector: np.ndarray,
+        robot_pending_m: np.ndarray,
+        open_tasks: np.ndarray,
+        open_pickup: np.ndarray,
+        open_dropoff: np.ndarray,
+        open_sector: np.ndarray,
+        open_publish_s: np.ndarray,
+        open_robot: np.ndarray,
+    ) -> None:
+        self._queries = queries
+        self._frame_s = frame_s
+        self.now_s = now_s
+        self.warehouse = warehouse
+        self.speed_mps = speed_mps
+        self.robot_state = robot_state
+        self.robot_task = robot_task
+        self.robot_sector = robot_sector
+        self.robot_target_node = robot_target_node
+        self.robot_hold_until_s = robot_hold_until_s
+        self.robot_pending_sector = robot_pending_sector
+        self.robot_pending_m = robot_pending_m
+        self.open_tasks = open_tasks
+        self.open_pickup = open_pickup
+        self.open_dropoff = open_dropoff
+        self.open_sector = open_sector
+        self.open_publish_s = open_publish_s
+        self.open_robot = open_robot
         self._positions: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -259,38 +308,38 @@ class AllocationView:
             robot, the end of unloading). # (R,) float64
         """
         if robots is not None:
-            return self._sim.robot_positions(robots)
+            return self._queries.robot_positions(robots)
         if self._positions is None:
-            self._positions = self._sim.robot_positions(None)
+            self._positions = self._queries.robot_positions(None)
         return self._positions
 
     def recent_completion(self, window_s: float) -> np.ndarray:
         """Per sector, the share of tasks published in the last ``window_s`` seconds already
         picked up (1 where none was published): the sector's current completion rate. # (λ,)"""
-        return self._sim.recent_completion(window_s)
+        return self._queries.recent_completion(window_s)
 
     def future_counts(self, frames: int) -> np.ndarray:
         """**Privileged**: the true task counts per sector of the current and next frames.
         Only oracle policies (upper bounds) may call it. # (frames, λ)"""
-        return self._sim.future_counts(frames)
+        return self._queries.future_counts(frames)
 
     def future_tasks(self, horizon_s: float) -> FutureTasks:
         """**Privileged**: the tasks that will be published after now and at most ``horizon_s``
         seconds from now, in publish order. Only bounds (``clairvoyant-km``) may call it."""
-        return self._sim.future_tasks(horizon_s)
+        return self._queries.future_tasks(horizon_s)
 
     def published_since(self, t_s: float) -> np.ndarray:
         """Tasks published per sector in ``[t_s, now]`` (the past only). # (λ,) int64"""
-        return self._sim.published_since(t_s)
+        return self._queries.published_since(t_s)
 
     @property
     def frame_s(self) -> float:
-        return float(self._sim.tasks.frame_s)
+        return float(self._frame_s)
 
     def history(self, frames: int) -> np.ndarray:
         """Tasks published per sector in the last ``frames`` complete frames (zero-padded before
         the episode start), oldest first. # (frames, num_sectors) float32"""
-        return self._sim.published_history(frames)
+        return self._queries.published_history(frames)
 
 
 @runtime_checkable

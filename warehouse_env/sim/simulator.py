@@ -291,7 +291,31 @@ class Simulator:
 
     def view(self) -> AllocationView:
         """What an allocator may see now."""
-        return AllocationView(self)
+        en_route = (self.robot_state == PREPOSITIONING) & ~self.robot_arrived  # on the way
+        driven = np.clip(
+            (self.now_s - self.robot_ready_s) * self.config.speed_mps, 0.0, self.robot_leg_m
+        )
+        ids = self.open_task_ids()
+        return AllocationView(
+            queries=self,
+            now_s=self.now_s,
+            warehouse=self.warehouse,
+            speed_mps=self.config.speed_mps,
+            frame_s=self.tasks.frame_s,
+            robot_state=self.robot_state,
+            robot_task=self.robot_task,
+            robot_sector=self.robot_sector,
+            robot_target_node=self.robot_target_node,
+            robot_hold_until_s=self.robot_hold_until_s,
+            robot_pending_sector=self._pending_sector,
+            robot_pending_m=self._pending_m + np.where(en_route, driven, 0.0),
+            open_tasks=ids,
+            open_pickup=self.tasks.pickup[ids],
+            open_dropoff=self.tasks.dropoff[ids],
+            open_sector=self.tasks.sector[ids],
+            open_publish_s=self.tasks.publish_s[ids],
+            open_robot=self.task_robot[ids],
+        )
 
     # ------------------------------------------------------------------ motion model
     def _leg_time(self, distance_m: Any) -> Any:
