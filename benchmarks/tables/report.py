@@ -11,7 +11,7 @@ and writes one Markdown page:
   and MTR as the mean and 95 % interval over the scenarios, and the **paired comparison** with
   the control ``null-km`` on the same scenarios: the MPT reduction ``100 (1 - policy /
   null-km)`` per scenario, its mean and 95 % interval, and the share of ``oracle-km``'s
-  reduction it reaches; with a bar plot of the reductions per group (``--no-plots``: none);
+  reduction it reaches (for a policy that gains at all); with a bar plot of the reductions per group (``--no-plots``: none);
 * **Predictors**, per data set and training budget: WMAPE at each horizon and its mean.
 
 The page holds nothing but what the stores hold (no date of its own), so rendering the same
@@ -172,7 +172,7 @@ def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> s
         runs = group.runs[e["policy"]]
         red = paired.get(e["policy"])
         share = "-"
-        if red is not None and oracle is not None and oracle[0] > 0:
+        if red is not None and oracle is not None and oracle[0] > 0 and red[0] >= 0:
             share = f"{100 * red[0] / oracle[0]:.0f} %"
         name = f"{e['policy']} (reference)" if e["reference"] else e["policy"]
         body.append(
