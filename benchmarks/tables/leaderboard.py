@@ -191,7 +191,8 @@ def rank_predictors(
             continue
         budget = (
             f"{config['dataset']} ({cell_flow(config)} flow, {config['days']:g} "
-            f"days, {config['epochs']} epochs, {config.get('max_windows') or 'all'} windows)"
+            f"days, {config['epochs']} epoch{'' if config['epochs'] == 1 else 's'}, "
+            f"{config.get('max_windows') or 'all'} windows)"
         )
         horizons = [k for k in row["metrics"] if k.startswith("h") and k[1:].isdigit()]
         horizons.sort(key=lambda k: int(k[1:]))

@@ -285,7 +285,13 @@ def render_report(
     parts.append("## Policies\n")
     parts += [_group_section(g, img_dir, out_dir) for g in groups] or ["No policy runs.\n"]
     predictors = rank_predictors(rows)
-    parts.append("## Predictors\n")
+    parts.append(
+        "## Predictors\n\nWMAPE on each data set's test part at each horizon (frames ahead), "
+        "lowest first by the mean. A group's title gives the training budget (days of data, "
+        "epochs, training windows per epoch): at a short budget the ranking measures how fast a "
+        "model learns as much as what it can learn. `flow-oracle` reads the generator: a "
+        "bound.\n"
+    )
     parts += [_predictor_section(k, v) for k, v in predictors.items()] or ["No predictor runs.\n"]
     return "\n".join(parts)
 
