@@ -4,12 +4,13 @@ leaderboard and the results page.
 :func:`policy_label` reads a cell's configuration (or the few keys a single run has) and names
 the policy with what tells its rows apart:
 
-* a policy with options, e.g. ``classic-km (rematch, age 0.5)`` or ``hybrid-km (hold_s=300)``;
+* a policy with options, e.g. ``classic-km (rematch, age 0.5)`` or ``hybrid-km [hold_s=300]``;
 * hybrid-km with its predictor, e.g. ``hybrid-km (tdtgcn, mse loss)``;
 * a trained RL agent by the **name given at training** (``--name`` of the training scripts,
   saved in the agent's settings file beside the model and copied into each cell as ``agent``),
-  e.g. ``residual-ppo:flow-oracle``; an agent saved without a name falls back to its folder and
-  file, ``residual-ppo:residual_small/best_model.zip``.
+  e.g. ``residual-ppo:flow-oracle`` (its ``last_model`` beside it: ``flow-oracle/last_model``);
+  an agent saved without a name falls back to its folder and file,
+  ``residual-ppo:residual_small/best_model.zip``.
 
 ``qualified=True`` (the leaderboard, which ranks every entry of a group in one table) adds what a
 table shows in columns of its own: the predictor's training budget, the horizon, and a Table VI
@@ -54,22 +55,25 @@ def agent_name(policy: str) -> str | None:
 
 
 def _options_text(policy: str, options: Mapping[str, Any]) -> str:
+    """What a policy's options add to its name: classic-km's in words (``rematch, age 0.5``),
+    any other's as ``[key=value, ...]``."""
+    if not options:
+        return ""
     if policy == "classic-km":
         parts = (["rematch"] if options.get("rematch") else []) + (
             [f"age {options['age_weight']:g}"] if options.get("age_weight") else []
         )
-    else:
-        parts = [f"{k}={v}" for k, v in sorted(options.items())]
-    return f"{policy} ({', '.join(parts)})" if parts else policy
+        return f" ({', '.join(parts)})" if parts else ""
+    return " [" + ", ".join(f"{k}={v}" for k, v in sorted(options.items())) + "]"
 
 
-def _agent_label(policy: str, config: Mapping[str, Any], qualified: bool) -> str | None:
+def _agent_label(policy: str, config: Mapping[str, Any]) -> str | None:
     kind, sep, model = policy.partition(":")
     if not sep or kind not in AGENT_PREFIXES:
         return None
     if config.get("agent"):
         return f"{kind}:{config['agent']}"
-    return f"{kind}:{'/'.join(Path(model).parts[-2:])}" if qualified else policy
+    return f"{kind}:{'/'.join(Path(model).parts[-2:])}"
 
 
 def _budget(config: Mapping[str, Any]) -> str:
@@ -96,22 +100,16 @@ def policy_label(config: Mapping[str, Any], *, qualified: bool = False) -> str:
     """
     policy = str(config["policy"])
     options = config.get("options") or {}
-    agent = _agent_label(policy, config, qualified)
-    if not qualified:
-        if agent is not None:
-            return agent if not options else _options_text(agent, options)
-        if policy == "hybrid-km" and config.get("predictor"):
-            loss = f", {config['train_loss']} loss" if config.get("train_loss") else ""
-            base = f"hybrid-km ({config['predictor']}{loss})"
-            return base if not options else f"{base} {options}"
-        return _options_text(policy, options)
+    agent = _agent_label(policy, config)
     label = agent if agent is not None else policy
     if policy == "hybrid-km" and config.get("predictor"):
-        label += f" ({config['predictor']}{_budget(config)})"
-    if config.get("horizon") is not None:
+        if qualified:
+            label += f" ({config['predictor']}{_budget(config)})"
+        else:
+            loss = f", {config['train_loss']} loss" if config.get("train_loss") else ""
+            label += f" ({config['predictor']}{loss})"
+    if qualified and config.get("horizon") is not None:
         label += f" h={config['horizon']}"
-    if config.get("variant") and options:
-        label += f" [{config['variant']}]"  # a Table VI ablation variant
-    elif options:
-        label += " [" + ", ".join(f"{k}={v}" for k, v in sorted(options.items())) + "]"
-    return label
+    if qualified and config.get("variant") and options:
+        return label + f" [{config['variant']}]"  # a Table VI ablation variant, by its name
+    return label + _options_text(policy, options)

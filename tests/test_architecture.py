@@ -4,9 +4,10 @@ The import graph is read with ``ast`` from every module of the four packages, co
 import: at module level, inside functions and under ``TYPE_CHECKING`` (a cycle there still
 couples the two modules). An import names the most specific first-party module it reaches
 (``from warehouse_env.sim import metrics`` names ``warehouse_env.sim.metrics``). The one cycle
-allowed is a registry and its members: imports inside functions from a ``registry`` module
-(the lazy load of its built-in members, which import the registry to register) and to one (a
-member type that looks a saved object up by name, as ``Predictor.load``) are left out.
+allowed is a registry and its members: imports inside functions from a ``registry`` module to
+a module of its own package (the lazy load of its built-in members, which import the registry
+to register) and from such a module to its registry (a member type that looks a saved object up
+by name, as ``Predictor.load``) are left out; every other import counts.
 """
 
 from __future__ import annotations
@@ -59,6 +60,12 @@ def _is_registry(module: str) -> bool:
     return module.rsplit(".", 1)[-1] == "registry"
 
 
+def _registry_pair(module: str, name: str) -> bool:
+    """A registry and a module of its own top-level package, either way round."""
+    same_package = module.split(".")[0] == name.split(".")[0]
+    return same_package and (_is_registry(module) or _is_registry(name))
+
+
 def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
     """module -> the first-party modules it imports (see the module docstring for the rules)."""
     modules = module_files(root)
@@ -73,8 +80,11 @@ def import_graph(root: Path = ROOT) -> dict[str, set[str]]:
             for name in _imported_names(module, path, node):
                 while name and name not in modules:
                     name = name.rpartition(".")[0]
-                registry = _is_registry(module) or _is_registry(name)
-                if name and name != module and not (registry and id(node) in lazy):
+                if (
+                    name
+                    and name != module
+                    and not (id(node) in lazy and _registry_pair(module, name))
+                ):
                     targets.add(name)
         graph[module] = targets
     return graph
@@ -161,3 +171,25 @@ def test_architecture__modules_fit_a_sitting(package: str) -> None:
         and (n := len(path.read_text().splitlines())) > MAX_MODULE_LINES
     }
     assert long == {}, f"modules over {MAX_MODULE_LINES} lines: split them by responsibility"
+
+
+def test_import_graph__type_checking_counts_and_the_registry_exception_stays_in_its_package(
+    tmp_path: Path,
+) -> None:
+    for package in PACKAGES:
+        (tmp_path / package).mkdir()
+        (tmp_path / package / "__init__.py").write_text("")
+    alloc = tmp_path / "allocators"
+    (alloc / "registry.py").write_text("def load():\n    from allocators import member\n")
+    (alloc / "member.py").write_text("from allocators.registry import load\n")
+    (alloc / "typed.py").write_text(
+        "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from allocators import other\n"
+    )
+    (alloc / "other.py").write_text("from allocators import typed\n")
+    bench = tmp_path / "benchmarks"
+    (bench / "uses.py").write_text("def f():\n    from allocators import registry\n")
+    graph = import_graph(tmp_path)
+    assert graph["allocators.registry"] == set()  # the lazy load of its member: left out
+    assert graph["allocators.member"] == {"allocators.registry"}
+    assert graph["benchmarks.uses"] == {"allocators", "allocators.registry"}  # counted
+    assert find_cycles(graph) == [["allocators.other", "allocators.typed"]]

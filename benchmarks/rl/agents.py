@@ -166,6 +166,10 @@ def save_agent(model: Any, path: str | Path, settings: dict[str, Any]) -> Path:
     stem.parent.mkdir(parents=True, exist_ok=True)
     model.save(str(stem))
     zipped = Path(f"{stem}.zip")
+    if settings.get("name") and stem.name != "best_model":
+        # best_model is the agent; another file of the same training (last_model) is named
+        # apart, so the two never share a row of a table.
+        settings = {**settings, "name": f"{settings['name']}/{stem.name}"}
     env_settings_path(zipped).write_text(json.dumps(settings, indent=2))
     return zipped
 

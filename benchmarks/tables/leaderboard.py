@@ -252,7 +252,8 @@ def _predictor_table(entries: Sequence[dict[str, Any]]) -> str:
             Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
             f"{e['mae']:.4f}",
         ]
-        line += [f"{e['per_horizon'].get(h, {}).get('mae', float('nan')):.4f}" for h in horizons]
+        maes = [e["per_horizon"].get(h, {}).get("mae") for h in horizons]
+        line += [f"{m:.4f}" if m is not None and math.isfinite(m) else "-" for m in maes]
         line.append(f"{e['num_parameters']:,}")
         body.append(line)
     return markdown_table(header, body, left=2)

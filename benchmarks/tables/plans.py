@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from benchmarks.labels import agent_name
+from benchmarks.labels import agent_name, policy_label
 from benchmarks.tables.ablation import plan_table6
 from benchmarks.tables.cells import checkpoint_path, flow_fields
 from benchmarks.tables.headroom import HEADROOM_LOADS
@@ -220,7 +220,9 @@ def _policy_cells(
     extra_policies: Sequence[str],
     train: dict[str, Any],
 ) -> list[dict[str, Any]]:
-
+    """Table III's cells of one scenario and run: the built-in policies, hybrid-km and the
+    bounds at each horizon, and the extra policies (each with its own row: two agents whose
+    names would give one row are refused)."""
     cells = [{**base, "policy": p} for p in ("greedy", "classic-km", "null-km")]
     for h in horizons:
         hybrid = {**base, "policy": "hybrid-km", "predictor": predictor, "horizon": h}
@@ -231,8 +233,16 @@ def _policy_cells(
                 hybrid["train_loss"] = train["loss"]
         cells.append(hybrid)
         cells += [{**base, "policy": p, "horizon": h} for p in ("oracle-km", "clairvoyant-km")]
-    cells += [{**base, **_policy_fields(p)} for p in extra_policies]
-    return cells
+    extra = [{**base, **_policy_fields(p)} for p in extra_policies]
+    labels: dict[str, str] = {}
+    for cell in cells + extra:
+        label = policy_label(cell, qualified=True)
+        if labels.setdefault(label, cell["policy"]) != cell["policy"]:
+            raise ValueError(
+                f"--policies: {labels[label]} and {cell['policy']} would share the row "
+                f"{label!r}; train the agents with distinct --name"
+            )
+    return cells + extra
 
 
 def plan_table3(

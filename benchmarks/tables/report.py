@@ -11,8 +11,8 @@ and writes one Markdown page:
   and MTR as the mean and 95 % interval over the scenarios, and the **paired comparison** with
   the control ``null-km`` on the same scenarios: the MPT reduction ``100 (1 - policy /
   null-km)`` per scenario, its mean and 95 % interval, and the share of ``oracle-km``'s
-  reduction it reaches (for a policy that gains at all); with a bar plot of the reductions per
-  group (``--no-plots``: none);
+  reduction at the same horizon and settings (for a policy that gains at all); with a bar plot
+  of the reductions per group (``--no-plots``: none);
 * **Predictors**, per data set and training budget: WMAPE at each horizon and its mean.
 
 The page holds nothing but what the stores hold (no date of its own), so rendering the same
@@ -23,17 +23,32 @@ the committed stores and compare.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
+import shlex
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from benchmarks.tables.formatting import markdown_table, mean_ci
-from benchmarks.tables.leaderboard import PolicyGroup, policy_groups, rank_entries, rank_predictors
+from benchmarks.tables.leaderboard import (
+    DEFAULT_HORIZON,
+    PolicyGroup,
+    policy_groups,
+    rank_entries,
+    rank_predictors,
+)
 from benchmarks.tables.store import ResultsStore
 
-__all__ = ["add_report_parser", "load_stores", "paired_reductions", "render_report", "run_report"]
+__all__ = [
+    "add_report_parser",
+    "load_stores",
+    "oracle_shares",
+    "paired_reductions",
+    "render_report",
+    "run_report",
+]
 
 CONTROL = "null-km"
 FLOOR_PCT = 60.0  # the plots' axis stops here below zero
@@ -54,40 +69,44 @@ def _store_files(path: Path) -> list[Path]:
     return files
 
 
-def load_stores(paths: Sequence[str | Path]) -> list[tuple[Path, list[dict[str, Any]]]]:
-    """Each store under ``paths`` with its readable rows, in the order given (a folder's stores
-    sorted by path).
+Store = tuple[Path, list[dict[str, Any]], list[int]]
+"""A store's path, its readable rows and the numbers of its unreadable lines."""
+
+
+def load_stores(paths: Sequence[str | Path]) -> list[Store]:
+    """Each store under ``paths`` with its readable rows and the numbers of the lines it could
+    not read, in the order given (a folder's stores sorted by path).
+
+    A line cut short by a killed sweep stays in the store after the sweep resumed (the store
+    appends after it), so unreadable lines are skipped, as the leaderboard skips them, and named
+    on the page; the cells they held were run again by the resumed sweep.
 
     Raises:
         FileNotFoundError: A path that does not exist, or a folder without a store.
-        ValueError: A store that holds an unreadable line (cut short or corrupt), naming it.
     """
-    stores = []
+    stores: list[Store] = []
     for path in paths:
         for file in _store_files(Path(path)):
             store = ResultsStore(file)
             store.load()
-            if store.skipped_lines:
-                raise ValueError(
-                    f"{file}: line(s) {store.skipped_lines[:5]} are not readable results (an "
-                    "interrupted run?); rerun its sweep to complete it, or remove the lines"
-                )
             rows = [
                 r
                 for r in store.rows()
                 if isinstance(r.get("config"), dict) and isinstance(r.get("metrics"), dict)
             ]
-            stores.append((file, rows))
+            stores.append((file, rows, list(store.skipped_lines)))
     return stores
 
 
 def _short(commit: str) -> str:
-    return commit[:7] if re.fullmatch(r"[0-9a-f]{40}(-dirty)?", commit[:40]) else commit
+    """``0c7800a`` for a full hash, ``0c7800a+dirty`` for one made with uncommitted changes."""
+    found = re.fullmatch(r"([0-9a-f]{40})(\+dirty)?", commit)
+    return found.group(1)[:7] + (found.group(2) or "") if found else commit
 
 
-def _stores_table(stores: Sequence[tuple[Path, list[dict[str, Any]]]]) -> str:
+def _stores_table(stores: Sequence[Store]) -> str:
     body = []
-    for file, rows in stores:
+    for file, rows, skipped in stores:
         commits = sorted({_short(str(r.get("git_commit", "unknown"))) for r in rows})
         versions = sorted({str(r.get("version", "unknown")) for r in rows})
         finished = sorted(str(r["finished_at"])[:10] for r in rows if r.get("finished_at"))
@@ -101,9 +120,18 @@ def _stores_table(stores: Sequence[tuple[Path, list[dict[str, Any]]]]) -> str:
                 ", ".join(versions),
                 span,
                 f"{cell_s / 60:.0f}",
+                ", ".join(map(str, skipped[:5])) + (" ..." if len(skipped) > 5 else "") or "-",
             ]
         )
-    header = ["Store", "Cells", "Commits", "Versions", "Finished", "Cell time (min)"]
+    header = [
+        "Store",
+        "Cells",
+        "Commits",
+        "Versions",
+        "Finished",
+        "Cell time (min)",
+        "Unreadable lines",
+    ]
     return markdown_table(header, body, left=1)
 
 
@@ -153,11 +181,37 @@ def _slug(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")
 
 
+def _setting(group: PolicyGroup, label: str) -> tuple[Any, str, Any]:
+    """An entry's horizon (the default for a policy without one), options and variant."""
+    config = next(iter(group.runs[label].values()))["config"]
+    horizon = config.get("horizon")
+    options = json.dumps(config.get("options") or {}, sort_keys=True)
+    return (DEFAULT_HORIZON if horizon is None else horizon, options, config.get("variant"))
+
+
+def oracle_shares(
+    group: PolicyGroup, paired: dict[str, tuple[float, float, int]]
+) -> dict[str, float]:
+    """Per entry that gains on null-km, the share of the reduction of the ``oracle-km`` entry
+    run at the same setting (horizon, options, variant; a policy without a horizon against the
+    default one), in percent; entries without such an oracle-km entry are left out."""
+    oracles = {
+        _setting(group, label): paired[label][0]
+        for label in paired
+        if label.startswith(ORACLE_PREFIX)
+    }
+    shares = {}
+    for label, (mean, _, _) in paired.items():
+        bound = oracles.get(_setting(group, label))
+        if bound is not None and bound > 0 and mean >= 0:
+            shares[label] = 100.0 * mean / bound
+    return shares
+
+
 def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> str:
     entries = rank_entries(group, list(group.runs))
     paired = paired_reductions(group)
-    oracle = next((paired[e["policy"]] for e in entries if e["policy"] in paired and
-                   e["policy"].startswith(ORACLE_PREFIX)), None)  # fmt: skip
+    shares = oracle_shares(group, paired)
     header = [
         "Policy",
         "MPT (min)",
@@ -172,9 +226,7 @@ def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> s
     for e in entries:
         runs = group.runs[e["policy"]]
         red = paired.get(e["policy"])
-        share = "-"
-        if red is not None and oracle is not None and oracle[0] > 0 and red[0] >= 0:
-            share = f"{100 * red[0] / oracle[0]:.0f} %"
+        share = f"{shares[e['policy']]:.0f} %" if e["policy"] in shares else "-"
         name = f"{e['policy']} (reference)" if e["reference"] else e["policy"]
         body.append(
             [
@@ -239,19 +291,26 @@ def _plot_reductions(
     save_figure(fig, path)
 
 
+def _number(value: Any, digits: int = 3) -> str:
+    """A figure, or ``-`` where the store holds none (a NaN is stored as null)."""
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"{value:.{digits}f}"
+
+
 def _predictor_section(group: str, entries: Sequence[dict[str, Any]]) -> str:
     horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
     header = ["Predictor", *[f"{h.upper()} WMAPE" for h in horizons], "mean WMAPE"]
     body = []
     for e in entries:
-        cells = [f"{e['per_horizon'].get(h, {}).get('wmape', math.nan):.3f}" for h in horizons]
+        cells = [_number(e["per_horizon"].get(h, {}).get("wmape")) for h in horizons]
         name = f"{e['predictor']} (reference)" if e["reference"] else e["predictor"]
-        body.append([name, *cells, f"{e['wmape']:.3f}"])
+        body.append([name, *cells, _number(e["wmape"])])
     return f"### {group}\n\n" + markdown_table(header, body, left=1)
 
 
 def render_report(
-    stores: Sequence[tuple[Path, list[dict[str, Any]]]],
+    stores: Sequence[Store],
     command: str,
     out: Path,
     plots: bool = True,
@@ -264,7 +323,8 @@ def render_report(
         out: Where the page goes; plot paths are relative to its folder.
         plots: Draw the plots (``False``: the page names none).
     """
-    rows = [r for _, rows in stores for r in rows]
+    # A cell stored twice (the same key in two stores) counts once: the later store's row.
+    rows = list({r["key"]: r for _, rows, _ in stores for r in rows}.values())
     out_dir = out.parent
     img_dir = out_dir / "img" if plots else None
     parts = [
@@ -323,12 +383,11 @@ def run_report(args: argparse.Namespace) -> int:
     """The ``report`` subcommand."""
     stores = load_stores(args.results)
     out = Path(args.out)
-    command = "warehouse-bench report --results " + " ".join(args.results) + f" --out {args.out}"
-    if args.no_plots:
-        command += " --no-plots"
+    words = ["warehouse-bench", "report", "--results", *args.results, "--out", args.out]
+    command = shlex.join([*words, *(["--no-plots"] if args.no_plots else [])])
     text = render_report(stores, command, out, plots=not args.no_plots)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
-    cells = sum(len(rows) for _, rows in stores)
+    cells = sum(len(rows) for _, rows, _ in stores)
     print(f"wrote {out} from {len(stores)} store(s), {cells} cells")
     return 0

@@ -13,14 +13,12 @@ from benchmarks.labels import agent_name, policy_label
 def test_policy_label__plain_options_and_predictor() -> None:
     assert policy_label({"policy": "null-km"}) == "null-km"
     options = {"rematch": True, "age_weight": 0.5}
-    assert (
-        policy_label({"policy": "classic-km", "options": options})
-        == "classic-km (rematch, age 0.5)"
-    )
-    assert (
-        policy_label({"policy": "hybrid-km", "options": {"hold_s": 300}})
-        == "hybrid-km (hold_s=300)"
-    )
+    classic = {"policy": "classic-km", "options": options}
+    assert policy_label(classic) == policy_label(classic, qualified=True)
+    assert policy_label(classic) == "classic-km (rematch, age 0.5)"
+    held = {"policy": "hybrid-km", "options": {"hold_s": 300}}
+    assert policy_label(held) == policy_label(held, qualified=True) == "hybrid-km [hold_s=300]"
+    assert policy_label({**held, "predictor": "tdtgcn"}) == "hybrid-km (tdtgcn) [hold_s=300]"
     hybrid = {"policy": "hybrid-km", "predictor": "tdtgcn", "train_loss": "mse", "horizon": 10}
     assert policy_label(hybrid) == "hybrid-km (tdtgcn, mse loss)"
 
@@ -41,6 +39,7 @@ def test_policy_label__an_agent_is_named_by_the_name_given_at_training(tmp_path:
     model.parent.mkdir()
     policy = f"residual-ppo:{model}"
     assert agent_name(policy) is None  # no settings file: no name
+    assert policy_label({"policy": policy}) == "residual-ppo:run3/best_model.zip"
     assert policy_label({"policy": policy}, qualified=True) == "residual-ppo:run3/best_model.zip"
     model.with_suffix(".json").write_text(json.dumps({"kind": "residual-ppo", "name": "flowy"}))
     assert agent_name(policy) == "flowy"
@@ -54,3 +53,31 @@ def test_agent_name__settings_that_are_not_json_are_a_clear_error(tmp_path: Path
     model.with_suffix(".json").write_text("{not json")
     with pytest.raises(ValueError, match="not valid JSON"):
         agent_name(f"maskable-ppo:{model}")
+
+
+def test_save_agent__last_model_is_named_apart_from_the_agent(tmp_path: Path) -> None:
+    from benchmarks.rl.agents import save_agent
+
+    class Model:
+        def save(self, path: str) -> None:
+            Path(f"{path}.zip").write_bytes(b"zip")
+
+    settings = {"kind": "residual-ppo", "name": "flowy"}
+    best = save_agent(Model(), tmp_path / "best_model.zip", settings)
+    last = save_agent(Model(), tmp_path / "last_model.zip", settings)
+    assert agent_name(f"residual-ppo:{best}") == "flowy"
+    assert agent_name(f"residual-ppo:{last}") == "flowy/last_model"
+    assert settings["name"] == "flowy"  # the caller's settings are left alone
+
+
+def test_plan_table3__two_agents_with_one_name_are_refused(tmp_path: Path) -> None:
+    from benchmarks.tables.plans import SCALES, plan_table3
+
+    policies = []
+    for folder in ("a", "b"):
+        model = tmp_path / folder / "best_model.zip"
+        model.parent.mkdir()
+        model.with_suffix(".json").write_text(json.dumps({"name": "same"}))
+        policies.append(f"residual-ppo:{model}")
+    with pytest.raises(ValueError, match="would share the row 'residual-ppo:same'"):
+        plan_table3(SCALES["smoke"], "historical-average", policies, (10,))

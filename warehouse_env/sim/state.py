@@ -60,6 +60,8 @@ class SimulatorState:
         """Puts every robot back at its start and every task back to unpublished."""
         r = self._robot_start.size
         n = len(self.tasks)
+        if self._flow.tasks is not self.tasks:  # tasks rebound since: count the new ones
+            self._flow = TaskFlowQueries(self.tasks, self.warehouse.sectors.num_sectors)
         self.now_s = 0.0
         self.steps = 0
         self.robot_state = np.zeros(r, dtype=np.int8)  # (R,) RobotState

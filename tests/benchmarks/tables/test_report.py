@@ -11,15 +11,15 @@ import pytest
 
 from benchmarks.cli import main
 from benchmarks.tables.leaderboard import policy_groups
-from benchmarks.tables.report import load_stores, paired_reductions, render_report
+from benchmarks.tables.report import load_stores, oracle_shares, paired_reductions, render_report
 from benchmarks.tables.store import cell_key
 
 ROOT = Path(__file__).resolve().parents[3]
 
 
-def _row(policy: str, seed: int, mpt: float, **extra: object) -> dict:
+def _row(policy: str, seed: int, mpt: float, run: int = 0, **extra: object) -> dict:
     config = {"kind": "simulate", "map": "small", "load": "moderate", "flow": "wave",
-              "seed": seed, "run": 0, "policy": policy, **extra}  # fmt: skip
+              "seed": seed, "run": run, "policy": policy, **extra}  # fmt: skip
     metrics = {"err": 0.5, "err_pickup": 0.2, "mpt_min": mpt, "mtr": 0.01}
     return {"key": cell_key(config), "config": config, "metrics": metrics,
             "git_commit": "a" * 40, "version": "0.1.0",
@@ -40,7 +40,7 @@ def _store(tmp_path: Path) -> Path:
 
 
 def test_paired_reductions__per_scenario_then_mean_and_interval_by_hand(tmp_path: Path) -> None:
-    ((_, rows),) = load_stores([_store(tmp_path)])
+    ((_, rows, _),) = load_stores([_store(tmp_path)])
     (group,) = policy_groups(rows)
     paired = paired_reductions(group)
     # hybrid-km: 100 (1 - 1/2) = 50 and 100 (1 - 3/4) = 25 -> mean 37.5; sd 17.678, n 2,
@@ -59,7 +59,7 @@ def test_report__page_names_store_commit_command_and_share_of_the_oracle(tmp_pat
     assert main(["report", "--results", str(store.parent), "--out", str(out)]) == 0
     text = out.read_text()
     assert text.startswith(f"# Results\n\n```bash\nwarehouse-bench report --results {store.parent}")
-    assert f"| `{store}` | 6 | aaaaaaa | 0.1.0 | 2026-12-23 | 3 |" in text
+    assert f"| `{store}` | 6 | aaaaaaa | 0.1.0 | 2026-12-23 | 3 | - |" in text
     # MPT mean over the two scenarios 2.0 (1.0, 3.0); share 37.5 / 50 = 75 %
     assert "| hybrid-km (p) h=10 | 2.00 ± 12.71 | 37.5 ± 158.8 | 75 % |" in text
     assert "| oracle-km h=10 (reference) |" in text
@@ -70,15 +70,75 @@ def test_report__page_names_store_commit_command_and_share_of_the_oracle(tmp_pat
     assert again.read_text() == text.replace(str(out), str(again))  # byte for byte otherwise
 
 
-def test_report__cut_store_line_is_a_clear_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_report__a_cut_line_left_by_a_resumed_sweep_is_skipped_and_named(tmp_path: Path) -> None:
     store = _store(tmp_path)
-    with store.open("a") as f:
-        f.write('{"key": "cut sho')
-    assert main(["report", "--results", str(store), "--out", str(tmp_path / "r.md")]) == 2
-    err = capsys.readouterr().err
-    assert str(store) in err and "not readable" in err
+    lines = store.read_text().splitlines(keepends=True)
+    # killed mid-write after two rows, then resumed: the cut line stays, closed by a newline
+    store.write_text("".join(lines[:2]) + '{"key": "cut sho\n' + "".join(lines[2:]))
+    out = tmp_path / "r.md"
+    assert main(["report", "--results", str(store), "--out", str(out), "--no-plots"]) == 0
+    text = out.read_text()
+    assert f"| `{store}` | 6 | aaaaaaa | 0.1.0 | 2026-12-23 | 3 | 3 |" in text
+    assert "![" not in text  # --no-plots: no plot named
+
+
+def test_paired_reductions__runs_of_a_seed_are_averaged_first(tmp_path: Path) -> None:
+    rows = [
+        _row("null-km", 10, 2.0), _row("null-km", 10, 4.0, run=1),
+        _row("null-km", 11, 2.0), _row("null-km", 11, 2.0, run=1),
+        _row("x", 10, 1.0), _row("x", 10, 2.0, run=1),  # seed 10: 1.5 against 3.0 -> 50
+        _row("x", 11, 1.0), _row("x", 11, 1.0, run=1),  # seed 11: 1.0 against 2.0 -> 50
+    ]  # fmt: skip
+    (group,) = policy_groups(rows)
+    assert paired_reductions(group)["x"] == (50.0, 0.0, 2)
+
+
+def test_oracle_shares__against_the_oracle_of_the_same_horizon_and_blank_for_a_loss() -> None:
+    rows = [
+        _row("null-km", 10, 2.0),
+        _row("oracle-km", 10, 1.0, horizon=5),  # 50 % at h=5
+        _row("oracle-km", 10, 1.5, horizon=10),  # 25 % at h=10
+        _row("hybrid-km", 10, 1.5, predictor="p", horizon=5),  # 25 %: half the h=5 oracle
+        _row("hybrid-km", 10, 1.8, predictor="p", horizon=10),  # 10 %: 40 % of the h=10 one
+        _row("classic-km", 10, 1.9),  # no horizon: against the default (h=10) oracle
+        _row("greedy", 10, 4.0),  # loses to null-km: no share
+        _row("hybrid-km", 10, 1.6, predictor="p", horizon=15),  # no oracle at h=15
+    ]
+    (group,) = policy_groups(rows)
+    shares = oracle_shares(group, paired_reductions(group))
+    assert shares == pytest.approx({
+        "oracle-km h=5": 100.0, "oracle-km h=10": 100.0, "null-km": 0.0,
+        "hybrid-km (p) h=5": 50.0, "hybrid-km (p) h=10": 40.0, "classic-km": 20.0,
+    })  # fmt: skip
+
+
+def test_report__a_policy_on_other_scenarios_is_its_own_group_and_a_nan_is_a_dash(
+    tmp_path: Path,
+) -> None:
+    rows = [_row("null-km", 10, 2.0), _row("null-km", 11, 4.0), _row("late", 12, 1.0)]
+    predict = {"kind": "predict", "dataset": "d", "days": 1.0, "epochs": 1, "seed": 0,
+               "predictor": "p", "flow": "wave"}  # fmt: skip
+    rows.append({"key": cell_key(predict), "config": predict,
+                 "metrics": {"h3": {"mae": 1.0, "wmape": None}}})  # fmt: skip
+    path = tmp_path / "results.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    titles = [g.title for g in policy_groups(rows)]
+    assert titles == [
+        "small, moderate load, wave flow: scenarios 10-11 x runs 0",
+        "small, moderate load, wave flow: scenarios 12 x runs 0",
+    ]
+    out = tmp_path / "r.md"
+    assert main(["report", "--results", str(path), "--out", str(out), "--no-plots"]) == 0
+    assert "| p | - | - |" in out.read_text()
+
+
+def test_report__a_dirty_tree_stays_visible_in_the_commit(tmp_path: Path) -> None:
+    row = _row("null-km", 10, 2.0)
+    row["git_commit"] = "b" * 40 + "+dirty"
+    path = tmp_path / "results.jsonl"
+    path.write_text(json.dumps(row) + "\n")
+    text = render_report(load_stores([path]), "c", tmp_path / "r.md", plots=False)
+    assert "| bbbbbbb+dirty |" in text
 
 
 def test_report__missing_results_is_a_clear_error(
@@ -97,9 +157,9 @@ def test_report__committed_results_page_is_the_output_of_its_command(tmp_path: P
     assert words[:2] == ["warehouse-bench", "report"] and "--out" in words
     results = words[words.index("--results") + 1 : words.index("--out")]
     stores = load_stores([ROOT / r for r in results])
-    assert all(rows for _, rows in stores)
+    assert all(rows for _, rows, _ in stores)
     text = render_report(
-        [(f.relative_to(ROOT), rows) for f, rows in stores],
+        [(f.relative_to(ROOT), rows, skipped) for f, rows, skipped in stores],
         first,
         tmp_path / "docs" / "results.md",
         plots="--no-plots" not in words,

@@ -314,3 +314,14 @@ def test_simulator__a_different_run_moves_only_the_robot_starts() -> None:
     np.testing.assert_array_equal(a.tasks.publish_s, b.tasks.publish_s)
     np.testing.assert_array_equal(a.tasks.pickup, b.tasks.pickup)
     assert not np.array_equal(a.robot_start, b.robot_start)
+
+
+def test_simulator__tasks_rebound_before_reset_are_the_ones_counted(corridor: Warehouse) -> None:
+    """The frame counts are built once per task set: a task set rebound before ``reset`` is
+    counted afresh, so the queries and the dynamics never read two different task sets."""
+    sim = Simulator(corridor, corridor_tasks([1.0, 2.0], [2, 4]), np.array([0]))
+    assert sim.future_counts(1).sum() == 2
+    sim.tasks = corridor_tasks([1.0, 2.0, 3.0], [2, 4, 4])
+    sim.reset()
+    assert sim.future_counts(1).sum() == 3
+    assert sim.future_tasks(10.0).ids.tolist() == [0, 1, 2]
