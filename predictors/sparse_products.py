@@ -132,7 +132,13 @@ def _coo(rows: torch.Tensor, cols: torch.Tensor, values: torch.Tensor, shape: An
 
 def _mm(sparse: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
     """``sparse @ x`` into uninitialised memory: ``torch.sparse.mm`` zeroes its output twice,
-    and on CPU zeroing fresh memory costs as much as the product itself."""
+    and on CPU zeroing fresh memory costs as much as the product itself.
+
+    A matrix without a nonzero gives zeros: ``addmm`` then leaves its (uninitialised) input as
+    it was, so the product would be whatever the memory held (NaN at times).
+    """
+    if sparse._nnz() == 0:
+        return x.new_zeros(sparse.shape[0], x.shape[1])
     return torch.addmm(x.new_empty(sparse.shape[0], x.shape[1]), sparse, x, beta=0.0)
 
 

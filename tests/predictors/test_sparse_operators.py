@@ -6,6 +6,7 @@ import copy
 import pickle
 
 import numpy as np
+import pytest
 import torch
 
 from predictors import graph_ops
@@ -114,3 +115,24 @@ def test_fit__large_sparse_graph_with_micro_batches_trains() -> None:
     assert 1 <= report.micro_batch_size < 8
     assert np.isfinite(report.train_loss).all()
     assert predictor.predict(dataset).mean.shape == (160, 15)
+
+
+def test_sparse_mm__a_matrix_without_nonzeros_gives_zeros_and_zero_gradients(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``addmm`` leaves its uninitialised output as it was for an empty sparse matrix: the
+    product must not be whatever the memory held (here made NaN on purpose)."""
+    from predictors.sparse_products import SparseMatrix, sparse_mm
+
+    def nan_empty(self: torch.Tensor, *size: int, **kwargs: object) -> torch.Tensor:
+        return torch.full(size, float("nan"), dtype=self.dtype)
+
+    monkeypatch.setattr(torch.Tensor, "new_empty", nan_empty)
+    none = torch.zeros(0, dtype=torch.long)
+    values = torch.zeros(0, dtype=torch.float64, requires_grad=True)
+    matrix = SparseMatrix.from_pairs(none, none, values, (2, 3))
+    x = torch.randn(3, 4, dtype=torch.float64, requires_grad=True)
+    out = sparse_mm(matrix, x)
+    assert torch.equal(out, torch.zeros(2, 4, dtype=torch.float64))
+    out.sum().backward()
+    assert x.grad is not None and torch.equal(x.grad, torch.zeros_like(x))
