@@ -52,7 +52,6 @@ class SimulatorState:
         start = np.asarray(robot_start)
         check_episode(warehouse, tasks, start)
         self._robot_start = start.astype(np.int64)
-        self._flow = TaskFlowQueries(tasks, warehouse.sectors.num_sectors)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -60,8 +59,9 @@ class SimulatorState:
         """Puts every robot back at its start and every task back to unpublished."""
         r = self._robot_start.size
         n = len(self.tasks)
-        if self._flow.tasks is not self.tasks:  # tasks rebound since: count the new ones
-            self._flow = TaskFlowQueries(self.tasks, self.warehouse.sectors.num_sectors)
+        # The frame counts of the task set: built here, so a task set rebound before a reset is
+        # the one counted (the queries and the dynamics always read the same tasks).
+        self._flow = TaskFlowQueries(self.tasks, self.warehouse.sectors.num_sectors)
         self.now_s = 0.0
         self.steps = 0
         self.robot_state = np.zeros(r, dtype=np.int8)  # (R,) RobotState

@@ -317,7 +317,7 @@ def test_simulator__a_different_run_moves_only_the_robot_starts() -> None:
 
 
 def test_simulator__tasks_rebound_before_reset_are_the_ones_counted(corridor: Warehouse) -> None:
-    """The frame counts are built once per task set: a task set rebound before ``reset`` is
+    """The frame counts are built at every reset: a task set rebound before ``reset`` is
     counted afresh, so the queries and the dynamics never read two different task sets."""
     sim = Simulator(corridor, corridor_tasks([1.0, 2.0], [2, 4]), np.array([0]))
     assert sim.future_counts(1).sum() == 2
