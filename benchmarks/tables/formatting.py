@@ -17,7 +17,16 @@ from dataclasses import dataclass
 
 from scipy import stats
 
-__all__ = ["Cell", "csv_table", "interval95", "mark_best", "markdown_table", "mean_ci"]
+__all__ = [
+    "Cell",
+    "csv_table",
+    "fixed",
+    "interval95",
+    "mark_best",
+    "markdown_table",
+    "mean_ci",
+    "plus_minus",
+]
 
 
 @dataclass(frozen=True)
@@ -66,6 +75,23 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float]:
     if not values:
         raise ValueError("mean_ci of no values")
     return sum(values) / len(values), interval95(values)
+
+
+def plus_minus(stat: tuple[float, float, int] | None, digits: int = 2) -> str:
+    """``mean ± half-width`` of a ``(mean, half-width, n)`` statistic; the mean alone for one
+    sample; ``-`` for none."""
+    if stat is None:
+        return "-"
+    mean, ci, n = stat
+    return f"{mean:.{digits}f} ± {ci:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
+
+
+def fixed(value: float | None, digits: int = 3) -> str:
+    """A figure with ``digits`` decimals, or ``-`` where there is none (a NaN is stored as
+    null)."""
+    if value is None or not math.isfinite(value):
+        return "-"
+    return f"{value:.{digits}f}"
 
 
 def mark_best(values: Sequence[float | None]) -> list[str]:

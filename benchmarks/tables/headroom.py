@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.labels import policy_label
-from benchmarks.tables.formatting import Cell, mean_ci
-from benchmarks.tables.render import scenario_means
+from benchmarks.tables.formatting import Cell, mean_ci, plus_minus
+from benchmarks.tables.render import paired_reduction, scenario_means
 
 HEADROOM_LOADS = ("light", "moderate", "heavy", "saturated")
 HEADROOM_HORIZON = 10
@@ -87,45 +87,17 @@ def reductions(
         null = by_label.get("null-km", [])
         null_mpt = scenario_means(null, "mpt_min", 1.0)
         entry["null_mpt"] = (*mean_ci(null_mpt), len(null_mpt)) if null_mpt else None
-        null_by_seed = _by_seed(null)
         for label, members in by_label.items():
             if label in ("classic-km", "null-km"):
                 continue
-            stats: dict[str, Any] = {}
-            mine = _by_seed(members)
-            for metric, _ in REDUCED:
-                values = [
-                    100.0 * (1.0 - mine[s][metric] / null_by_seed[s][metric])
-                    for s in sorted(mine)
-                    if s in null_by_seed
-                    and mine[s].get(metric) is not None
-                    and null_by_seed[s].get(metric)
-                ]
-                stats[metric] = (*mean_ci(values), len(values)) if values else None
+            stats: dict[str, Any] = {
+                metric: paired_reduction(members, null, metric) for metric, _ in REDUCED
+            }
             mtr = scenario_means(members, "mtr", 100.0)
             stats["mtr"] = (*mean_ci(mtr), len(mtr)) if mtr else None
             entry["policies"][label] = stats
         out[key] = entry
     return out
-
-
-def _by_seed(members: Sequence[dict[str, Any]]) -> dict[int, dict[str, float]]:
-    """Per scenario seed, each metric averaged over its runs."""
-    sums: dict[int, dict[str, list[float]]] = {}
-    for m in members:
-        seed = int(m["config"].get("seed", 0))
-        for metric in ("mpt_min", "err_pickup"):
-            value = m["metrics"].get(metric)
-            if value is not None:
-                sums.setdefault(seed, {}).setdefault(metric, []).append(value)
-    return {s: {k: sum(v) / len(v) for k, v in d.items()} for s, d in sums.items()}
-
-
-def _pm(stat: tuple[float, float, int] | None, digits: int = 1) -> str:
-    if stat is None:
-        return "-"
-    mean, ci, n = stat
-    return f"{mean:.{digits}f} ± {ci:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
 
 
 def render_table5(
@@ -157,12 +129,12 @@ def render_table5(
                     [
                         map_name if first else "",
                         load if first else "",
-                        Cell(_pm(entry["utilisation"]) if first else ""),
-                        Cell(_pm(entry["null_mpt"], 2) if first else ""),
+                        Cell(plus_minus(entry["utilisation"], 1) if first else ""),
+                        Cell(plus_minus(entry["null_mpt"], 2) if first else ""),
                         label,
-                        Cell(_pm(stats["mpt_min"])),
-                        Cell(_pm(stats["err_pickup"])),
-                        Cell(_pm(stats["mtr"], 2)),
+                        Cell(plus_minus(stats["mpt_min"], 1)),
+                        Cell(plus_minus(stats["err_pickup"], 1)),
+                        Cell(plus_minus(stats["mtr"], 2)),
                     ]
                 )
                 first = False

@@ -30,9 +30,9 @@ from typing import Any
 
 from benchmarks.labels import policy_label
 from benchmarks.tables.cells import cell_flow
-from benchmarks.tables.formatting import Cell, mark_best, markdown_table
+from benchmarks.tables.formatting import Cell, fixed, mark_best, markdown_table
 from benchmarks.tables.render import PRIVILEGED_PREDICTORS
-from benchmarks.tables.store import ResultsStore
+from benchmarks.tables.store import ResultsStore, find_stores
 from warehouse_env.world.layouts import DEFAULT_LOAD
 
 __all__ = [
@@ -53,9 +53,8 @@ DEFAULT_HORIZON = 10
 
 def collect_rows(results: Path) -> list[dict[str, Any]]:
     """Every readable row of every store under ``results`` (a file or a folder)."""
-    files = [results] if results.is_file() else sorted(results.rglob("*.jsonl"))
     rows: dict[str, dict[str, Any]] = {}
-    for file in files:
+    for file in find_stores(results):
         store = ResultsStore(file)
         for row in store.rows():
             if isinstance(row.get("config"), dict) and isinstance(row.get("metrics"), dict):
@@ -252,8 +251,7 @@ def _predictor_table(entries: Sequence[dict[str, Any]]) -> str:
             Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
             f"{e['mae']:.4f}",
         ]
-        maes = [e["per_horizon"].get(h, {}).get("mae") for h in horizons]
-        line += [f"{m:.4f}" if m is not None and math.isfinite(m) else "-" for m in maes]
+        line += [fixed(e["per_horizon"].get(h, {}).get("mae"), 4) for h in horizons]
         line.append(f"{e['num_parameters']:,}")
         body.append(line)
     return markdown_table(header, body, left=2)

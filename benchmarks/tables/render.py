@@ -20,7 +20,14 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.labels import policy_label
-from benchmarks.tables.formatting import Cell, csv_table, mark_best, markdown_table, mean_ci
+from benchmarks.tables.formatting import (
+    Cell,
+    csv_table,
+    mark_best,
+    markdown_table,
+    mean_ci,
+    plus_minus,
+)
 from benchmarks.tables.store import ResultsStore, cell_key
 
 PROFILES = ("synthetic-tg", "synthetic-ja", "synthetic-bb")
@@ -146,6 +153,27 @@ def scenario_means(members: Sequence[dict[str, Any]], metric: str, factor: float
     return [x for v in by_seed.values() for x in v]
 
 
+def seed_means(members: Sequence[dict[str, Any]], metric: str) -> dict[int, float]:
+    """Per scenario seed, the metric averaged over its runs (runs without it left out)."""
+    values: dict[int, list[float]] = {}
+    for m in members:
+        value = m["metrics"].get(metric)
+        if value is not None:
+            values.setdefault(int(m["config"].get("seed", 0)), []).append(value)
+    return {s: sum(v) / len(v) for s, v in values.items()}
+
+
+def paired_reduction(
+    members: Sequence[dict[str, Any]], control: Sequence[dict[str, Any]], metric: str
+) -> tuple[float, float, int] | None:
+    """The reduction ``100 (1 - policy / control)`` of ``metric`` per scenario seed both ran
+    (each side's runs averaged first), as ``(mean, 95 % half-width, scenarios)``; None without a
+    shared scenario."""
+    mine, base = seed_means(members, metric), seed_means(control, metric)
+    values = [100.0 * (1.0 - mine[s] / base[s]) for s in sorted(mine) if base.get(s)]
+    return (*mean_ci(values), len(values)) if values else None
+
+
 def aggregate(rows: Sequence[dict[str, Any]]) -> dict[Key, dict[str, Any]]:
     """``(map, policy label, horizon) -> {metric: (mean, ci, n)}`` (module docstring)."""
     groups: dict[Key, list[dict[str, Any]]] = {}
@@ -183,8 +211,8 @@ def stat_cell(
     missing."""
     if stat is None:
         return Cell("-")
-    mean, ci, n = stat
-    text = f"{mean:.2f} ± {ci:.2f}" if n > 1 else f"{mean:.2f}"
+    mean, _, n = stat
+    text = plus_minus(stat, 2)
     if n < n_max:
         text += f" (n={n})"
     if cut:

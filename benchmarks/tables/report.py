@@ -24,14 +24,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import re
 import shlex
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.tables.formatting import markdown_table, mean_ci
+from benchmarks.tables.formatting import fixed, markdown_table, mean_ci, plus_minus
 from benchmarks.tables.leaderboard import (
     DEFAULT_HORIZON,
     PolicyGroup,
@@ -39,7 +38,8 @@ from benchmarks.tables.leaderboard import (
     rank_entries,
     rank_predictors,
 )
-from benchmarks.tables.store import ResultsStore
+from benchmarks.tables.render import paired_reduction, scenario_means
+from benchmarks.tables.store import ResultsStore, find_stores
 
 __all__ = [
     "add_report_parser",
@@ -56,14 +56,7 @@ ORACLE_PREFIX = "oracle-km"
 
 
 def _store_files(path: Path) -> list[Path]:
-    if path.is_file():
-        return [path]
-    if not path.is_dir():
-        raise FileNotFoundError(
-            f"no results at {path}: give a results .jsonl file or a folder holding some "
-            "(`warehouse-bench tables --out DIR` writes DIR/results.jsonl)"
-        )
-    files = sorted(path.rglob("*.jsonl"))
+    files = find_stores(path)
     if not files:
         raise FileNotFoundError(f"{path} holds no results store (*.jsonl)")
     return files
@@ -135,46 +128,28 @@ def _stores_table(stores: Sequence[Store]) -> str:
     return markdown_table(header, body, left=1)
 
 
-def _by_seed(runs: dict[tuple[int, int], dict[str, Any]], metric: str) -> dict[int, float]:
-    """Per scenario seed, the metric averaged over its runs (runs without it left out)."""
-    values: dict[int, list[float]] = {}
-    for (seed, _), row in runs.items():
-        value = row["metrics"].get(metric)
-        if value is not None and math.isfinite(value):
-            values.setdefault(seed, []).append(float(value))
-    return {s: sum(v) / len(v) for s, v in values.items()}
-
-
 def paired_reductions(
     group: PolicyGroup, metric: str = "mpt_min"
 ) -> dict[str, tuple[float, float, int]]:
-    """Per entry of the group, the reduction against ``null-km`` on the same scenarios:
-    ``100 (1 - policy / null-km)`` per scenario seed (runs averaged first), then its mean, 95 %
-    interval half-width and the number of scenarios. Empty when the group has no ``null-km``."""
+    """Per entry of the group, the reduction against ``null-km`` on the same scenarios
+    (:func:`~benchmarks.tables.render.paired_reduction`: per scenario seed, runs averaged
+    first). Empty when the group has no ``null-km``."""
     control = group.runs.get(CONTROL)
     if control is None:
         return {}
-    base = _by_seed(control, metric)
-    out: dict[str, tuple[float, float, int]] = {}
+    base = list(control.values())
+    out = {}
     for label, runs in group.runs.items():
-        mine = _by_seed(runs, metric)
-        values = [100.0 * (1.0 - mine[s] / base[s]) for s in sorted(mine) if base.get(s)]
-        if values:
-            mean, ci = mean_ci(values)
-            out[label] = (mean, ci, len(values))
+        stat = paired_reduction(list(runs.values()), base, metric)
+        if stat is not None:
+            out[label] = stat
     return out
 
 
-def _interval(mean: float, ci: float, n: int, digits: int) -> str:
-    return f"{mean:.{digits}f} ± {ci:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
-
-
 def _scenario_stat(runs: dict[tuple[int, int], dict[str, Any]], metric: str, factor: float) -> str:
-    values = [factor * v for v in _by_seed(runs, metric).values()]
-    if not values:
-        return "-"
-    mean, ci = mean_ci(values)
-    return _interval(mean, ci, len(values), 2)
+    """The tables' statistic (:func:`~benchmarks.tables.render.scenario_means`)."""
+    values = scenario_means(list(runs.values()), metric, factor)
+    return plus_minus((*mean_ci(values), len(values)) if values else None, 2)
 
 
 def _slug(text: str) -> str:
@@ -232,7 +207,7 @@ def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> s
             [
                 name,
                 _scenario_stat(runs, "mpt_min", 1.0),
-                "-" if red is None else _interval(*red, 1),
+                plus_minus(red, 1),
                 share,
                 _scenario_stat(runs, "err_pickup", 100.0),
                 _scenario_stat(runs, "err", 100.0),
@@ -291,21 +266,14 @@ def _plot_reductions(
     save_figure(fig, path)
 
 
-def _number(value: Any, digits: int = 3) -> str:
-    """A figure, or ``-`` where the store holds none (a NaN is stored as null)."""
-    if value is None or not math.isfinite(value):
-        return "-"
-    return f"{value:.{digits}f}"
-
-
 def _predictor_section(group: str, entries: Sequence[dict[str, Any]]) -> str:
     horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
     header = ["Predictor", *[f"{h.upper()} WMAPE" for h in horizons], "mean WMAPE"]
     body = []
     for e in entries:
-        cells = [_number(e["per_horizon"].get(h, {}).get("wmape")) for h in horizons]
+        cells = [fixed(e["per_horizon"].get(h, {}).get("wmape")) for h in horizons]
         name = f"{e['predictor']} (reference)" if e["reference"] else e["predictor"]
-        body.append([name, *cells, _number(e["wmape"])])
+        body.append([name, *cells, fixed(e["wmape"])])
     return f"### {group}\n\n" + markdown_table(header, body, left=1)
 
 

@@ -28,7 +28,31 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ResultsStore", "cell_key", "git_commit", "package_version", "provenance"]
+__all__ = [
+    "ResultsStore",
+    "cell_key",
+    "find_stores",
+    "git_commit",
+    "package_version",
+    "provenance",
+]
+
+
+def find_stores(path: Path) -> list[Path]:
+    """The results stores at ``path``: the file itself, or every ``*.jsonl`` below a folder,
+    sorted.
+
+    Raises:
+        FileNotFoundError: Nothing at ``path``.
+    """
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise FileNotFoundError(
+            f"no results at {path}: give a results .jsonl file or a folder holding some "
+            "(`warehouse-bench tables --out DIR` writes DIR/results.jsonl)"
+        )
+    return sorted(path.rglob("*.jsonl"))
 
 
 def cell_key(config: Mapping[str, Any]) -> str:
