@@ -25,6 +25,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from benchmarks.rl.ppo import env_settings_path
+
 __all__ = ["AGENT_PREFIXES", "agent_name", "policy_label"]
 
 AGENT_PREFIXES = ("ppo", "residual-ppo", "maskable-ppo")
@@ -40,8 +42,7 @@ def agent_name(policy: str) -> str | None:
     kind, sep, model = policy.partition(":")
     if not sep or kind not in AGENT_PREFIXES:
         return None
-    path = Path(model)
-    settings = path.with_suffix(".json") if path.suffix == ".zip" else Path(f"{path}.json")
+    settings = env_settings_path(model)
     if not settings.is_file():
         return None
     try:

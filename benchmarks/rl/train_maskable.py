@@ -28,7 +28,13 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.rl.agents import describe_env, make_env
-from benchmarks.rl.training import ReturnTracker, learn_and_save, tensorboard_dir
+from benchmarks.rl.training import (
+    ReturnTracker,
+    add_training_args,
+    agent_name_of,
+    learn_and_save,
+    tensorboard_dir,
+)
 
 KIND = "maskable-ppo"
 
@@ -41,22 +47,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--window-h", type=float, default=0.25, help="arrival window, hours")
     parser.add_argument("--max-open-tasks", type=int, default=64, help="open-task slots K")
     parser.add_argument("--node-candidates", type=int, default=2, help="C per sector")
-    parser.add_argument("--timesteps", type=int, default=1_000_000, help="cap on env steps")
-    parser.add_argument("--budget-minutes", type=float, default=30.0, help="wall-time budget")
-    parser.add_argument("--n-steps", type=int, default=512, help="PPO rollout length")
-    parser.add_argument("--batch-size", type=int, default=128)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
-    parser.add_argument("--eval-every", type=int, default=10_000, help="steps between evals")
-    parser.add_argument(
-        "--eval-seeds", type=int, nargs="+", default=[10_000, 10_001], help="held-out scenarios"
-    )
-    parser.add_argument("--eval-max-steps", type=int, help="cut the evaluation episodes here")
-    parser.add_argument("--out", default="results/rl/maskable_small", help="output folder")
-    parser.add_argument(
-        "--name",
-        help="the agent's name in tables and the leaderboard (default: the --out folder's name)",
-    )
+    add_training_args(parser, n_steps=512, batch_size=128, out="results/rl/maskable_small")
     return parser.parse_args(argv)
 
 
@@ -80,8 +71,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     }
     if args.robots is not None:
         world["robots"] = args.robots
-    name = args.name or Path(args.out).name
-    settings: dict[str, Any] = {"kind": KIND, "name": name, "env": world}
+    settings: dict[str, Any] = {"kind": KIND, "name": agent_name_of(args), "env": world}
     env = make_env(settings)
     settings.update(describe_env(env))  # the fleet and map the model is tied to
     eval_env = ReturnTracker(make_env(settings))

@@ -30,6 +30,7 @@ coincidence per episode.
 
 from __future__ import annotations
 
+import argparse
 import csv
 import importlib.util
 import math
@@ -99,6 +100,34 @@ def evaluate(
         "tasks_delivered": _mean([e["tasks_delivered"] for e in episodes]),
         "truncated": _mean([float(e["truncated"]) for e in episodes]),
     }
+
+
+def add_training_args(
+    parser: argparse.ArgumentParser, *, n_steps: int, batch_size: int, out: str
+) -> None:
+    """The arguments both training scripts take: the budget, PPO's rollout and batch, the seed
+    and threads, the held-out evaluation, where the agent goes and its name."""
+    parser.add_argument("--timesteps", type=int, default=1_000_000, help="cap on env steps")
+    parser.add_argument("--budget-minutes", type=float, default=30.0, help="wall-time budget")
+    parser.add_argument("--n-steps", type=int, default=n_steps, help="PPO rollout length")
+    parser.add_argument("--batch-size", type=int, default=batch_size)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--eval-every", type=int, default=10_000, help="steps between evals")
+    parser.add_argument(
+        "--eval-seeds", type=int, nargs="+", default=[10_000, 10_001], help="held-out scenarios"
+    )
+    parser.add_argument("--eval-max-steps", type=int, help="cut the evaluation episodes here")
+    parser.add_argument("--out", default=out, help="output folder")
+    parser.add_argument(
+        "--name",
+        help="the agent's name in tables and the leaderboard (default: the --out folder's name)",
+    )
+
+
+def agent_name_of(args: argparse.Namespace) -> str:
+    """The agent's name: ``--name``, else the ``--out`` folder's."""
+    return str(args.name or Path(args.out).name)
 
 
 def tensorboard_dir(out: Path) -> str | None:
