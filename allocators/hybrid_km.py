@@ -393,12 +393,30 @@ class HybridKMAllocator:
         )
 
 
-def _make_hybrid(**kwargs: Any) -> HybridKMAllocator:
+def _make_hybrid(floor: str = "none", **kwargs: Any) -> Any:
+    """``hybrid-km``: the paper's slots (``floor="none"``) or, with ``floor="dwell"``, dwell-km's
+    home plan made from the forecast (:func:`allocators.dwell_km.make_dwell_hybrid`)."""
+    if _floor(floor) == "dwell":
+        from allocators.dwell_km import make_dwell_hybrid
+
+        kwargs.pop("config", None)
+        return make_dwell_hybrid(**kwargs)
     return HybridKMAllocator(**kwargs)
 
 
-def _make_oracle(**kwargs: Any) -> HybridKMAllocator:
+def _make_oracle(floor: str = "none", **kwargs: Any) -> Any:
+    if _floor(floor) == "dwell":
+        from allocators.dwell_km import make_dwell_hybrid
+
+        kwargs.pop("forecaster", None)
+        return make_dwell_hybrid(None, oracle=True, **kwargs)
     return HybridKMAllocator(forecaster=None, oracle=True, **kwargs)
+
+
+def _floor(floor: str) -> str:
+    if floor not in ("none", "dwell"):
+        raise ValueError(f"hybrid-km's floor must be 'none' or 'dwell'; got {floor!r}")
+    return floor
 
 
 register("hybrid-km", _make_hybrid)

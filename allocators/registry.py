@@ -37,4 +37,11 @@ def make(name: str, **kwargs: Any) -> Allocator:
 
 def _load_builtins() -> None:
     # Importing the policy modules registers them.
-    from allocators import clairvoyant_km, classic_km, greedy, hybrid_km, null_km  # noqa: F401
+    from allocators import (  # noqa: F401
+        clairvoyant_km,
+        classic_km,
+        dwell_km,
+        greedy,
+        hybrid_km,
+        null_km,
+    )

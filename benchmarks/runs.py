@@ -6,9 +6,11 @@ calibrated window, :mod:`warehouse_env.sim.mapscenario`, unless a window is give
 
 * ``greedy``, ``classic-km`` (with its options, e.g. ``rematch``, ``age_weight``): as registered;
 * the pre-scheduling family, all on Hybrid-KM's matcher: ``null-km`` (zero forecast: the
-  control that differs only in foresight), ``hybrid-km`` (a predictor fitted on the scenario's
-  past, or a checkpoint), ``oracle-km`` (the true future counts per sector) and
-  ``clairvoyant-km`` (the true future tasks, node by node, ``horizon`` frames ahead). Anchor nodes
+  control that differs only in foresight), ``dwell-km`` (idle robots held at home positions
+  planned from the scenario's past: the best control without foresight), ``hybrid-km`` (a
+  predictor fitted on the scenario's past, or a checkpoint), ``oracle-km`` (the true future
+  counts per sector) and ``clairvoyant-km`` (the true future tasks, node by node, ``horizon``
+  frames ahead). Anchor nodes
   come from the past tasks' pickups (``Scenario.history_pickups``), never from the episode;
 * ``ppo:MODEL.zip``: a trained PPO agent played through the environment; likewise
   ``residual-ppo:MODEL.zip`` and ``maskable-ppo:MODEL.zip`` (:mod:`benchmarks.rl.agents`).
@@ -37,7 +39,7 @@ from warehouse_env.sim.simulator import SimConfig
 from warehouse_env.world.layouts import DEFAULT_LOAD
 from warehouse_env.world.warehouse import Warehouse
 
-PRESCHEDULING = ("null-km", "hybrid-km", "oracle-km", "clairvoyant-km")
+PRESCHEDULING = ("null-km", "dwell-km", "hybrid-km", "oracle-km", "clairvoyant-km")
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
 
 
@@ -250,8 +252,9 @@ def prescheduling_policy(
     progress: bool,
     options: dict[str, Any],
 ) -> tuple[Any, dict[str, Any]]:
-    """Builds null-km, hybrid-km (its predictor fitted on the scenario's past), oracle-km or
-    clairvoyant-km; returns the allocator and what to record about it."""
+    """Builds null-km, dwell-km (its plan from the scenario's past), hybrid-km (its predictor
+    fitted on the scenario's past), oracle-km or clairvoyant-km; returns the allocator and what
+    to record about it."""
     info: dict[str, Any] = {"horizon_frames": horizon}
     if policy == "null-km":
         return allocators.make("null-km", horizon_frames=horizon, **options), info
@@ -259,6 +262,15 @@ def prescheduling_policy(
         lookahead = horizon * scenario.config.frame_s
         return allocators.make("clairvoyant-km", lookahead_s=lookahead, **options), info
     pickups = scenario.history_pickups(history_days)
+    if policy == "dwell-km":  # its plan from the scenario's past only
+        made = allocators.make(
+            "dwell-km",
+            past=scenario.history(history_days),
+            pickup_counts=pickups,
+            horizon_frames=horizon,
+            **options,
+        )
+        return made, info
     if policy == "oracle-km":
         made = allocators.make(
             "oracle-km", horizon_frames=horizon, pickup_counts=pickups, **options

@@ -223,7 +223,7 @@ def _policy_cells(
     """Table III's cells of one scenario and run: the built-in policies, hybrid-km and the
     bounds at each horizon, and the extra policies (each with its own row: two agents whose
     names would give one row are refused)."""
-    cells = [{**base, "policy": p} for p in ("greedy", "classic-km", "null-km")]
+    cells = [{**base, "policy": p} for p in ("greedy", "classic-km", "null-km", "dwell-km")]
     for h in horizons:
         hybrid = {**base, "policy": "hybrid-km", "predictor": predictor, "horizon": h}
         hybrid["history_days"] = scale.history_days  # the past the forecasts start from

@@ -41,11 +41,21 @@ METRICS = (
     ("mpt_min", "MPT (min)", 1.0),
     ("mtr", "MTR (%)", 100.0),
 )
-POLICY_ORDER = ("classic-km", "null-km", "hybrid-km", "greedy", "oracle-km", "clairvoyant-km")
+POLICY_ORDER = (
+    "classic-km",
+    "null-km",
+    "dwell-km",
+    "hybrid-km",
+    "greedy",
+    "oracle-km",
+    "clairvoyant-km",
+)
 POLICY_NOTE = (
     "Policies: classic-km is the paper's classic (Hungarian over idle robots and waiting tasks, "
     "no re-matching, no age term); null-km is Hybrid-KM's matcher with a zero forecast "
     "(re-matching, no foresight): the control, so a gain over it is foresight alone; "
+    "dwell-km is null-km plus idle robots held at home positions planned from the history "
+    "(the best policy without foresight: a gain over it is what the forecast adds); "
     "oracle-km (true future counts per sector) and clairvoyant-km (the true future tasks, node "
     "by node, h frames ahead) are the bounds. ERR is the paper's equation taken literally (it "
     "moves only with the makespan), ERR (pickup) the robot-time driving empty to published "

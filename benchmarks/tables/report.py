@@ -51,6 +51,7 @@ __all__ = [
 ]
 
 CONTROL = "null-km"
+DWELL = "dwell-km"  # the best policy without foresight: what a forecast must beat
 FLOOR_PCT = 60.0  # the plots' axis stops here below zero
 ORACLE_PREFIX = "oracle-km"
 
@@ -129,12 +130,12 @@ def _stores_table(stores: Sequence[Store]) -> str:
 
 
 def paired_reductions(
-    group: PolicyGroup, metric: str = "mpt_min"
+    group: PolicyGroup, metric: str = "mpt_min", control_label: str = CONTROL
 ) -> dict[str, tuple[float, float, int]]:
-    """Per entry of the group, the reduction against ``null-km`` on the same scenarios
-    (:func:`~benchmarks.tables.render.paired_reduction`: per scenario seed, runs averaged
-    first). Empty when the group has no ``null-km``."""
-    control = group.runs.get(CONTROL)
+    """Per entry of the group, the reduction against ``control_label`` (``null-km``) on the
+    same scenarios (:func:`~benchmarks.tables.render.paired_reduction`: per scenario seed, runs
+    averaged first). Empty when the group has no such entry."""
+    control = group.runs.get(control_label)
     if control is None:
         return {}
     base = list(control.values())
@@ -186,11 +187,14 @@ def oracle_shares(
 def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> str:
     entries = rank_entries(group, list(group.runs))
     paired = paired_reductions(group)
+    # Beside null-km, against the best policy without foresight where the group has it.
+    dwell = paired_reductions(group, control_label=DWELL) if DWELL in group.runs else None
     shares = oracle_shares(group, paired)
     header = [
         "Policy",
         "MPT (min)",
         "MPT vs null-km (%)",
+        *(["MPT vs dwell-km (%)"] if dwell is not None else []),
         "share of oracle-km's gain",
         "ERR (pickup) (%)",
         "ERR (%)",
@@ -208,6 +212,7 @@ def _group_section(group: PolicyGroup, img_dir: Path | None, out_dir: Path) -> s
                 name,
                 _scenario_stat(runs, "mpt_min", 1.0),
                 plus_minus(red, 1),
+                *([plus_minus(dwell.get(e["policy"]), 1)] if dwell is not None else []),
                 share,
                 _scenario_stat(runs, "err_pickup", 100.0),
                 _scenario_stat(runs, "err", 100.0),

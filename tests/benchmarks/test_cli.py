@@ -130,6 +130,18 @@ def test_cli__bad_map_file_is_a_clear_error(
     assert "bad.map line 6, column 2" in err and "unknown cell character 'x'" in err
 
 
+@pytest.mark.parametrize(("flag", "value", "message"), [
+    ("--robots", "0", "at least 1 robot; got robots=0"),
+    ("--tasks", "0", "at least 1 task; got tasks=0"),
+])  # fmt: skip
+def test_cli__simulate_without_robots_or_tasks_is_a_clear_error(
+    capsys: pytest.CaptureFixture[str], flag: str, value: str, message: str
+) -> None:
+    assert main(["simulate", "--preset", "small", flag, value]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
 def test_cli__every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
     commands = ("quickstart", "map-info", "simulate", "taskflow", "render", "replay", "tables",
                 "leaderboard", "report", "cache")  # fmt: skip

@@ -30,11 +30,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from scipy.optimize import linear_sum_assignment
 
 from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig, episode_of
 from warehouse_env.sim.allocation import AllocationView, Assignment
-from warehouse_env.sim.matching import BIG, RealTaskMatcher
+from warehouse_env.sim.holding import fill_held_targets
+from warehouse_env.sim.matching import RealTaskMatcher
 from warehouse_env.sim.metrics import EpisodeMetrics
 from warehouse_env.types import RobotState
 from warehouse_env.world.layouts import DEFAULT_LOAD
@@ -329,61 +329,8 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     def _fill_targets(self, view: AllocationView, real: Assignment) -> Assignment:
         """Sends idle robots to the free anchors of sectors short of their target and takes
-        robots off sectors over it (module docstring). Empty when every target is met."""
-        state, sector = view.robot_state, view.robot_sector
-        taken = np.zeros(self.num_robots, dtype=bool)  # (R,) given a real task now
-        taken[real.robot] = True
-        held = (state == PREPOSITIONING) & (sector >= 0) & ~taken  # (R,)
-        if not self._target.any() and not held.any():
-            return Assignment.empty()
-        h = self.max_held
-        target_node = view.robot_target_node
-        # Rank of each held robot's node among its sector's anchors (h: not an anchor).
-        rank = np.full(self.num_robots, h, dtype=np.int64)  # (R,)
-        held_ids = np.flatnonzero(held)
-        hits = self.anchors[sector[held_ids]] == target_node[held_ids][:, None]  # (held, H)
-        rank[held_ids] = np.where(hits.any(axis=1), hits.argmax(axis=1), h)
-        slot_node: list[int] = []
-        slot_sector: list[int] = []
-        excess: list[int] = []
-        for s in range(self.num_sectors):
-            mine = held_ids[sector[held_ids] == s]
-            want = int(self._target[s])
-            if mine.size > want:  # the robots at the last anchors go first
-                order = np.lexsort((mine, rank[mine]))
-                excess.extend(mine[order][want:].tolist())
-            elif mine.size < want:
-                occupied = set(rank[mine].tolist())
-                free = [j for j in range(h) if j not in occupied]
-                for j in free[: want - mine.size]:
-                    slot_node.append(int(self.anchors[s, j]))
-                    slot_sector.append(s)
-        idle = np.flatnonzero((state == IDLE) & ~taken)
-        pool = np.concatenate([idle, np.asarray(excess, dtype=np.int64)])
-        sent_r = np.zeros(0, dtype=np.int64)
-        sent_k = np.zeros(0, dtype=np.int64)
-        if pool.size and slot_node:
-            node, ready = view.robot_positions(pool)
-            cost = view.warehouse.distances.matrix(node, np.asarray(slot_node))
-            cost += np.maximum(0.0, ready - view.now_s)[:, None] * view.speed_mps
-            cost = np.where(np.isfinite(cost), cost, BIG)
-            rows, cols = linear_sum_assignment(cost)
-            ok = cost[rows, cols] < BIG / 2
-            sent_r, sent_k = pool[rows[ok]], cols[ok]
-        released = np.setdiff1d(np.asarray(excess, dtype=np.int64), sent_r)
-        if sent_r.size == 0 and released.size == 0:
-            return Assignment.empty()
-        return Assignment.concat(
-            [
-                Assignment.nodes(
-                    sent_r,
-                    np.asarray(slot_node, dtype=np.int64)[sent_k],
-                    np.inf,
-                    np.asarray(slot_sector, dtype=np.int64)[sent_k],
-                ),
-                Assignment.releases(released),
-            ]
-        )
+        robots off sectors over it (:func:`~warehouse_env.sim.holding.fill_held_targets`)."""
+        return fill_held_targets(view, real, self.anchors, self._target)
 
     # ------------------------------------------------------------------ observations
     def _observe(self) -> dict[str, np.ndarray]:

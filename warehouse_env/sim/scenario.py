@@ -292,7 +292,15 @@ def load_window_s(spec: Preset, load: str, robots: int, tasks: int) -> float:
     """The arrival window that puts ``tasks`` tasks for ``robots`` robots on a preset's map at
     ``load``: the preset's calibrated window of that load, scaled by ``(tasks / preset tasks) *
     (preset robots / robots)``. Away from saturation classic-km's utilisation is proportional to
-    the tasks per robot per second, so a scaled fleet or task count keeps its load."""
+    the tasks per robot per second, so a scaled fleet or task count keeps its load.
+
+    Raises:
+        ValueError: ``robots`` or ``tasks`` below 1 (no window puts a load on no fleet).
+    """
+    if robots < 1:
+        raise ValueError(f"a scenario needs at least 1 robot; got robots={robots}")
+    if tasks < 1:
+        raise ValueError(f"a scenario needs at least 1 task; got tasks={tasks}")
     return spec.window_s(load) * (tasks / spec.tasks) * (spec.robots / robots)
 
 

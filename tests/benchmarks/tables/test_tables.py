@@ -226,13 +226,13 @@ def test_tables__resumes_after_a_kill_without_recomputing_or_losing_cells(tmp_pa
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     before = _lines(store)
-    assert 2 <= len(before) < 6, "the sweep must be cut in the middle"
+    assert 2 <= len(before) < 7, "the sweep must be cut in the middle"
     with store.open("a") as handle:  # and a row half-written when the kill came
         handle.write('{"key": "{\\"kind\\":\\"simulate\\"')
     assert main(args) == 0
     after = _lines(store)
-    assert len(after) == 6  # 3 + 3 cells of one horizon, each exactly once
-    assert len({r["key"] for r in after}) == 6
+    assert len(after) == 7  # 4 + 3 cells of one horizon, each exactly once
+    assert len({r["key"] for r in after}) == 7
     assert after[: len(before)] == before  # the finished cells were kept, not redone
 
 
@@ -247,7 +247,7 @@ def test_tables__learned_predictor_trains_once_per_scenario_and_is_reused(tmp_pa
         history_days=1.0,
     )
     trains, sims = plan_table3(scale, "stgcn", horizons=(5, 10))
-    assert len(trains) == 1 and len(sims) == 9
+    assert len(trains) == 1 and len(sims) == 10
     hybrid = [c for c in sims if c["policy"] == "hybrid-km"]
     assert {c["checkpoint"] for c in hybrid} == {
         "checkpoints/small-preset-moderate-seed0-stgcn-e1-w32-d1.pt"

@@ -1,0 +1,160 @@
+"""``dwell-km``: null-km's matcher plus idle robots held at home positions planned from history.
+
+The strongest policy here without foresight, and the control a gain of foresight is measured
+against. Real tasks are served by ``null-km``'s matcher
+(:class:`~warehouse_env.sim.matching.RealTaskMatcher`, bit for bit the same decisions); the
+robots it leaves idle are sent to **home positions**, a quota per sector
+(:mod:`allocators.dwell_plan`) at the sector's greedy p-median homes of past pickups, and held
+there (:func:`~warehouse_env.sim.holding.fill_held_targets`) until the matcher gives them a real
+task. The quotas are made, once a frame, from the **pre-episode history only** (its calendar
+rate over the next ``horizon_frames`` frames), never from the episode: changing the episode's
+future tasks leaves the plan unchanged.
+
+The same policy with a ``forecaster`` makes its quotas from the forecast instead of the
+calendar (``hybrid-km`` with ``floor="dwell"``, :func:`make_dwell_hybrid`): fed a forecast equal
+to the history's calendar (:class:`~allocators.dwell_plan.CalendarForecaster`) it is
+``dwell-km``, and what it gains over ``dwell-km`` is what the forecast adds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+
+from allocators.dwell_plan import (
+    CalendarRates,
+    DwellConfig,
+    calendar_table,
+    dwell_quotas,
+    frame_time,
+)
+from allocators.hybrid_rounds import Forecaster, forecast_history
+from allocators.registry import register
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.holding import fill_held_targets
+from warehouse_env.sim.matching import RealTaskMatcher, RealTaskWeights
+from warehouse_env.world.placement import sector_anchors
+from warehouse_env.world.warehouse import Warehouse
+
+_DWELL_FIELDS = {f.name for f in fields(DwellConfig)}
+_WEIGHT_FIELDS = {f.name for f in fields(RealTaskWeights)}
+
+
+class DwellKMAllocator:
+    """Real tasks by null-km's matcher, idle robots at planned homes (module docstring).
+
+    Args:
+        config: The plan's settings; keyword arguments override single fields.
+        past: The task-flow history before the episode (its calendar makes the quotas); None =
+            every sector alike.
+        pickup_counts: Past pickups per node, for the homes (``placement="pickups"``); None =
+            uniform over each sector's storage nodes. # (num_nodes,)
+        forecaster: Make the quotas from this forecast (``predict(history) -> Forecast``)
+            instead of the calendar.
+        weights: The real-task matcher's weights (null-km's when None).
+        oracle: Make the quotas from the episode's true future counts (a bound: ``oracle-km``
+            with ``floor="dwell"``), not from history.
+        **overrides: Fields of :class:`DwellConfig` or of
+            :class:`~warehouse_env.sim.matching.RealTaskWeights`.
+    """
+
+    name = "dwell-km"
+
+    def __init__(
+        self,
+        config: DwellConfig | None = None,
+        past: TaskFlowDataset | None = None,
+        pickup_counts: np.ndarray | None = None,
+        forecaster: Forecaster | None = None,
+        weights: RealTaskWeights | None = None,
+        oracle: bool = False,
+        **overrides: Any,
+    ) -> None:
+        unknown = set(overrides) - _DWELL_FIELDS - _WEIGHT_FIELDS
+        if unknown:
+            raise ValueError(
+                f"unknown dwell-km option(s) {sorted(unknown)}; known: "
+                f"{sorted(_DWELL_FIELDS | _WEIGHT_FIELDS)}"
+            )
+        base = config or DwellConfig()
+        plan = {k: v for k, v in overrides.items() if k in _DWELL_FIELDS}
+        self.config = DwellConfig(**{**base.__dict__, **plan}) if plan else base
+        matcher = {k: v for k, v in overrides.items() if k in _WEIGHT_FIELDS}
+        base_w = weights or RealTaskWeights()
+        self.weights = RealTaskWeights(**{**base_w.__dict__, **matcher}) if matcher else base_w
+        self.past = past
+        self.pickup_counts = pickup_counts
+        self.forecaster = forecaster
+        self.oracle = oracle
+        self.matcher = RealTaskMatcher(self.weights)
+        self._calendar: CalendarRates | None = (
+            calendar_table(past, self.config.calendar) if past is not None else None
+        )
+        self._homes = np.zeros((0, 1), dtype=np.int64)  # (λ, H)
+        self._homes_for: Warehouse | None = None
+        self.quota = np.zeros(0, dtype=np.int64)  # (λ,) the plan in force
+        self._frame = -1
+
+    def reset(self, warehouse: Warehouse, num_robots: int) -> None:
+        self.matcher.reset(warehouse, num_robots)
+        self._frame = -1
+        lam = warehouse.sectors.num_sectors
+        self.quota = np.zeros(lam, dtype=np.int64)
+        if warehouse is not self._homes_for:  # homes depend on the map and the past only
+            pickups = self.pickup_counts if self.config.placement == "pickups" else None
+            self._homes = sector_anchors(warehouse, self.config.max_per_sector, pickups).nodes
+            self._homes_for = warehouse
+
+    def expected(self, view: AllocationView, frame: int) -> np.ndarray:
+        """Expected tasks per sector over the next ``horizon_frames`` frames, from the
+        calendar (or the forecaster). # (λ,)"""
+        h, lam = self.config.horizon_frames, self._homes.shape[0]
+        if self.oracle:
+            return view.future_counts(h).sum(axis=0).astype(np.float64)
+        if self.forecaster is not None:
+            forecast = self.forecaster.predict(forecast_history(view, self.past))
+            if forecast.num_sectors != lam or forecast.horizon_frames < h:
+                name = getattr(self.forecaster, "name", type(self.forecaster).__name__)
+                raise ValueError(
+                    f"forecaster {name} returned shape {forecast.mean.shape}; {self.name} needs "
+                    f"({lam}, >= {h})"
+                )
+            return np.ascontiguousarray(forecast.mean[:, :h]).sum(axis=1)
+        if self._calendar is None or self.past is None:
+            return np.ones(lam)
+        first = frame_time(self.past, self.past.num_frames + frame)
+        return self._calendar.rates(first, h).sum(axis=1)
+
+    def __call__(self, view: AllocationView) -> Assignment:
+        frame = int(np.floor(view.now_s / view.frame_s))
+        if frame != self._frame:
+            self._frame = frame
+            constant = self.config.rule == "constant"  # needs no rate
+            expected = np.zeros(self.quota.size) if constant else self.expected(view, frame)
+            self.quota = dwell_quotas(expected, self.config)
+        real = self.matcher(view)
+        hold = fill_held_targets(view, real, self._homes, self.quota)
+        return real if len(hold) == 0 else Assignment.concat([real, hold])
+
+
+def _make_dwell(**kwargs: Any) -> DwellKMAllocator:
+    kwargs.pop("forecaster", None)  # no foresight: the calendar of the history only
+    return DwellKMAllocator(**kwargs)
+
+
+def make_dwell_hybrid(
+    forecaster: Forecaster | None, oracle: bool = False, **kwargs: Any
+) -> DwellKMAllocator:
+    """``hybrid-km`` on a dwell floor: dwell-km's plan made from ``forecaster``'s forecast
+    (``oracle``: from the true future counts, ``oracle-km`` on a dwell floor)."""
+    if forecaster is None and not oracle:
+        raise ValueError("hybrid-km on a dwell floor needs a forecaster (predict(history))")
+    policy = DwellKMAllocator(forecaster=forecaster, oracle=oracle, **kwargs)
+    policy.name = "oracle-km" if oracle else "hybrid-km"
+    return policy
+
+
+register("dwell-km", _make_dwell)
