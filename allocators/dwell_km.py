@@ -35,7 +35,7 @@ from allocators.registry import register
 from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.sim.allocation import AllocationView, Assignment
 from warehouse_env.sim.holding import fill_held_targets
-from warehouse_env.sim.matching import RealTaskMatcher, RealTaskWeights
+from warehouse_env.sim.matching import EXACT_TIES_UP_TO, RealTaskMatcher, RealTaskWeights
 from warehouse_env.world.placement import sector_anchors
 from warehouse_env.world.warehouse import Warehouse
 
@@ -57,6 +57,8 @@ class DwellKMAllocator:
         weights: The real-task matcher's weights (null-km's when None).
         oracle: Make the quotas from the episode's true future counts (a bound: ``oracle-km``
             with ``floor="dwell"``), not from history.
+        exact_ties_up_to: The matcher's switch to the reduced matching
+            (:func:`~warehouse_env.sim.matching.match_or_stay`).
         **overrides: Fields of :class:`DwellConfig` or of
             :class:`~warehouse_env.sim.matching.RealTaskWeights`.
     """
@@ -71,6 +73,7 @@ class DwellKMAllocator:
         forecaster: Forecaster | None = None,
         weights: RealTaskWeights | None = None,
         oracle: bool = False,
+        exact_ties_up_to: int = EXACT_TIES_UP_TO,
         **overrides: Any,
     ) -> None:
         unknown = set(overrides) - _DWELL_FIELDS - _WEIGHT_FIELDS
@@ -89,7 +92,7 @@ class DwellKMAllocator:
         self.pickup_counts = pickup_counts
         self.forecaster = forecaster
         self.oracle = oracle
-        self.matcher = RealTaskMatcher(self.weights)
+        self.matcher = RealTaskMatcher(self.weights, exact_ties_up_to)
         self._calendar: CalendarRates | None = (
             calendar_table(past, self.config.calendar) if past is not None else None
         )
@@ -97,12 +100,14 @@ class DwellKMAllocator:
         self._homes_for: Warehouse | None = None
         self.quota = np.zeros(0, dtype=np.int64)  # (λ,) the plan in force
         self._frame = -1
+        self._num_robots = 0
 
     def reset(self, warehouse: Warehouse, num_robots: int) -> None:
         self.matcher.reset(warehouse, num_robots)
         self._frame = -1
         lam = warehouse.sectors.num_sectors
         self.quota = np.zeros(lam, dtype=np.int64)
+        self._num_robots = int(num_robots)
         if warehouse is not self._homes_for:  # homes depend on the map and the past only
             pickups = self.pickup_counts if self.config.placement == "pickups" else None
             self._homes = sector_anchors(warehouse, self.config.max_per_sector, pickups).nodes
@@ -134,7 +139,7 @@ class DwellKMAllocator:
             self._frame = frame
             constant = self.config.rule == "constant"  # needs no rate
             expected = np.zeros(self.quota.size) if constant else self.expected(view, frame)
-            self.quota = dwell_quotas(expected, self.config)
+            self.quota = dwell_quotas(expected, self.config, self._num_robots)
         real = self.matcher(view)
         hold = fill_held_targets(view, real, self._homes, self.quota)
         return real if len(hold) == 0 else Assignment.concat([real, hold])
@@ -146,12 +151,15 @@ def _make_dwell(**kwargs: Any) -> DwellKMAllocator:
 
 
 def make_dwell_hybrid(
-    forecaster: Forecaster | None, oracle: bool = False, **kwargs: Any
+    forecaster: Forecaster | None = None, oracle: bool = False, **kwargs: Any
 ) -> DwellKMAllocator:
     """``hybrid-km`` on a dwell floor: dwell-km's plan made from ``forecaster``'s forecast
     (``oracle``: from the true future counts, ``oracle-km`` on a dwell floor)."""
     if forecaster is None and not oracle:
-        raise ValueError("hybrid-km on a dwell floor needs a forecaster (predict(history))")
+        raise ValueError(
+            "hybrid-km needs a forecaster (any object with predict(history) -> Forecast); use "
+            "oracle-km for the true future flow, dwell-km for the history's calendar"
+        )
     policy = DwellKMAllocator(forecaster=forecaster, oracle=oracle, **kwargs)
     policy.name = "oracle-km" if oracle else "hybrid-km"
     return policy

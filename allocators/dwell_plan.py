@@ -8,7 +8,8 @@ chosen from where demand has come from, so the next request is near. ``dwell-km`
 frames. Where inside a sector is :func:`warehouse_env.world.placement.sector_anchors` (weighted
 medians of past pickup nodes).
 
-**Quota rules** (:func:`dwell_quotas`), ``D = round(per_sector * λ)`` robots in all, at most
+**Quota rules** (:func:`dwell_quotas`), ``D`` robots in all (``round(fleet_share * R)`` of a
+fleet of ``R``, or ``round(per_sector * λ)`` when ``fleet_share`` is None), at most
 ``max_per_sector`` per sector:
 
 * ``constant``: ``K = per_sector`` robots in every sector, whatever the flow (the residual env's
@@ -50,8 +51,10 @@ class DwellConfig:
 
     Attributes:
         rule: The quota rule: ``constant``, ``proportional``, ``sqrt`` or ``poisson``.
-        per_sector: Robots held per sector on average (``constant``: in every sector, a whole
-            number); the plan holds ``D = round(per_sector * λ)``.
+        fleet_share: The plan holds ``D = round(fleet_share * R)`` robots of a fleet of ``R``
+            (None: ``per_sector`` sets it). Ignored by the ``constant`` rule.
+        per_sector: Robots held per sector on average when ``fleet_share`` is None
+            (``constant``: in every sector, a whole number): ``D = round(per_sector * λ)``.
         max_per_sector: Homes per sector: the most robots a sector holds.
         calendar: ``static``, ``hour_of_day`` or ``hour_of_week``: the bins of the history's
             mean rate.
@@ -61,7 +64,8 @@ class DwellConfig:
             (of the sector's storage nodes, as the residual env places its robots).
     """
 
-    rule: DwellRule = "constant"
+    rule: DwellRule = "proportional"
+    fleet_share: float | None = 0.4
     per_sector: float = 1.0
     max_per_sector: int = 4
     calendar: Calendar = "static"
@@ -85,6 +89,13 @@ class DwellConfig:
         if self.rule == "constant" and k != int(k):
             raise ValueError(
                 f"DwellConfig.per_sector must be a whole number for the constant rule; got {k}"
+            )
+        share = self.fleet_share
+        if share is not None and (
+            isinstance(share, bool) or not isinstance(share, int | float) or not 0 <= share <= 1
+        ):
+            raise ValueError(
+                f"DwellConfig.fleet_share must lie in [0, 1] or be None; got {share!r}"
             )
         for name in ("max_per_sector", "horizon_frames"):
             value = getattr(self, name)
@@ -149,14 +160,23 @@ def poisson_quotas(mean: np.ndarray, total: int, cap: int) -> np.ndarray:
     return np.bincount(sector[order[:total]], minlength=lam).astype(np.int64)
 
 
-def dwell_quotas(expected: np.ndarray, config: DwellConfig) -> np.ndarray:
-    """Robots to hold per sector, from the expected tasks per sector over the window.
-    # (λ,) int64 (module docstring)."""
+def held_total(config: DwellConfig, num_sectors: int, num_robots: int) -> int:
+    """``D``, the robots the plan holds in all (module docstring)."""
+    if config.rule == "constant":
+        return min(int(config.per_sector), config.max_per_sector) * num_sectors
+    if config.fleet_share is not None:
+        return round(config.fleet_share * num_robots)
+    return round(config.per_sector * num_sectors)
+
+
+def dwell_quotas(expected: np.ndarray, config: DwellConfig, num_robots: int) -> np.ndarray:
+    """Robots to hold per sector, from the expected tasks per sector over the window, for a
+    fleet of ``num_robots``. # (λ,) int64 (module docstring)."""
     m = np.asarray(expected, dtype=np.float64)
     lam, cap = m.size, config.max_per_sector
     if config.rule == "constant":
         return np.full(lam, min(int(config.per_sector), cap), dtype=np.int64)
-    total = round(config.per_sector * lam)
+    total = held_total(config, lam, num_robots)
     if config.rule == "poisson":
         return poisson_quotas(m, total, cap)
     weights = np.sqrt(np.maximum(m, 0.0)) if config.rule == "sqrt" else m

@@ -393,9 +393,10 @@ class HybridKMAllocator:
         )
 
 
-def _make_hybrid(floor: str = "none", **kwargs: Any) -> Any:
-    """``hybrid-km``: the paper's slots (``floor="none"``) or, with ``floor="dwell"``, dwell-km's
-    home plan made from the forecast (:func:`allocators.dwell_km.make_dwell_hybrid`)."""
+def _make_hybrid(floor: str = "dwell", **kwargs: Any) -> Any:
+    """``hybrid-km``: by default (``floor="dwell"``) dwell-km's home plan made from the
+    forecast (:func:`allocators.dwell_km.make_dwell_hybrid`), so that its floor is the best
+    policy without foresight; ``floor="none"``: the paper's slots (this module)."""
     if _floor(floor) == "dwell":
         from allocators.dwell_km import make_dwell_hybrid
 

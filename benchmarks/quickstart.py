@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.cli_args import add_load_arg, progress_wanted
-from benchmarks.runs import run_policy, training_options
+from benchmarks.runs import DEFAULT_PREDICTOR, run_policy, training_options
 from warehouse_env.sim.scenario import preset_scenario
 from warehouse_env.world.layouts import LOADS, PRESETS, check_load
 from warehouse_env.world.warehouse import Warehouse
@@ -30,11 +30,12 @@ QUICKSTART_POLICIES = (
     "greedy",
     "classic-km",
     "null-km",
+    "dwell-km",
     "hybrid-km",
     "oracle-km",
     "clairvoyant-km",
 )
-QUICKSTART_PREDICTOR = "tdtgcn"
+QUICKSTART_PREDICTOR = DEFAULT_PREDICTOR
 REPLAYED = ("classic-km", "hybrid-km")  # recorded (<policy>.rec) and played in replay.html
 
 
@@ -84,13 +85,21 @@ def _reading(rows: list[dict[str, Any]]) -> str:
         pct = 100.0 * (row["mpt_min"] - null["mpt_min"]) / null["mpt_min"]
         return f"{row.get('policy_label', name)} {pct:+.0f}%"
 
-    found = [p for p in ("hybrid-km", "oracle-km", "clairvoyant-km") if p in by_policy]
+    found = [p for p in ("dwell-km", "hybrid-km", "oracle-km", "clairvoyant-km") if p in by_policy]
     if not found:
         return ""
     lines = [
-        "\nreading: mean pickup time against null-km (the same matcher with no forecast, so the "
-        "difference is foresight alone): " + ", ".join(change(p) for p in found) + "."
+        "\nreading: mean pickup time against null-km (the same matcher without pre-positioning): "
+        + ", ".join(change(p) for p in found)
+        + "."
     ]
+    if "dwell-km" in by_policy and "hybrid-km" in by_policy:
+        dwell, hybrid = by_policy["dwell-km"], by_policy["hybrid-km"]
+        pct = 100.0 * (hybrid["mpt_min"] - dwell["mpt_min"]) / dwell["mpt_min"]
+        lines.append(
+            f"dwell-km holds idle robots at home positions planned from the history, without a "
+            f"forecast: hybrid-km {pct:+.0f}% against it is what the forecast adds."
+        )
     if "classic-km" in by_policy:
         lines.append(
             "classic-km matches idle robots only, without re-matching: "
@@ -140,6 +149,7 @@ def _quickstart_predictor(
         "max_windows": 1000,
         "max_val_windows": 500,
         "progress": progress,
+        "loss": args.train_loss,
     }
     model = predictors.make(args.predictor, **training_options(args.predictor, options))
     start = time.perf_counter()
@@ -246,7 +256,9 @@ def add_quickstart_parser(sub: Any) -> None:
         description=(
             "Generates the task history of a scenario of the small preset (moderate load), "
             "trains a predictor on it briefly, runs greedy, classic-km, null-km (the control: "
-            "the same matcher with no forecast), hybrid-km (with that predictor), oracle-km and "
+            "the same matcher with no forecast), dwell-km (idle robots held at home positions "
+            "planned from the history: the best policy without foresight), hybrid-km (dwell-km's "
+            "plan made from that predictor's forecast), oracle-km and "
             "clairvoyant-km (the bounds) on the scenario and prints their metrics side by side; "
             "writes metrics.json, metrics.png, map.png and forecast.png to --out."
         ),
@@ -270,6 +282,12 @@ def add_quickstart_parser(sub: Any) -> None:
     )
     quick.add_argument(
         "--train-epochs", type=int, default=2, help="epochs of a learned predictor (default 2)"
+    )
+    quick.add_argument(
+        "--train-loss",
+        choices=("mse", "mae"),
+        default="mse",
+        help="loss of a learned predictor (default mse: a mean, which pre-scheduling acts on)",
     )
     quick.add_argument(
         "--history-days", type=float, default=7.0, help="days of past task flow to train on"

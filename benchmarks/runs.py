@@ -22,6 +22,7 @@ only), instead of one forward pass per 30 s frame.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,9 @@ from warehouse_env.world.layouts import DEFAULT_LOAD
 from warehouse_env.world.warehouse import Warehouse
 
 PRESCHEDULING = ("null-km", "dwell-km", "hybrid-km", "oracle-km", "clairvoyant-km")
+DEFAULT_PREDICTOR = "graph-wavenet"
+"""hybrid-km's predictor when none is named: the learned model recommended for pre-scheduling
+(trained with MSE on the scenario's past; docs/dwell.md says why)."""
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
 
 
@@ -64,6 +68,7 @@ def run_policy(
     horizon: int = 10,
     history_days: float = 7.0,
     train_epochs: int = 2,
+    train_loss: str = "mse",
     options: dict[str, Any] | None = None,
     flow: FlowName = "wave",
     record: str | Path | None = None,
@@ -77,9 +82,11 @@ def run_policy(
     (:func:`benchmarks.studies.load_calibration.map_load_scenario`: measured once per map, fleet and
     task count, then cached).
 
-    ``hybrid-km`` takes a ``predictor``: a registered name (fitted first on ``history_days`` of
+    ``hybrid-km`` takes a ``predictor`` (:data:`DEFAULT_PREDICTOR` when None): a registered
+    name (fitted first on ``history_days`` of
     the scenario's own past, never the evaluated episode; learned models train for
-    ``train_epochs``) or a checkpoint path. The other policies need none.
+    ``train_epochs`` with ``train_loss``, ``mse`` by default: pre-scheduling acts on the expected
+    count, which MSE estimates and MAE does not) or a checkpoint path. The other policies need none.
     """
     start = time.perf_counter()
     window_s = None if window_h is None else window_h * 3600.0
@@ -125,6 +132,7 @@ def run_policy(
         horizon=horizon,
         history_days=history_days,
         train_epochs=train_epochs,
+        train_loss=train_loss,
         options=options,
         record=record,
     )
@@ -144,6 +152,7 @@ def run_on_scenario(
     horizon: int = 10,
     history_days: float = 7.0,
     train_epochs: int = 2,
+    train_loss: str = "mse",
     options: dict[str, Any] | None = None,
     record: str | Path | None = None,
 ) -> dict[str, Any]:
@@ -190,6 +199,7 @@ def run_on_scenario(
             train_epochs,
             progress,
             options or {},
+            train_loss,
         )
     else:
         allocator = allocators.make(policy, **(options or {}))
@@ -251,6 +261,7 @@ def prescheduling_policy(
     train_epochs: int,
     progress: bool,
     options: dict[str, Any],
+    train_loss: str = "mse",
 ) -> tuple[Any, dict[str, Any]]:
     """Builds null-km, dwell-km (its plan from the scenario's past), hybrid-km (its predictor
     fitted on the scenario's past), oracle-km or clairvoyant-km; returns the allocator and what
@@ -276,14 +287,13 @@ def prescheduling_policy(
             "oracle-km", horizon_frames=horizon, pickup_counts=pickups, **options
         )
         return made, info
-    if not predictor:
-        raise ValueError("hybrid-km needs --predictor NAME_OR_CHECKPOINT (e.g. historical-average)")
+    predictor = predictor or DEFAULT_PREDICTOR
     from allocators.hybrid_config import HybridKMConfig
     from predictors.precomputed import PrecomputedForecaster
 
     start = time.perf_counter()
     past = scenario.history(history_days)
-    model, source = fitted_predictor(predictor, past, horizon, train_epochs, progress)
+    model, source = fitted_predictor(predictor, past, horizon, train_epochs, progress, train_loss)
     keep = int(options.get("past_frames", HybridKMConfig().past_frames))
     past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
     forecaster = PrecomputedForecaster(
@@ -307,10 +317,15 @@ def prescheduling_policy(
 
 
 def fitted_predictor(
-    predictor: str, past: Any, horizon: int, train_epochs: int = 2, progress: bool = False
+    predictor: str,
+    past: Any,
+    horizon: int,
+    train_epochs: int = 2,
+    progress: bool = False,
+    train_loss: str = "mse",
 ) -> tuple[Any, str]:
     """The predictor hybrid-km forecasts with: a checkpoint loaded, or a registered name fitted
-    on ``past`` (a learned one for ``train_epochs``); and where it came from.
+    on ``past`` (a learned one for ``train_epochs`` with ``train_loss``); and where it came from.
 
     Raises:
         ValueError: It forecasts fewer than ``horizon`` frames.
@@ -321,11 +336,24 @@ def fitted_predictor(
         model = predictors.load(predictor)
         source = "checkpoint"
     else:
-        fit_options = {"epochs": train_epochs, "max_windows": 2000, "progress": progress}
+        fit_options = {
+            "epochs": train_epochs,
+            "max_windows": 2000,
+            "progress": progress,
+            "loss": train_loss,
+        }
         model = predictors.make(predictor, **training_options(predictor, fit_options))
         model.fit(past)
         days = past.num_frames * past.interval_s / 86400.0
         source = f"fitted on {days:g} days of the scenario's past"
+        if "loss" in training_options(predictor, {"loss": train_loss}):
+            source += f" ({train_loss} loss)"
+    from predictors.neural import NeuralPredictor
+
+    if isinstance(model, NeuralPredictor) and model.train_config.mc_samples:
+        # The forecast's spread from the validation residuals only: MC-dropout passes make
+        # every frame its own forward passes (no batching), about 50x the episode's time.
+        model.train_config = dataclasses.replace(model.train_config, mc_samples=0)
     if getattr(model, "horizon", horizon) < horizon:
         raise ValueError(
             f"predictor {predictor} forecasts {model.horizon} frames; --horizon is {horizon}"

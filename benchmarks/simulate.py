@@ -62,7 +62,8 @@ def add_simulate_parser(sub: Any) -> None:
     simulate.add_argument(
         "--predictor",
         metavar="NAME_OR_CHECKPOINT",
-        help="hybrid-km: a predictor name (fitted on the scenario's past first) or a checkpoint",
+        help="hybrid-km: a predictor name (fitted on the scenario's past first) or a checkpoint "
+        "(default graph-wavenet)",
     )
     simulate.add_argument(
         "--horizon",
@@ -75,6 +76,13 @@ def add_simulate_parser(sub: Any) -> None:
     )
     simulate.add_argument(
         "--train-epochs", type=int, default=2, help="epochs for learned predictors"
+    )
+    simulate.add_argument(
+        "--train-loss",
+        choices=("mse", "mae"),
+        default="mse",
+        help="loss of a learned predictor fitted here (default mse: its forecast is a mean, "
+        "which pre-scheduling acts on; mae, the paper's, forecasts the median)",
     )
     simulate.add_argument("--decision-interval-s", type=float, default=5.0)
     simulate.add_argument(
@@ -139,6 +147,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         horizon=args.horizon,
         history_days=args.history_days,
         train_epochs=args.train_epochs,
+        train_loss=args.train_loss,
         flow=args.flow,
         record=args.record,
     )

@@ -24,7 +24,7 @@ from benchmarks.tables.store import ResultsStore
 from benchmarks.tables.sweep import run_cells
 
 _CALENDAR_GRID = [
-    f"rule={rule},per_sector={k},calendar={calendar}"
+    f"rule={rule},per_sector={k},fleet_share=none,calendar={calendar}"
     for rule in ("proportional", "sqrt", "poisson")
     for k in (1, 2, 3)
     for calendar in ("static", "hour_of_day")
@@ -35,15 +35,21 @@ DEFAULT_GRID: list[str] = [
     "rule=constant,per_sector=1",
     "rule=constant,per_sector=2",
     *_CALENDAR_GRID,
-    *(f"rule={rule},per_sector=2,calendar=hour_of_week" for rule in ("sqrt", "poisson")),
+    *(
+        f"rule={rule},per_sector=2,fleet_share=none,calendar=hour_of_week"
+        for rule in ("sqrt", "poisson")
+    ),
+    *(f"rule=proportional,fleet_share={share}" for share in (0.3, 0.4, 0.5, 0.6)),
 ]
 """The constant holds (the residual env's, at uniform homes, and at the p-median of past
 pickups), the three quota rules at 1, 2 and 3 robots per sector on the static and the hourly
-calendar, and the hour-of-week calendar at 2 per sector."""
+calendar, the hour-of-week calendar at 2 per sector, and the proportional rule at a share of
+the fleet (0.3 to 0.6)."""
 
 
 def parse_setting(text: str) -> dict[str, Any]:
-    """``"rule=sqrt,per_sector=2"`` -> ``{"rule": "sqrt", "per_sector": 2}`` (numbers cast).
+    """``"rule=sqrt,per_sector=2"`` -> ``{"rule": "sqrt", "per_sector": 2}`` (numbers cast,
+    ``none`` is None).
 
     Raises:
         ValueError: A part without ``=``.
@@ -58,6 +64,8 @@ def parse_setting(text: str) -> dict[str, Any]:
 
 
 def _value(text: str) -> Any:
+    if text.lower() == "none":
+        return None
     for cast in (int, float):
         try:
             return cast(text)

@@ -43,7 +43,7 @@ def plan(
                         "predictor": predictor,
                         "horizon": 10,
                         "history_days": 7.0,
-                        "options": {knob: value},
+                        "options": {knob: value, "floor": "none"},  # the slot formulation
                     }
                 )
     return cells
@@ -70,7 +70,7 @@ def render(
                 for r in rows
                 if r["config"]["policy"] == "hybrid-km"
                 and r["config"]["map"] == m
-                and r["config"]["options"][knob] == value
+                and r["config"]["options"].get(knob) == value
             ]
             cells, record[m] = paired_map_stats(mine, null, m)
             line += cells

@@ -73,7 +73,8 @@ def plan_table6(
                         "policy": policy,
                         "horizon": ABLATION_HORIZON,
                         "variant": label,
-                        "options": options,
+                        # The paper's slot formulation, whose changes the table measures.
+                        "options": {**options, "floor": "none"},
                     }
                     if policy == "hybrid-km":
                         cell.update(predictor=predictor, history_days=history_days)

@@ -282,8 +282,8 @@ def _simulate(cell: dict[str, Any], out: Path) -> dict[str, Any]:
     source = cell.get("predictor")
     if source:
         ensure_predictor(source)  # a plug-in resolves in this process too
-    if cell.get("checkpoint"):
         _threads()
+    if cell.get("checkpoint"):
         path = out / cell["checkpoint"]
         if not path.exists():
             raise FileNotFoundError(
@@ -298,6 +298,9 @@ def _simulate(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         horizon=cell.get("horizon", 10),
         history_days=cell.get("history_days", 7.0),
         train_epochs=1,
+        # A cell that fits its predictor in place: MAE unless it says (the keys stored before
+        # the loss was a setting were MAE fits).
+        train_loss=cell.get("train_loss", "mae"),
         options=cell.get("options"),
     )
     return {k: v for k, v in row.items() if k not in _NOT_METRICS}

@@ -115,8 +115,9 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--predictor",
-        default="tdtgcn",
-        help="hybrid-km's predictor in Tables III-V (default tdtgcn; Table V adds "
+        default="graph-wavenet",
+        help="hybrid-km's predictor in Tables III-V (default graph-wavenet, trained with "
+        "--train-loss; Table V adds "
         "historical-average)",
     )
     parser.add_argument(
@@ -157,8 +158,9 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument(
         "--train-loss",
         choices=("mae", "mse"),
-        help="loss of the hybrid-km predictor trained on each scenario's past (default mae, the "
-        "paper's; mse fits the mean that Hybrid-KM's expected saving reads)",
+        help="loss of the hybrid-km predictor trained on each scenario's past (default mse: the "
+        "mean, which pre-scheduling acts on; mae, the paper's, fits the median; Table II keeps "
+        "mae)",
     )
     parser.add_argument(
         "--flow",

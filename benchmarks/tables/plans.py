@@ -64,9 +64,10 @@ class Scale:
         loads: The loads of Table V.
         first_seed: The first scenario seed (seeds ``first_seed .. first_seed + scenarios - 1``):
             a sweep on seeds an allocator was not tuned on.
-        train_loss: The loss the hybrid-km predictor is trained with: ``"mae"`` (the paper's;
-            it fits the median, which for sparse counts is below the mean) or ``"mse"`` (the
-            mean, which Hybrid-KM's expected saving reads).
+        train_loss: The loss the hybrid-km predictor is trained with: ``"mse"`` (the default:
+            the mean, which pre-scheduling acts on) or ``"mae"`` (the paper's; it fits the
+            median, which for sparse counts is below the mean: 0 at 0.2 tasks per sector-frame).
+            Table II keeps the paper's MAE.
         flow: The task flow of every scenario and synthetic data set: ``"wave"`` (the default)
             or ``"poisson"`` (the legacy flow; its cells keep the keys they had before the wave
             flow, so older results stores stay valid for it).
@@ -88,7 +89,7 @@ class Scale:
     load: str = DEFAULT_LOAD
     loads: tuple[str, ...] = HEADROOM_LOADS
     first_seed: int = 0
-    train_loss: str = "mae"
+    train_loss: str = "mse"
     flow: str = "wave"
 
     @property

@@ -68,7 +68,11 @@ def test_dwell_km__plan_depends_only_on_history() -> None:
         sim = Simulator(SMALL_MAP, tasks, scenario.robot_start)
         policy = Recording(
             DwellKMAllocator(
-                past=past, pickup_counts=pickups, rule="sqrt", per_sector=2, calendar="hour_of_day"
+                past=past,
+                pickup_counts=pickups,
+                rule="sqrt",
+                fleet_share=0.5,
+                calendar="hour_of_day",
             )
         )
         sim.run(policy)
@@ -90,13 +94,13 @@ def test_dwell_km__never_holds_more_than_its_quota_and_sums_to_it() -> None:
             past=scenario.history(2.0),
             pickup_counts=scenario.history_pickups(2.0),
             rule="poisson",
-            per_sector=1.5,
+            fleet_share=0.3,
         )
     )
     result = scenario.simulator().run(policy)
     assert result.metrics.tasks_delivered == 300
     for quota in policy.quotas:
-        assert quota.sum() == 9  # round(1.5 * 6)
+        assert quota.sum() == 9  # round(0.3 * 30 robots)
     # The robots held at a step were placed by the quota of the step before (or released).
     for before, held in zip(policy.quotas[:-1], policy.held[1:], strict=True):
         assert (held <= before).all()

@@ -12,6 +12,7 @@ from allocators.dwell_plan import (
     capped_shares,
     dwell_quotas,
     frame_time,
+    held_total,
     poisson_quotas,
 )
 from warehouse_env.flow.formats import TaskFlowDataset
@@ -58,9 +59,18 @@ def test_poisson_quotas__hold_the_most_likely_arrivals() -> None:
     ],
 )
 def test_dwell_quotas__each_rule(rule: str, expected: list[int]) -> None:
-    config = DwellConfig(rule=rule, per_sector=2, max_per_sector=4)  # type: ignore[arg-type]
-    quota = dwell_quotas(np.array([1.0, 4.0, 16.0]), config)
+    config = DwellConfig(rule=rule, per_sector=2, fleet_share=None, max_per_sector=4)  # type: ignore[arg-type]
+    quota = dwell_quotas(np.array([1.0, 4.0, 16.0]), config, num_robots=30)
     np.testing.assert_array_equal(quota, expected)
+
+
+def test_dwell_quotas__fleet_share_sets_the_robots_held() -> None:
+    # D = round(0.4 * 20) = 8 in proportion to 1, 1, 2: 2, 2, 4.
+    config = DwellConfig(rule="proportional", fleet_share=0.4, max_per_sector=4)
+    np.testing.assert_array_equal(dwell_quotas(np.array([1.0, 1.0, 2.0]), config, 20), [2, 2, 4])
+    assert held_total(config, 3, 20) == 8
+    assert held_total(DwellConfig(rule="constant", per_sector=2), 3, 20) == 6
+    assert held_total(DwellConfig(rule="sqrt", fleet_share=None, per_sector=1.5), 4, 20) == 6
 
 
 @pytest.mark.parametrize("rule", ["proportional", "sqrt", "poisson"])
@@ -69,9 +79,11 @@ def test_dwell_quotas__sum_to_the_robots_held(rule: str) -> None:
     for _ in range(50):
         expected = rng.gamma(0.5, 2.0, size=7)
         per_sector = float(rng.uniform(0.2, 3.0))
-        config = DwellConfig(rule=rule, per_sector=per_sector, max_per_sector=4)  # type: ignore[arg-type]
-        quota = dwell_quotas(expected, config)
+        config = DwellConfig(rule=rule, per_sector=per_sector, fleet_share=None, max_per_sector=4)  # type: ignore[arg-type]
+        quota = dwell_quotas(expected, config, num_robots=30)
         assert quota.sum() == min(round(per_sector * 7), 28)
+        shared = DwellConfig(rule=rule, fleet_share=per_sector / 3.0, max_per_sector=4)  # type: ignore[arg-type]
+        assert dwell_quotas(expected, shared, 30).sum() == min(round(per_sector * 10), 28)
         assert quota.min() >= 0 and quota.max() <= 4
 
 
@@ -84,6 +96,8 @@ def test_dwell_config__is_validated() -> None:
         DwellConfig(per_sector=-1)
     with pytest.raises(ValueError, match="max_per_sector must be a positive integer"):
         DwellConfig(max_per_sector=0)
+    with pytest.raises(ValueError, match=r"fleet_share must lie in \[0, 1\]"):
+        DwellConfig(fleet_share=1.5)
     with pytest.raises(ValueError, match="calendar must be one of"):
         DwellConfig(calendar="minute")  # type: ignore[arg-type]
 

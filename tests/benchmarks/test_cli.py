@@ -130,6 +130,16 @@ def test_cli__bad_map_file_is_a_clear_error(
     assert "bad.map line 6, column 2" in err and "unknown cell character 'x'" in err
 
 
+def test_cli__simulate_hybrid_km_without_a_predictor_uses_and_names_the_default(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = run_json(capsys, "simulate", "--preset", "small", "--policy", "hybrid-km",
+                   "--tasks", "120", "--window-h", "0.2", "--history-days", "1",
+                   "--train-epochs", "1", "--json")  # fmt: skip
+    assert out["predictor"] == "graph-wavenet" and out["tasks_delivered"] == 120
+    assert out["predictor_source"] == "fitted on 1 days of the scenario's past (mse loss)"
+
+
 @pytest.mark.parametrize(("flag", "value", "message"), [
     ("--robots", "0", "at least 1 robot; got robots=0"),
     ("--tasks", "0", "at least 1 task; got tasks=0"),
@@ -163,12 +173,13 @@ def test_cli__quickstart_compares_foresight_with_its_control_and_bounds(
         "greedy",
         "classic-km",
         "null-km",
+        "dwell-km",
         "hybrid-km",
         "oracle-km",
         "clairvoyant-km",
     ]
     hybrid = rows["hybrid-km"]
-    assert hybrid["policy_label"] == "hybrid-km (tdtgcn)"
+    assert hybrid["policy_label"] == "hybrid-km (graph-wavenet)"
     assert hybrid["predictor_parameters"] > 0 and hybrid["predictor_test"]["wmape"] > 0
     for png in ("metrics.png", "map.png", "forecast.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
@@ -179,6 +190,7 @@ def test_cli__quickstart_compares_foresight_with_its_control_and_bounds(
     assert rows["oracle-km"]["mpt_min"] < rows["null-km"]["mpt_min"]
     assert rows["clairvoyant-km"]["mpt_min"] < rows["oracle-km"]["mpt_min"]
     assert rows["null-km"]["prepositioning_share"] == 0.0
+    assert rows["dwell-km"]["mpt_min"] < rows["null-km"]["mpt_min"]  # dwelling, no forecast
     # The moderate load keeps classic-km about 75 % busy.
     assert abs(rows["classic-km"]["utilisation"] - 0.75) < 0.04
     assert rows["classic-km"]["mpt_min"] < rows["greedy"]["mpt_min"]

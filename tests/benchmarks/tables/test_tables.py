@@ -250,7 +250,7 @@ def test_tables__learned_predictor_trains_once_per_scenario_and_is_reused(tmp_pa
     assert len(trains) == 1 and len(sims) == 10
     hybrid = [c for c in sims if c["policy"] == "hybrid-km"]
     assert {c["checkpoint"] for c in hybrid} == {
-        "checkpoints/small-preset-moderate-seed0-stgcn-e1-w32-d1.pt"
+        "checkpoints/small-preset-moderate-seed0-stgcn-e1-w32-d1-mse.pt"
     }
     store = ResultsStore(tmp_path / "results.jsonl")
     assert run_cells(trains, store, tmp_path, progress=False).ran == 1
@@ -538,7 +538,7 @@ def test_table5_and_6__plans_cover_every_load_policy_and_variant() -> None:
     )
     assert v0["options"]["sector_lock"] is True and v0["options"]["hold_s"] is None
     full = next(c for c in table6 if c.get("variant") == "full redesign")
-    assert full["options"] == {}
+    assert full["options"] == {"floor": "none"}  # the paper's slots, whose changes it measures
 
 
 def test_table6__renders_paired_reductions_by_hand() -> None:
@@ -627,10 +627,11 @@ def test_plan_table3__train_loss_mse_enters_the_training_key_checkpoint_and_row_
     from benchmarks.tables.cells import checkpoint_path
 
     smoke = dataclasses.replace(SCALES["smoke"], maps=("small",), scenarios=1)
-    trains_mae, sims_mae = plan_table3(smoke, "tdtgcn", horizons=(10,))
-    assert "loss" not in trains_mae[0]  # the default keeps the keys of earlier stores
-    mse = dataclasses.replace(smoke, train_loss="mse")
-    trains, sims = plan_table3(mse, "tdtgcn", horizons=(10,))
+    assert smoke.train_loss == "mse"  # the default: pre-scheduling acts on the mean
+    mae = dataclasses.replace(smoke, train_loss="mae")
+    trains_mae, sims_mae = plan_table3(mae, "tdtgcn", horizons=(10,))
+    assert "loss" not in trains_mae[0]  # MAE keeps the keys of earlier stores
+    trains, sims = plan_table3(smoke, "tdtgcn", horizons=(10,))
     assert trains[0]["loss"] == "mse" and cell_key(trains[0]) != cell_key(trains_mae[0])
     assert checkpoint_path(Path("."), trains[0]).name.endswith("-e2-w1000-d7-mse.pt")
     hybrid = next(c for c in sims if c["policy"] == "hybrid-km")
