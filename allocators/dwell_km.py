@@ -36,10 +36,12 @@ from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.sim.allocation import AllocationView, Assignment
 from warehouse_env.sim.holding import fill_held_targets
 from warehouse_env.sim.matching import EXACT_TIES_UP_TO, RealTaskMatcher, RealTaskWeights
+from warehouse_env.types import RobotState
 from warehouse_env.world.placement import sector_anchors
 from warehouse_env.world.warehouse import Warehouse
 
 _DWELL_FIELDS = {f.name for f in fields(DwellConfig)}
+PREPOSITIONING = int(RobotState.PREPOSITIONING)
 _WEIGHT_FIELDS = {f.name for f in fields(RealTaskWeights)}
 
 
@@ -141,7 +143,13 @@ class DwellKMAllocator:
             expected = np.zeros(self.quota.size) if constant else self.expected(view, frame)
             self.quota = dwell_quotas(expected, self.config, self._num_robots)
         real = self.matcher(view)
-        hold = fill_held_targets(view, real, self._homes, self.quota)
+        target = self.quota
+        if self.config.release_margin:  # keep held robots until the quota falls past the margin
+            held = (view.robot_state == PREPOSITIONING) & (view.robot_sector >= 0)
+            now = np.bincount(view.robot_sector[held], minlength=self.quota.size)
+            keep = np.minimum(now, self.quota + self.config.release_margin)
+            target = np.minimum(np.maximum(self.quota, keep), self._homes.shape[1])
+        hold = fill_held_targets(view, real, self._homes, target)
         return real if len(hold) == 0 else Assignment.concat([real, hold])
 
 

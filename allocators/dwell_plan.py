@@ -62,6 +62,9 @@ class DwellConfig:
             from (and the ``poisson`` rule's window).
         placement: ``pickups`` (homes are the greedy p-median of past pickups) or ``uniform``
             (of the sector's storage nodes, as the residual env places its robots).
+        release_margin: A sector gives up held robots only when its quota falls more than this
+            below the robots it holds: a plan that moves with a forecast does not pull robots
+            away at every small change (each one pulled is a misguided trip).
     """
 
     rule: DwellRule = "proportional"
@@ -71,6 +74,7 @@ class DwellConfig:
     calendar: Calendar = "static"
     horizon_frames: int = 10
     placement: Literal["pickups", "uniform"] = "pickups"
+    release_margin: int = 1
 
     def __post_init__(self) -> None:
         if self.rule not in DWELL_RULES:
@@ -101,6 +105,9 @@ class DwellConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"DwellConfig.{name} must be a positive integer; got {value!r}")
+        margin = self.release_margin
+        if isinstance(margin, bool) or not isinstance(margin, int) or margin < 0:
+            raise ValueError(f"DwellConfig.release_margin must be an integer >= 0; got {margin!r}")
 
 
 def capped_shares(weights: np.ndarray, total: int, cap: int) -> np.ndarray:

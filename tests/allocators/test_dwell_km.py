@@ -131,3 +131,38 @@ def test_dwell_km__is_registered_and_runs_through_simulate() -> None:
 def test_dwell_km__unknown_option_is_named() -> None:
     with pytest.raises(ValueError, match=r"unknown dwell-km option\(s\) \['per_sectr'\]"):
         allocators.make("dwell-km", per_sectr=2)
+
+
+class FlipForecaster:
+    """Forecasts all the flow in sector 0 on even frames and in sector 1 on odd ones."""
+
+    name = "flip"
+
+    def predict(self, history):  # type: ignore[no-untyped-def]
+        from warehouse_env.types import Forecast
+
+        mean = np.full((6, 10), 0.01)
+        mean[history.num_frames % 2] = 5.0
+        return Forecast(mean, np.zeros_like(mean), frame=history.num_frames)
+
+
+def test_hybrid_km_on_a_dwell_floor__release_margin_keeps_robots_through_a_flip() -> None:
+    scenario = preset_scenario("small", seed=9, **SMALL)
+    metrics = {}
+    for margin in (0, 1):
+        policy = make_dwell_hybrid(FlipForecaster(), fleet_share=0.2, release_margin=margin)
+        metrics[margin] = scenario.simulator().run(policy).metrics
+    # Without a margin every flip pulls the held robots to the other sector: misguided trips
+    # (measured MTR 3.2 % against 2.4 % with a margin of one robot per sector).
+    assert metrics[1].mtr < 0.85 * metrics[0].mtr
+    assert metrics[1].tasks_delivered == metrics[0].tasks_delivered == 300
+
+
+def test_dwell_km__release_margin_leaves_a_static_plan_unchanged() -> None:
+    scenario = preset_scenario("small", seed=9, **SMALL)
+    past = scenario.history(2.0)
+    runs = [
+        scenario.simulator().run(DwellKMAllocator(past=past, release_margin=m)).metrics.to_dict()
+        for m in (0, 1)
+    ]
+    assert runs[0] == runs[1]

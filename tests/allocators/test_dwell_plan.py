@@ -98,6 +98,8 @@ def test_dwell_config__is_validated() -> None:
         DwellConfig(max_per_sector=0)
     with pytest.raises(ValueError, match=r"fleet_share must lie in \[0, 1\]"):
         DwellConfig(fleet_share=1.5)
+    with pytest.raises(ValueError, match="release_margin must be an integer >= 0"):
+        DwellConfig(release_margin=-1)
     with pytest.raises(ValueError, match="calendar must be one of"):
         DwellConfig(calendar="minute")  # type: ignore[arg-type]
 

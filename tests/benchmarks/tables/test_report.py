@@ -53,6 +53,28 @@ def test_paired_reductions__per_scenario_then_mean_and_interval_by_hand(tmp_path
     assert paired["null-km"][:2] == (0.0, 0.0)
 
 
+def test_report__dwell_km_in_a_group_adds_the_paired_column_against_it(tmp_path: Path) -> None:
+    store = _store(tmp_path)
+    dwell = [_row("dwell-km", 10, 1.25), _row("dwell-km", 11, 3.75)]
+    with store.open("a") as handle:
+        handle.write("".join(json.dumps(r) + "\n" for r in dwell))
+    ((_, rows, _),) = load_stores([store])
+    (group,) = policy_groups(rows)
+    against = paired_reductions(group, control_label="dwell-km")
+    # hybrid-km: 100 (1 - 1/1.25) = 20 and 100 (1 - 3/3.75) = 20 -> 20 ± 0
+    assert against["hybrid-km (p) h=10"][:2] == pytest.approx((20.0, 0.0))
+    out = tmp_path / "r.md"
+    assert main(["report", "--results", str(store), "--out", str(out), "--no-plots"]) == 0
+    text = out.read_text()
+    assert "| Policy | MPT (min) | MPT vs null-km (%) | MPT vs dwell-km (%) |" in text
+    assert "| hybrid-km (p) h=10 | 2.00 ± 12.71 | 37.5 ± 158.8 | 20.0 ± 0.0 |" in text
+    # without dwell-km the column is absent (the pages made before it stay as they were)
+    (tmp_path / "b").mkdir()
+    assert main(["report", "--results", str(_store(tmp_path / "b")), "--out", str(out),
+                 "--no-plots"]) == 0  # fmt: skip
+    assert "vs dwell-km" not in out.read_text()
+
+
 def test_report__page_names_store_commit_command_and_share_of_the_oracle(tmp_path: Path) -> None:
     store = _store(tmp_path)
     out = tmp_path / "page" / "results.md"
