@@ -30,7 +30,7 @@ from allocators.dwell_plan import (
     dwell_quotas,
     frame_time,
 )
-from allocators.hybrid_rounds import Forecaster, forecast_history
+from allocators.hybrid_rounds import Forecaster, round_forecast
 from allocators.registry import register
 from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.sim.allocation import AllocationView, Assignment
@@ -119,19 +119,19 @@ class DwellKMAllocator:
         """Expected tasks per sector over the next ``horizon_frames`` frames, from the
         calendar (or the forecaster). # (λ,)"""
         h, lam = self.config.horizon_frames, self._homes.shape[0]
-        if self.oracle:
-            return view.future_counts(h).sum(axis=0).astype(np.float64)
-        if self.forecaster is not None:
-            forecast = self.forecaster.predict(forecast_history(view, self.past))
-            if forecast.num_sectors != lam or forecast.horizon_frames < h:
-                name = getattr(self.forecaster, "name", type(self.forecaster).__name__)
-                raise ValueError(
-                    f"forecaster {name} returned shape {forecast.mean.shape}; {self.name} needs "
-                    f"({lam}, >= {h})"
-                )
+        if self.oracle or self.forecaster is not None:
+            forecast = round_forecast(
+                view,
+                self.forecaster,
+                self.past,
+                oracle=self.oracle,
+                horizon_frames=h,
+                num_sectors=lam,
+            )
             return np.ascontiguousarray(forecast.mean[:, :h]).sum(axis=1)
-        if self._calendar is None or self.past is None:
+        if self._calendar is None:
             return np.ones(lam)
+        assert self.past is not None  # the calendar is made of it
         first = frame_time(self.past, self.past.num_frames + frame)
         return self._calendar.rates(first, h).sum(axis=1)
 
