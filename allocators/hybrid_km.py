@@ -400,6 +400,11 @@ def _make_hybrid(floor: str = "dwell", **kwargs: Any) -> Any:
     if _floor(floor) == "dwell":
         from allocators.dwell_km import make_dwell_hybrid
 
+        if kwargs.get("config") is not None:
+            raise ValueError(
+                "config (a HybridKMConfig) sets the slot formulation: pass floor='none' with it; "
+                "the dwell floor takes DwellConfig fields as options"
+            )
         kwargs.pop("config", None)
         return make_dwell_hybrid(**kwargs)
     return HybridKMAllocator(**kwargs)

@@ -166,3 +166,13 @@ def test_dwell_km__release_margin_leaves_a_static_plan_unchanged() -> None:
         for m in (0, 1)
     ]
     assert runs[0] == runs[1]
+
+
+def test_hybrid_km__a_slot_config_on_the_dwell_floor_is_refused() -> None:
+    from allocators.hybrid_config import HybridKMConfig
+
+    with pytest.raises(ValueError, match="pass floor='none' with it"):
+        allocators.make("hybrid-km", forecaster=FlipForecaster(), config=HybridKMConfig())
+    slots = allocators.make("hybrid-km", forecaster=FlipForecaster(), config=HybridKMConfig(),
+                            floor="none")  # fmt: skip
+    assert type(slots).__name__ == "HybridKMAllocator"
