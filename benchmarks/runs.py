@@ -331,6 +331,7 @@ def fitted_predictor(
         ValueError: It forecasts fewer than ``horizon`` frames.
     """
     import predictors
+    from predictors.neural import NeuralPredictor
 
     if Path(predictor).exists():
         model = predictors.load(predictor)
@@ -346,10 +347,8 @@ def fitted_predictor(
         model.fit(past)
         days = past.num_frames * past.interval_s / 86400.0
         source = f"fitted on {days:g} days of the scenario's past"
-        if "loss" in training_options(predictor, {"loss": train_loss}):
+        if isinstance(model, NeuralPredictor):
             source += f" ({train_loss} loss)"
-    from predictors.neural import NeuralPredictor
-
     if isinstance(model, NeuralPredictor) and model.train_config.mc_samples:
         # The forecast's spread from the validation residuals only: MC-dropout passes make
         # every frame its own forward passes (no batching), about 50x the episode's time.
