@@ -48,30 +48,16 @@ the fleet (0.3 to 0.6)."""
 
 
 def parse_setting(text: str) -> dict[str, Any]:
-    """``"rule=sqrt,per_sector=2"`` -> ``{"rule": "sqrt", "per_sector": 2}`` (numbers cast,
+    """``"rule=sqrt,per_sector=2"`` -> ``{"rule": "sqrt", "per_sector": 2}``: the comma-joined
+    form of ``simulate --option`` (:func:`benchmarks.simulate.parse_options`: numbers cast,
     ``none`` is None).
 
     Raises:
         ValueError: A part without ``=``.
     """
-    out: dict[str, Any] = {}
-    for part in filter(None, text.split(",")):
-        key, sep, value = part.partition("=")
-        if not sep or not key:
-            raise ValueError(f"a setting is key=value[,key=value...]; got {part!r} in {text!r}")
-        out[key.strip()] = _value(value.strip())
-    return out
+    from benchmarks.simulate import parse_options
 
-
-def _value(text: str) -> Any:
-    if text.lower() == "none":
-        return None
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            continue
-    return text
+    return parse_options([part for part in text.split(",") if part])
 
 
 def plan(
