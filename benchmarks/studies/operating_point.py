@@ -79,15 +79,6 @@ def render(
     return header, body, records
 
 
-def _value(text: str) -> Any:
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            continue
-    return text
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--knob", default="misguide_weight", help="a HybridKMConfig field")
@@ -103,7 +94,9 @@ def main() -> None:
 
     if args.knob not in HybridKMConfig.__dataclass_fields__:
         raise SystemExit(f"--knob {args.knob!r} is not a HybridKMConfig field")
-    values = [_value(v) for v in args.values]
+    from benchmarks.simulate import parse_options
+
+    values = [parse_options([f"value={v}"])["value"] for v in args.values]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
