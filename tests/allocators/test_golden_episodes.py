@@ -29,6 +29,10 @@ from warehouse_env.world.warehouse import Warehouse
 
 GOLDEN = Path(__file__).with_name("golden_episodes.json")
 HORIZON = 10
+# Fields added with the traffic model (issue 27): they stay out of the fingerprint, which was
+# recorded before them, and must be zero without traffic (checked in fingerprint).
+TRAFFIC_TRACE_FIELDS = ("seg_blocked_s", "stuck_events")
+TRAFFIC_METRICS = ("blocked_share", "stuck_events")
 
 ALL = ("greedy", "classic-km", "null-km", "oracle-km", "clairvoyant-km")
 # (case name, scenario kind, seed, the policies run on it)
@@ -78,7 +82,11 @@ def fingerprint(scenario: Scenario, policy: str) -> dict[str, Any]:
     """Steps, every metric (exact) and a hash of the whole trace of one episode."""
     result = scenario.simulator().run(_policy(policy, scenario))
     digest = hashlib.sha256()
+    assert not np.asarray(result.trace.seg_blocked_s).any() and result.trace.stuck_events == 0
+    assert all(getattr(result.metrics, name) == 0 for name in TRAFFIC_METRICS)
     for field in dataclasses.fields(result.trace):
+        if field.name in TRAFFIC_TRACE_FIELDS:
+            continue
         value = getattr(result.trace, field.name)
         digest.update(field.name.encode())
         digest.update(
@@ -87,7 +95,9 @@ def fingerprint(scenario: Scenario, policy: str) -> dict[str, Any]:
             else repr(value).encode()
         )
     metrics = {
-        f.name: _hex(getattr(result.metrics, f.name)) for f in dataclasses.fields(result.metrics)
+        f.name: _hex(getattr(result.metrics, f.name))
+        for f in dataclasses.fields(result.metrics)
+        if f.name not in TRAFFIC_METRICS
     }
     return {"steps": result.steps, "metrics": metrics, "trace_sha256": digest.hexdigest()}
 

@@ -246,7 +246,11 @@ class AllocationView:
         open_sector: # (k,) int64
         open_publish_s: # (k,) float64
         open_robot: Robot each open task is assigned to, -1 if none. # (k,) int64
+        robot_current_node: Under traffic, the node each robot stands on now (a loaded robot's
+            too); None without traffic, where a moving robot is between nodes. # (R,) int64
     """
+
+    robot_current_node: np.ndarray | None = None
 
     def __init__(
         self,

@@ -14,6 +14,8 @@ import numpy as np
 
 from warehouse_env.sim.metrics import EpisodeMetrics, Trace
 
+TRAFFIC_MODELS = ("none", "pibt")
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -26,6 +28,10 @@ class SimConfig:
         unload_s: Service time at the drop-off.
         max_duration_s: The episode is cut (truncated) at this time; None = the last publish
             plus one day.
+        traffic: "none" (robots pass through each other, free flow) or "pibt" (one robot per
+            cell, moves planned collision-free by PIBT; :mod:`warehouse_env.sim.traffic`).
+        stuck_s: Under traffic, a robot that gets no nearer its target for this long counts one
+            stuck event (``EpisodeMetrics.stuck_events``).
     """
 
     decision_interval_s: float = 5.0
@@ -33,8 +39,17 @@ class SimConfig:
     load_s: float = 10.0
     unload_s: float = 10.0
     max_duration_s: float | None = None
+    traffic: str = "none"
+    stuck_s: float = 120.0
 
     def __post_init__(self) -> None:
+        if self.traffic not in TRAFFIC_MODELS:
+            raise ValueError(
+                f"SimConfig.traffic must be one of {', '.join(TRAFFIC_MODELS)}; got "
+                f"{self.traffic!r}"
+            )
+        if not (np.isfinite(self.stuck_s) and self.stuck_s > 0):
+            raise ValueError(f"SimConfig.stuck_s must be a finite number > 0; got {self.stuck_s}")
         for name in ("decision_interval_s", "speed_mps"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):

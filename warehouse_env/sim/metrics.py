@@ -21,7 +21,14 @@ where it overlaps the window.
   ``prepositioning_share`` (driving toward a pre-positioning target; ``misguided_share`` is the
   part of it on legs that did not end in a pickup in their target sector) and ``idle_share``
   (standing: idle at a station, or waiting at a pre-positioning target). So
-  ``ERR = idle_share + empty_to_task_share + prepositioning_share``.
+  ``ERR = idle_share + empty_to_task_share + prepositioning_share`` without traffic.
+* **Blocked time** (traffic only, DESIGN 3.4): robot-time spent standing while having a target
+  because another robot is in the way. It is a fifth share, ``blocked_share``, taken out of the
+  loaded, to-task and pre-positioning shares it happened in, so the five still sum to 1; it is 0
+  without traffic, where every other share is as before. ``err`` still counts every loaded
+  second (blocked or not) as loaded, and ``err_pickup`` every second heading to a task (blocked
+  or not), so both keep their meaning across traffic models. ``stuck_events`` counts the times a
+  robot made no progress towards its target for the traffic model's ``stuck_s``.
 * **ERR (pickup)**, ``err_pickup = empty_to_task_share``: the reading of ERR under which the
   paper's Tables III/IV are consistent. There ERR falls in exactly the proportion of MPT on every
   map (small 32.04 -> 14.13 % and 5.082 -> 2.243 min, both x0.441; middle and large likewise),
@@ -74,6 +81,10 @@ class Trace:
         seg_distance_m: Distance driven in the segment. # (num_segments,)
         seg_misled: A pre-positioning segment whose leg did not end in a pickup in its target
             sector. # (num_segments,) bool
+        seg_blocked_s: Seconds of each segment spent waiting for another robot (traffic only;
+            zeros, the default, without traffic). # (num_segments,)
+        stuck_events: Times a robot made no progress towards its target for the traffic
+            model's ``stuck_s`` (0 without traffic).
     """
 
     num_robots: int
@@ -91,8 +102,12 @@ class Trace:
     seg_end_s: np.ndarray
     seg_distance_m: np.ndarray
     seg_misled: np.ndarray
+    seg_blocked_s: np.ndarray | None = None
+    stuck_events: int = 0
 
     def __post_init__(self) -> None:
+        if self.seg_blocked_s is None:
+            object.__setattr__(self, "seg_blocked_s", np.zeros(np.asarray(self.seg_robot).shape[0]))
         n = np.asarray(self.task_publish_s).shape[0]
         for name in (
             "task_sector",
@@ -104,7 +119,14 @@ class Trace:
             if np.asarray(getattr(self, name)).shape != (n,):
                 raise ValueError(f"Trace.{name} must have shape ({n},)")
         s = np.asarray(self.seg_robot).shape[0]
-        for name in ("seg_kind", "seg_start_s", "seg_end_s", "seg_distance_m", "seg_misled"):
+        for name in (
+            "seg_kind",
+            "seg_start_s",
+            "seg_end_s",
+            "seg_distance_m",
+            "seg_misled",
+            "seg_blocked_s",
+        ):
             if np.asarray(getattr(self, name)).shape != (s,):
                 raise ValueError(f"Trace.{name} must have shape ({s},)")
         if (np.asarray(self.seg_end_s) < np.asarray(self.seg_start_s)).any():
@@ -138,6 +160,8 @@ class EpisodeMetrics:
     window_start_s: float
     window_end_s: float
     sector_completion: tuple[float, ...]
+    blocked_share: float = 0.0
+    stuck_events: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (NaN becomes None)."""
@@ -174,12 +198,22 @@ def compute_metrics(trace: Trace) -> EpisodeMetrics:
     kind = np.asarray(trace.seg_kind)
     distance = np.asarray(trace.seg_distance_m, dtype=np.float64)
     in_window = _overlap(start, end, t0, t1)
-    loaded_time = float(in_window[kind == SegmentKind.LOADED].sum())
-    moving_empty_time = float(in_window[kind != SegmentKind.LOADED].sum())
-    to_task_time = float(in_window[kind == SegmentKind.TO_PICKUP].sum())
+    # Blocked seconds inside the window, in proportion to the part of the segment inside it.
+    blocked = np.asarray(trace.seg_blocked_s, dtype=np.float64)
+    if blocked.any():
+        duration = end - start
+        inside = np.divide(in_window, duration, out=np.ones_like(duration), where=duration > 0)
+        blocked = blocked * inside
+    loaded = kind == SegmentKind.LOADED
+    to_task = kind == SegmentKind.TO_PICKUP
     pre = kind == SegmentKind.PREPOSITION
+    misled_pre = pre & np.asarray(trace.seg_misled, dtype=bool)
+    loaded_time = float(in_window[loaded].sum())
+    moving_empty_time = float(in_window[~loaded].sum())
+    to_task_time = float(in_window[to_task].sum())
     preposition_time = float(in_window[pre].sum())
-    misguided_time = float(in_window[pre & np.asarray(trace.seg_misled, dtype=bool)].sum())
+    misguided_time = float(in_window[misled_pre].sum())
+    blocked_time = float(blocked.sum())
     total_distance = float(distance.sum())
     empty_distance = float(distance[kind != SegmentKind.LOADED].sum())
     misled_distance = float(distance[np.asarray(trace.seg_misled, dtype=bool)].sum())
@@ -193,10 +227,10 @@ def compute_metrics(trace: Trace) -> EpisodeMetrics:
         for d, p in zip(delivered_per_sector.tolist(), published_per_sector.tolist(), strict=False)
     )
     shares = {
-        "loaded_share": _ratio(loaded_time, robot_time),
-        "empty_to_task_share": _ratio(to_task_time, robot_time),
-        "prepositioning_share": _ratio(preposition_time, robot_time),
-        "misguided_share": _ratio(misguided_time, robot_time),
+        "loaded_share": _ratio(loaded_time - float(blocked[loaded].sum()), robot_time),
+        "empty_to_task_share": _ratio(to_task_time - float(blocked[to_task].sum()), robot_time),
+        "prepositioning_share": _ratio(preposition_time - float(blocked[pre].sum()), robot_time),
+        "misguided_share": _ratio(misguided_time - float(blocked[misled_pre].sum()), robot_time),
     }
     moving = loaded_time + to_task_time + preposition_time
     idle_share = 1.0 - _ratio(moving, robot_time) if robot_time > 0 else float("nan")
@@ -204,14 +238,14 @@ def compute_metrics(trace: Trace) -> EpisodeMetrics:
         err=1.0 - _ratio(loaded_time, robot_time) if robot_time > 0 else float("nan"),
         mpt_min=float(pickup_delay.mean() / 60.0) if pickup_delay.size else float("nan"),
         mtr=_ratio(misled_distance, total_distance) if total_distance > 0 else 0.0,
-        err_pickup=shares["empty_to_task_share"],
+        err_pickup=_ratio(to_task_time, robot_time),
         idle_share=idle_share,
         **shares,
         throughput_per_h=_ratio(float(done.sum()), window / 3600.0),
         makespan_s=window,
         tasks_delivered=int(done.sum()),
         tasks_total=int(publish.size),
-        utilisation=_ratio(loaded_time + moving_empty_time, robot_time),
+        utilisation=_ratio(loaded_time + moving_empty_time - blocked_time, robot_time),
         wait_mean_s=float(waits.mean()) if waits.size else float("nan"),
         wait_p95_s=float(np.percentile(waits, 95)) if waits.size else float("nan"),
         pickup_p95_s=float(np.percentile(pickup_delay, 95)) if pickup_delay.size else float("nan"),
@@ -220,4 +254,6 @@ def compute_metrics(trace: Trace) -> EpisodeMetrics:
         window_start_s=t0,
         window_end_s=t1,
         sector_completion=completion,
+        blocked_share=_ratio(blocked_time, robot_time) if robot_time > 0 else 0.0,
+        stuck_events=int(trace.stuck_events),
     )

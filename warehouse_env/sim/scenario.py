@@ -41,6 +41,7 @@ from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.flow.merchant_config import TaskFlowConfig
 from warehouse_env.flow.merchants import TaskFlowModel
 from warehouse_env.flow.waves import WaveFlowConfig, WaveFlowModel
+from warehouse_env.sim.factory import make_simulator
 from warehouse_env.sim.simulator import SimConfig, Simulator
 from warehouse_env.types import NodeRole, TaskSet
 from warehouse_env.world.layouts import DEFAULT_LOAD, Preset, check_load, preset
@@ -132,8 +133,8 @@ class Scenario:
     flow_keep: float = 1.0
 
     def simulator(self, config: SimConfig | None = None) -> Simulator:
-        """A fresh simulator of this episode."""
-        return Simulator(self.warehouse, self.tasks, self.robot_start, config)
+        """A fresh simulator of this episode (with traffic when ``config.traffic`` asks)."""
+        return make_simulator(self.warehouse, self.tasks, self.robot_start, config)
 
     def history(self, days: float) -> TaskFlowDataset:
         """Per-sector task counts of the ``days`` days before the episode, at its scale.

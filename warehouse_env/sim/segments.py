@@ -24,8 +24,11 @@ class SegmentLog:
         self.end: list[float] = []
         self.distance: list[float] = []
         self.misled: list[bool] = []
+        self.blocked: list[float] = []  # seconds of the segment spent blocked (traffic only)
 
-    def record(self, r: int, kind: int, start: float, end: float, distance: float) -> int:
+    def record(
+        self, r: int, kind: int, start: float, end: float, distance: float, blocked_s: float = 0.0
+    ) -> int:
         """Records one segment of robot ``r``; returns its id."""
         self.robot.append(r)
         self.kind.append(int(kind))
@@ -33,6 +36,7 @@ class SegmentLog:
         self.end.append(end)
         self.distance.append(distance)
         self.misled.append(False)
+        self.blocked.append(blocked_s)
         return len(self.robot) - 1
 
     def record_many(
@@ -42,6 +46,7 @@ class SegmentLog:
         starts: np.ndarray,
         ends: np.ndarray,
         distances: np.ndarray,
+        blocked_s: np.ndarray | None = None,
     ) -> np.ndarray:
         """Records several segments; returns their ids. # (k,) int64"""
         first = len(self.robot)
@@ -51,6 +56,7 @@ class SegmentLog:
         self.end.extend(ends.tolist())
         self.distance.extend(distances.tolist())
         self.misled.extend([False] * robots.size)
+        self.blocked.extend([0.0] * robots.size if blocked_s is None else blocked_s.tolist())
         return np.arange(first, first + robots.size)
 
 

@@ -87,6 +87,26 @@ class Simulator(SimulatorState):
             return
         state = self.robot_state[robots]
         moving = (state == TO_PICKUP) | (state == PREPOSITIONING)
+        self._close_empty_legs(robots, moving, t)
+        busy = robots[moving]
+        task = self.robot_task[busy]
+        held = task >= 0
+        mine = np.zeros(busy.size, dtype=bool)
+        mine[held] = self.task_robot[task[held]] == busy[held]
+        self.task_robot[task[mine]] = -1
+        self.robot_state[robots] = IDLE
+        self.robot_task[robots] = -1
+        self.robot_sector[robots] = -1
+        self.robot_target_node[robots] = -1
+        self.robot_goal[robots] = -1
+        self.robot_leg_m[robots] = 0.0
+        self.robot_arrived[robots] = False
+        self.robot_hold_until_s[robots] = np.inf
+        self.robot_next_event_s[robots] = np.inf
+
+    def _close_empty_legs(self, robots: np.ndarray, moving: np.ndarray, t: float) -> None:
+        """Records the driven part of the empty legs of ``robots`` stopped at t (``moving``: those
+        on an empty leg) and puts each where it then stands. # robots, moving: (k,)"""
         arrived = moving & self.robot_arrived[robots]
         en_route = robots[moving & ~arrived]
         if en_route.size:
@@ -112,21 +132,6 @@ class Simulator(SimulatorState):
         if at_goal.size:
             self.robot_node[at_goal] = self.robot_goal[at_goal]
             self.robot_ready_s[at_goal] = np.maximum(t, self.robot_ready_s[at_goal])
-        busy = robots[moving]
-        task = self.robot_task[busy]
-        held = task >= 0
-        mine = np.zeros(busy.size, dtype=bool)
-        mine[held] = self.task_robot[task[held]] == busy[held]
-        self.task_robot[task[mine]] = -1
-        self.robot_state[robots] = IDLE
-        self.robot_task[robots] = -1
-        self.robot_sector[robots] = -1
-        self.robot_target_node[robots] = -1
-        self.robot_goal[robots] = -1
-        self.robot_leg_m[robots] = 0.0
-        self.robot_arrived[robots] = False
-        self.robot_hold_until_s[robots] = np.inf
-        self.robot_next_event_s[robots] = np.inf
 
     # ------------------------------------------------------------------ decisions
     def apply(self, assignment: Assignment) -> None:
@@ -217,18 +222,7 @@ class Simulator(SimulatorState):
         if state == TO_PICKUP:
             depart = float(self.robot_ready_s[r])
             self._log.record(r, SEG_TO_PICKUP, depart, t, float(self.robot_leg_m[r]))
-            task = int(self.robot_task[r])
-            if self._pending.count[r]:
-                one = np.array([r])
-                misled = self._pending.misled_by(
-                    one, self.tasks.sector[task], self.tasks.pickup[task]
-                )
-                self._pending.resolve(one, misled)
-            self.task_pickup_s[task] = t
-            self.task_picked_by[task] = r
-            self._picked[task] = True
-            while self._first_open < self._published and self._picked[self._first_open]:
-                self._first_open += 1
+            task = self._pick_up(r, t)
             dropoff = int(self.tasks.dropoff[task])
             carry = float(self.warehouse.distances.between(self.tasks.pickup[task], dropoff))
             done = t + cfg.load_s + self._motion.leg_time(carry) + cfg.unload_s
@@ -274,6 +268,21 @@ class Simulator(SimulatorState):
                 self._pending.resolve(np.array([r]), misled=True)
         else:  # pragma: no cover - idle robots have no events
             self.robot_next_event_s[r] = np.inf
+
+    def _pick_up(self, r: int, t: float) -> int:
+        """Robot r reaches its task's pickup at t: the pickup and the MTR verdict of its pending
+        pre-positioning legs are recorded; returns the task."""
+        task = int(self.robot_task[r])
+        if self._pending.count[r]:
+            one = np.array([r])
+            misled = self._pending.misled_by(one, self.tasks.sector[task], self.tasks.pickup[task])
+            self._pending.resolve(one, misled)
+        self.task_pickup_s[task] = t
+        self.task_picked_by[task] = r
+        self._picked[task] = True
+        while self._first_open < self._published and self._picked[self._first_open]:
+            self._first_open += 1
+        return task
 
     def _claimable_at(self, node: int, t: float) -> int:
         """The first task published at ``node`` during the current step by time ``t`` that no

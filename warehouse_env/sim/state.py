@@ -90,6 +90,7 @@ class SimulatorState:
         self._published = 0  # tasks [0, _published) are published
         self._first_open = 0  # tasks before this index are all picked up
         self.delivered = 0
+        self.stuck_events = 0  # traffic only: see TrafficSimulator
         self._log = SegmentLog()
         self._pending = PendingLegs(r, self._log)
         self._publish(0.0)
@@ -207,6 +208,8 @@ class SimulatorState:
             seg_end_s=np.asarray(log.end, dtype=np.float64),
             seg_distance_m=np.asarray(log.distance, dtype=np.float64),
             seg_misled=np.asarray(misled, dtype=bool),
+            seg_blocked_s=np.asarray(log.blocked, dtype=np.float64),
+            stuck_events=self.stuck_events,
         )
 
     def metrics(self) -> EpisodeMetrics:

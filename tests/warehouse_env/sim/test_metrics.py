@@ -114,3 +114,34 @@ def test_metrics__robot_time_decomposition_matches_hand_computation_and_sums_to_
     total = m.idle_share + m.empty_to_task_share + m.prepositioning_share + m.loaded_share
     assert total == pytest.approx(1.0)
     assert m.err == pytest.approx(m.idle_share + m.empty_to_task_share + m.prepositioning_share)
+
+
+def test_metrics__blocked_time_is_a_fifth_share_taken_out_of_the_legs_it_happened_in() -> None:
+    trace = two_robot_trace()
+    # Robot 0 waits 6 s for another robot on its first empty leg and 4 s loaded; robot 1 waits
+    # 8 s on its last pre-positioning leg (90-110 s), of which half is inside the window.
+    blocked = np.array([6.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 8.0])
+    m = compute_metrics(Trace(**{**vars(trace), "seg_blocked_s": blocked}))
+    assert m.blocked_share == pytest.approx((6 + 4 + 4) / 200)
+    assert m.loaded_share == pytest.approx((120 - 4) / 200)
+    assert m.empty_to_task_share == pytest.approx((40 - 6) / 200)
+    assert m.prepositioning_share == pytest.approx((30 - 4) / 200)
+    assert m.idle_share == pytest.approx(10 / 200)
+    total = (
+        m.idle_share
+        + m.empty_to_task_share
+        + m.prepositioning_share
+        + m.loaded_share
+        + m.blocked_share
+    )
+    assert total == pytest.approx(1.0)
+    # err and err_pickup count blocked seconds with the leg they happened in.
+    assert m.err == pytest.approx(1 - 120 / 200)
+    assert m.err_pickup == pytest.approx(40 / 200)
+    assert m.utilisation == pytest.approx((200 - 10 - 14) / 200)
+
+
+def test_trace__rejects_blocked_seconds_of_the_wrong_shape() -> None:
+    trace = two_robot_trace()
+    with pytest.raises(ValueError, match="seg_blocked_s"):
+        Trace(**{**vars(trace), "seg_blocked_s": np.zeros(3)})
