@@ -15,6 +15,7 @@ import sys
 from typing import Any
 
 from warehouse_env.flow.profiles import FLOWS
+from warehouse_env.sim.config import TRAFFIC_MODELS
 from warehouse_env.world.layouts import DEFAULT_LOAD, LOADS, PRESETS
 from warehouse_env.world.warehouse import Warehouse
 
@@ -94,4 +95,16 @@ def add_flow_arg(parser: argparse.ArgumentParser) -> None:
         default="wave",
         help="task flow: wave (the default: orders released by the WMS in paced waves) or "
         "poisson (the legacy non-homogeneous Poisson flow, to reproduce earlier results)",
+    )
+
+
+def add_traffic_arg(parser: argparse.ArgumentParser) -> None:
+    """``--traffic``: the simulator's traffic model."""
+    parser.add_argument(
+        "--traffic",
+        choices=TRAFFIC_MODELS,
+        default="none",
+        help="traffic model: none (the default: robots pass through each other) or pibt (one "
+        "robot per cell, moves planned collision-free by PIBT; blocked_share says what "
+        "waiting for each other cost)",
     )

@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cli_args import add_load_arg, progress_wanted
+from benchmarks.cli_args import add_load_arg, add_traffic_arg, progress_wanted
 from benchmarks.runs import DEFAULT_PREDICTOR, run_policy, training_options
+from warehouse_env.sim.config import SimConfig
 from warehouse_env.sim.scenario import preset_scenario
 from warehouse_env.world.layouts import LOADS, PRESETS, check_load
 from warehouse_env.world.warehouse import Warehouse
@@ -51,13 +52,15 @@ TABLE_COLUMNS = (
     ("makespan_s", "makespan h", "{:.2f}"),
     ("sim_wall_s", "wall s", "{:.1f}"),
 )
+# Under traffic: robot-time spent waiting for another robot, and robots that got stuck.
+TRAFFIC_COLUMNS = (("blocked_share", "blocked %", "{:.1f}"), ("stuck_events", "stuck", "{}"))
 
 
 def _cell(key: str, fmt: str, row: dict[str, Any]) -> str:
     value = row.get(key)
     if value is None:
         return "-"
-    if key in ("err", "err_pickup", "mtr", "utilisation"):
+    if key in ("err", "err_pickup", "mtr", "utilisation", "blocked_share"):
         value = 100.0 * value
     if key == "makespan_s":
         value = value / 3600.0
@@ -65,8 +68,11 @@ def _cell(key: str, fmt: str, row: dict[str, Any]) -> str:
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
-    headers = [title for _, title, _ in TABLE_COLUMNS]
-    cells = [[_cell(key, fmt, row) for key, _, fmt in TABLE_COLUMNS] for row in rows]
+    columns: tuple[tuple[str, str, str], ...] = TABLE_COLUMNS
+    if any(row.get("traffic", "none") != "none" for row in rows):
+        columns = (*TABLE_COLUMNS[:-1], *TRAFFIC_COLUMNS, TABLE_COLUMNS[-1])
+    headers = [title for _, title, _ in columns]
+    cells = [[_cell(key, fmt, row) for key, _, fmt in columns] for row in rows]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, h in enumerate(headers)]
     print("  ".join(h.rjust(w) for h, w in zip(headers, widths, strict=False)))
     for c in cells:
@@ -182,7 +188,8 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
     progress = progress_wanted(args)
     check_load(args.load)
     print(
-        f"warehouse-bench quickstart: preset '{args.preset}', seed {args.seed}, load {args.load}",
+        f"warehouse-bench quickstart: preset '{args.preset}', seed {args.seed}, load {args.load}"
+        + (f", traffic {args.traffic}" if args.traffic != "none" else ""),
         file=sys.stderr,
     )
     warehouse = Warehouse.from_preset(args.preset, progress=progress)
@@ -217,6 +224,7 @@ def cmd_quickstart(args: argparse.Namespace) -> int:
             horizon=args.horizon,
             history_days=args.history_days,
             record=out_dir / f"{policy}.rec" if policy in REPLAYED else None,
+            sim_config=SimConfig(traffic=args.traffic),
         )
         if policy == "hybrid-km":
             row["policy_label"] = label
@@ -293,6 +301,7 @@ def add_quickstart_parser(sub: Any) -> None:
         "--history-days", type=float, default=7.0, help="days of past task flow to train on"
     )
     quick.add_argument("--horizon", type=int, default=10, help="prediction horizon, frames")
+    add_traffic_arg(quick)
     quick.add_argument("--out", default="results/quickstart", help="output folder")
     quick.add_argument("--json", action="store_true", help="print one JSON object only")
     quick.set_defaults(func=cmd_quickstart)

@@ -9,7 +9,13 @@ from typing import Any, cast
 import numpy as np
 
 import allocators
-from benchmarks.cli_args import add_load_arg, add_map_args, print_json, progress_wanted
+from benchmarks.cli_args import (
+    add_load_arg,
+    add_map_args,
+    add_traffic_arg,
+    print_json,
+    progress_wanted,
+)
 from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS
 from warehouse_env.world.layouts import check_load
 from warehouse_env.world.warehouse import Warehouse
@@ -37,6 +43,7 @@ def add_render_parser(sub: Any) -> None:
     render.add_argument("--tasks", type=int)
     render.add_argument("--window-h", type=float)
     add_load_arg(render)
+    add_traffic_arg(render)
     render.add_argument("--max-open-tasks", type=int, default=256)
     render.add_argument("--out", required=True, metavar="FILE.gif")
     render.add_argument("--json", action="store_true", help="print one JSON object")
@@ -73,6 +80,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         max_open_tasks=args.max_open_tasks,
         render_mode="rgb_array",
         warehouse=warehouse,
+        traffic=args.traffic,
     )
     policy = cast(Callable[[dict[str, np.ndarray]], np.ndarray], allocators.make(args.policy))
     obs, _ = env.reset(options={"scenario_seed": args.seed})

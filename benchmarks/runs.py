@@ -173,7 +173,18 @@ def run_on_scenario(
         "robots": scenario.config.robots,
         "tasks": scenario.config.tasks,
         "arrival_window_s": scenario.config.arrival_window_s,
+        # Only traffic enters the identity, so rows without it keep the keys they had.
+        **({"traffic": sim_config.traffic} if sim_config and sim_config.traffic != "none" else {}),
     }
+    is_agent = policy.startswith("ppo:") or policy.partition(":")[0] in (
+        "residual-ppo",
+        "maskable-ppo",
+    )
+    if is_agent and "traffic" in identity:
+        raise ValueError(
+            f"{policy}: trained agents play through their env without traffic here; run them "
+            "with --traffic none"
+        )
     if policy.startswith("ppo:"):
         if record is not None:
             raise ValueError("--record does not apply to ppo: policies (they run in the env)")

@@ -10,6 +10,7 @@ from benchmarks.cli_args import (
     add_flow_arg,
     add_load_arg,
     add_map_args,
+    add_traffic_arg,
     print_json,
     progress_wanted,
 )
@@ -52,6 +53,7 @@ def add_simulate_parser(sub: Any) -> None:
     )
     add_load_arg(simulate)
     add_flow_arg(simulate)
+    add_traffic_arg(simulate)
     simulate.add_argument(
         "--option",
         action="append",
@@ -140,7 +142,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         map_file=args.map,
         sectors=args.sectors,
         connectivity=args.connectivity,
-        sim_config=SimConfig(decision_interval_s=args.decision_interval_s),
+        sim_config=SimConfig(decision_interval_s=args.decision_interval_s, traffic=args.traffic),
         progress=progress_wanted(args),
         max_steps=args.max_steps,
         predictor=args.predictor,

@@ -33,6 +33,7 @@ from typing import Any, cast
 import numpy as np
 
 from warehouse_env.flow.common import FlowName, check_flow
+from warehouse_env.sim.config import SimConfig
 
 __all__ = ["FLOW_FRAMES", "FLOW_SECTORS", "checkpoint_path", "execute", "flow_sample_path"]
 
@@ -120,6 +121,12 @@ def flow_fields(flow: str) -> dict[str, Any]:
     flow of every cell stored before the wave flow existed (a cell without it is a Poisson one;
     :func:`cell_flow` reads it back)."""
     return {} if flow == "poisson" else {"flow": flow}
+
+
+def traffic_fields(traffic: str) -> dict[str, Any]:
+    """The key field of a simulated cell's traffic model: none for ``"none"`` (every cell stored
+    before traffic existed ran without it), else ``{"traffic": traffic}``."""
+    return {} if traffic == "none" else {"traffic": traffic}
 
 
 def cell_flow(config: dict[str, Any]) -> FlowName:
@@ -302,6 +309,7 @@ def _simulate(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         # the loss was a setting were MAE fits).
         train_loss=cell.get("train_loss", "mae"),
         options=cell.get("options"),
+        sim_config=SimConfig(traffic=cell.get("traffic", "none")),
     )
     return {k: v for k, v in row.items() if k not in _NOT_METRICS}
 

@@ -40,8 +40,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli_args import add_traffic_arg
 from benchmarks.tables.ablation import plan_table6, render_table6
-from benchmarks.tables.cells import flow_fields, map_fields, prepare_maps
+from benchmarks.tables.cells import flow_fields, map_fields, prepare_maps, traffic_fields
 from benchmarks.tables.headroom import plot_table5, render_table5
 from benchmarks.tables.plans import (
     BUILTIN_POLICIES,
@@ -168,6 +169,7 @@ def add_tables_parser(sub: Any) -> None:
         help="task flow of every scenario and synthetic data set: wave (the default: orders "
         "released by the WMS in paced waves) or poisson (the legacy flow of earlier results)",
     )
+    add_traffic_arg(parser)
     parser.add_argument("--lifelong-days", type=float, help="override Table IV's days")
     parser.add_argument("--dataset-days", type=float, help="override Table II's data set days")
     parser.add_argument("--epochs", type=int, help="override Table II's training epochs")
@@ -256,6 +258,8 @@ def run_tables(args: argparse.Namespace) -> int:
             return
         for cell in cells:  # every scenario and data set of this run follows --flow
             cell.update(flow_fields(scale.flow))
+            if cell["kind"] in ("simulate", "lifelong"):  # and every episode --traffic
+                cell.update(traffic_fields(args.traffic))
             if "map" in cell:
                 cell.update(map_fields(cell["map"]))  # a map file's fleet; nothing for presets
         prepare_maps(list(cells))  # map files' loads measured once, here, not in each worker

@@ -41,6 +41,16 @@ METRICS = (
     ("mpt_min", "MPT (min)", 1.0),
     ("mtr", "MTR (%)", 100.0),
 )
+# Robot-time spent waiting for another robot: shown when a table's runs had traffic.
+BLOCKED = ("blocked_share", "blocked (%)", 100.0)
+
+
+def metrics_for(rows: Sequence[dict[str, Any]]) -> tuple[tuple[str, str, float], ...]:
+    """The metric rows of Tables III and IV: :data:`METRICS`, and blocked time under traffic."""
+    traffic = any(r["config"].get("traffic", "none") != "none" for r in rows)
+    return (*METRICS, BLOCKED) if traffic else METRICS
+
+
 POLICY_ORDER = (
     "classic-km",
     "null-km",
@@ -193,7 +203,7 @@ def aggregate(rows: Sequence[dict[str, Any]]) -> dict[Key, dict[str, Any]]:
     out: dict[Key, dict[str, Any]] = {}
     for key, members in groups.items():
         stats: dict[str, Any] = {}
-        for metric, _, factor in METRICS:
+        for metric, _, factor in (*METRICS, BLOCKED):
             values = scenario_means(members, metric, factor)
             stats[metric] = (*mean_ci(values), len(values)) if values else None
         out[key] = stats
@@ -255,7 +265,7 @@ def render_table3(
         columns += [(m, None)] + [(m, h) for h in hs]
         header += [f"{m} -"] + [f"{m} h={h}" for h in hs]
     body: list[list[Cell | str]] = []
-    for metric, title, _ in METRICS:
+    for metric, title, _ in metrics_for(rows):
         grid: dict[tuple[str, tuple[str, int | None]], tuple[float, float, int]] = {}
         for label in labels:
             for col in columns:
@@ -287,10 +297,11 @@ def render_table4(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     most = n_max(agg)
     cut = truncated(rows)
     keys = sorted(agg, key=lambda k: (policy_order(k[1]), k[2] or 0))
-    header = ["Policy"] + [title for _, title, _ in METRICS]
+    shown = metrics_for(rows)
+    header = ["Policy"] + [title for _, title, _ in shown]
     ranked = [k for k in keys if not _is_reference(k[1])]
     marks: dict[str, dict[Key, str]] = {}
-    for metric, _, _ in METRICS:
+    for metric, _, _ in shown:
         scored = [k for k in ranked if agg[k][metric] is not None]
         marks[metric] = dict(
             zip(scored, mark_best([agg[k][metric][0] for k in scored]), strict=True)
@@ -298,7 +309,7 @@ def render_table4(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     body: list[list[Cell | str]] = []
     for k in keys:
         line: list[Cell | str] = [k[1] + (f" h={k[2]}" if k[2] else "")]
-        for metric, _, _ in METRICS:
+        for metric, _, _ in shown:
             mark = "reference" if _is_reference(k[1]) else marks[metric].get(k, "")
             line.append(stat_cell(agg[k][metric], most, mark, k in cut))
         body.append(line)
@@ -312,7 +323,7 @@ def table_records(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         aggregate(rows).items(), key=lambda kv: (kv[0][0], policy_order(kv[0][1]), kv[0][2] or 0)
     ):
         record: dict[str, Any] = {"map": map_name, "policy": label, "horizon": horizon}
-        for metric, _, factor in METRICS:
+        for metric, _, factor in metrics_for(rows):
             stat = stats[metric]
             unit = "percent" if factor == 100.0 else "min"
             record[metric] = (

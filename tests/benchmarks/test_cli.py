@@ -196,3 +196,27 @@ def test_cli__quickstart_compares_foresight_with_its_control_and_bounds(
     assert rows["classic-km"]["mpt_min"] < rows["greedy"]["mpt_min"]
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert [row["policy"] for row in saved][:2] == ["greedy", "classic-km"]
+
+
+def test_cli__simulate_with_traffic_names_it_and_reports_blocked_time(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    args = ("simulate", "--policy", "classic-km", "--tasks", "200", "--window-h", "0.3", "--json")
+    free = run_json(capsys, *args)
+    traffic = run_json(capsys, *args, "--traffic", "pibt")
+    assert "traffic" not in free and free["blocked_share"] == 0.0
+    assert traffic["traffic"] == "pibt"
+    assert traffic["tasks_delivered"] == traffic["tasks_total"] == 200
+    assert traffic["blocked_share"] > 0.0
+
+
+def test_cli__simulate_table_shows_blocked_time_only_under_traffic(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from benchmarks.cli import main
+
+    args = ["simulate", "--policy", "greedy", "--tasks", "100", "--window-h", "0.2"]
+    assert main(args) == 0
+    assert "blocked %" not in capsys.readouterr().out
+    assert main([*args, "--traffic", "pibt"]) == 0
+    assert "blocked %" in capsys.readouterr().out

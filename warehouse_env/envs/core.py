@@ -79,6 +79,9 @@ class EnvConfig:
         wait_penalty: Reward penalty per waiting task per step, relative to one empty robot.
         max_episode_steps: Truncation (TimeLimit) after this many steps; None = the arrival
             window plus 4 hours.
+        traffic: The simulator's traffic model, "none" (free flow) or "pibt" (one robot per
+            cell, planned collision-free; :mod:`warehouse_env.sim.traffic`). The spaces are the
+            same under both.
     """
 
     preset: str = "small"
@@ -95,8 +98,10 @@ class EnvConfig:
     node_candidates: int = 2
     wait_penalty: float = 0.1
     max_episode_steps: int | None = None
+    traffic: str = "none"
 
     def __post_init__(self) -> None:
+        SimConfig(decision_interval_s=self.decision_interval_s, traffic=self.traffic)
         if self.map_file is None and self.preset not in PRESETS:
             raise ValueError(f"unknown preset {self.preset!r}; known presets: {', '.join(PRESETS)}")
         if self.map_file is not None and not resolve_map_path(self.map_file).exists():
@@ -212,7 +217,9 @@ class DecisionCore:
         self.config = config  # a map file's window resolved: the adapters adopt this config
         self.warehouse = warehouse
         self.scenario_config = config.scenario_config()
-        self.sim_config = SimConfig(decision_interval_s=config.decision_interval_s)
+        self.sim_config = SimConfig(
+            decision_interval_s=config.decision_interval_s, traffic=config.traffic
+        )
         self.num_robots = self.scenario_config.robots
         self.num_sectors = warehouse.sectors.num_sectors
         self.num_slots = config.max_open_tasks

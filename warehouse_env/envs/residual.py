@@ -50,8 +50,9 @@ class SectorsEnvConfig:
 
     Attributes:
         preset, map_file, sectors, robots, tasks, arrival_window_s, load, decision_interval_s,
-            frame_s, horizon_frames: The world, as in :class:`~warehouse_env.envs.core.EnvConfig`
-            (``horizon_frames``: the forecast horizon of a predictor wrapper).
+            frame_s, horizon_frames, traffic: The world, as in
+            :class:`~warehouse_env.envs.core.EnvConfig` (``horizon_frames``: the forecast
+            horizon of a predictor wrapper; ``traffic``: "none" or "pibt").
         max_held_per_sector: ``H``: a sector's target is ``0 .. H`` held robots.
         max_episode_steps: Truncation after this many steps (frames); None = the arrival window
             plus 4 hours.
@@ -69,6 +70,7 @@ class SectorsEnvConfig:
     horizon_frames: int = 10
     max_held_per_sector: int = 2
     max_episode_steps: int | None = None
+    traffic: str = "none"
 
     def __post_init__(self) -> None:
         self.env_config()  # validates the world settings

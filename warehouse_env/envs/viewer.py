@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from warehouse_env.sim.traffic import TrafficSimulator
 from warehouse_env.types import NodeRole, RobotState
 from warehouse_env.world.warehouse import Warehouse
 
@@ -107,7 +108,8 @@ class Viewer:
         open_ids = sim.open_task_ids()
         dot = max(1, self.scale // 2)
         self._paint(image, sim.tasks.pickup[open_ids], TASK, dot, offset=(self.scale - dot) // 2)
-        node, _ = sim.robot_positions()
+        # Under traffic every robot stands on a cell (loaded ones too); else where it next is.
+        node = sim.tick_node if isinstance(sim, TrafficSimulator) else sim.robot_positions()[0]
         size = max(2, int(self.scale * 1.6))
         for state, colour in ROBOT_COLOURS.items():
             mine = np.flatnonzero(sim.robot_state == state)

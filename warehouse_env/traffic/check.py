@@ -18,6 +18,8 @@ import numpy as np
 
 from warehouse_env.world.roadmap import Roadmap
 
+CHUNK_TICKS = 2048  # ticks checked at once
+
 
 class PlanError(ValueError):
     """A traffic plan breaks a rule; the message names the tick, the robots and the nodes."""
@@ -70,31 +72,48 @@ def check_plan(roadmap: Roadmap, tick_nodes: np.ndarray) -> PlanSummary:
             )
     if ticks == 0 or robots == 0:
         return PlanSummary(ticks=ticks, robots=robots, moves=0, waits=0)
-    plan = plan.astype(np.int64)
-    order = np.argsort(plan, axis=1, kind="stable")
-    ranked = np.take_along_axis(plan, order, axis=1)
+    edges = np.unique(roadmap.edge_sources.astype(np.int64) * n + roadmap.indices.astype(np.int64))
+    moves = 0
+    for lo in range(0, ticks, CHUNK_TICKS):  # chunks bound the memory of a long plan
+        hi = min(lo + CHUNK_TICKS, ticks)
+        part = plan[lo : min(hi + 1, ticks)].astype(np.int64)  # and the next chunk's first tick
+        moves += _check_chunk(roadmap, part, lo, hi - lo, edges)
+    transitions = (ticks - 1) * robots
+    return PlanSummary(ticks=ticks, robots=robots, moves=moves, waits=transitions - moves)
+
+
+def _check_chunk(
+    roadmap: Roadmap, part: np.ndarray, offset: int, rows: int, edges: np.ndarray
+) -> int:
+    """Checks ticks ``offset .. offset + rows - 1`` of a plan (``part`` holds them and, when
+    there is one, the tick after) and returns the moves out of them."""
+    n = roadmap.num_nodes
+    own = part[:rows]
+    order = np.argsort(own, axis=1, kind="stable")
+    ranked = np.take_along_axis(own, order, axis=1)
     same = ranked[:, 1:] == ranked[:, :-1]
     if same.any():
         t, j = (int(x) for x in np.argwhere(same)[0])
         a, b = sorted((int(order[t, j]), int(order[t, j + 1])))
-        node = int(plan[t, a])
+        node = int(own[t, a])
         raise PlanError(
-            f"tick {t}: vertex conflict, robots {a} and {b} both on node {node} "
+            f"tick {offset + t}: vertex conflict, robots {a} and {b} both on node {node} "
             f"({roadmap.describe_node(node)})"
         )
-    src, dst = plan[:-1], plan[1:]
+    src, dst = part[:-1], part[1:]
+    if src.shape[0] == 0:
+        return 0
     moved = src != dst
     t_of, r_of = np.nonzero(moved)
     code = src[moved] * n + dst[moved]
-    edges = np.unique(roadmap.edge_sources.astype(np.int64) * n + roadmap.indices.astype(np.int64))
-    pos = np.minimum(np.searchsorted(edges, code), edges.size - 1)
+    pos = np.minimum(np.searchsorted(edges, code), max(edges.size - 1, 0))
     off_edge = edges[pos] != code if edges.size else np.ones(code.size, dtype=bool)
     if off_edge.any():
         i = int(np.flatnonzero(off_edge)[0])
         t, r = int(t_of[i]), int(r_of[i])
         raise PlanError(
-            f"ticks {t}->{t + 1}: robot {r} jumps from node {int(src[t, r])} to node "
-            f"{int(dst[t, r])}, which no roadmap edge joins in that direction"
+            f"ticks {offset + t}->{offset + t + 1}: robot {r} jumps from node {int(src[t, r])} "
+            f"to node {int(dst[t, r])}, which no roadmap edge joins in that direction"
         )
     # A swap: robot a's move (u -> v) in a tick is robot b's move (v -> u) in the same tick.
     move_key = t_of * (n * n) + code
@@ -106,8 +125,7 @@ def check_plan(roadmap: Roadmap, tick_nodes: np.ndarray) -> PlanSummary:
         t = int(t_of[i])
         a, b = sorted((int(r_of[i]), int(r_of[j])))
         raise PlanError(
-            f"ticks {t}->{t + 1}: edge conflict, robots {a} and {b} swap nodes "
+            f"ticks {offset + t}->{offset + t + 1}: edge conflict, robots {a} and {b} swap nodes "
             f"{int(src[t, a])} and {int(src[t, b])}"
         )
-    moves = int(moved.sum())
-    return PlanSummary(ticks=ticks, robots=robots, moves=moves, waits=moved.size - moves)
+    return int(moved.sum())

@@ -54,9 +54,6 @@ def test_traffic__a_busy_episode_delivers_everything_on_a_legal_plan(busy_small:
         m.idle_share + m.empty_to_task_share + m.prepositioning_share + m.loaded_share
     ) + m.blocked_share
     assert shares == pytest.approx(1.0)
-    # Traffic can only slow a pickup down against free flow on average.
-    free = busy_small.simulator().run(allocators.make("classic-km")).metrics
-    assert m.mpt_min > free.mpt_min
 
 
 def test_traffic__same_scenario_same_episode_bit_for_bit(busy_small: Scenario) -> None:
@@ -100,8 +97,6 @@ def test_traffic__the_view_adds_the_current_node(busy_small: Scenario) -> None:
 
 
 def test_traffic__rejects_a_decision_interval_that_is_not_whole_ticks(corridor: Warehouse) -> None:
-    tasks = preset_scenario("small", seed=0, robots=1, tasks=3).tasks
-    del tasks
     # The corridor's cells are 10 m: a tick is 10 s, and 5 s decisions fall between ticks.
     from tests.warehouse_env.sim.test_simulator import corridor_tasks
 

@@ -70,3 +70,15 @@ def test_check_plan__rejects_nodes_off_the_map_and_bad_shapes(line: Roadmap) -> 
         check_plan(line, np.array([0, 1]))
     with pytest.raises(PlanError, match="node ids"):
         check_plan(line, np.array([[0.5]]))
+
+
+def test_check_plan__finds_a_swap_across_a_chunk_boundary(
+    line: Roadmap, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from warehouse_env.traffic import check
+
+    monkeypatch.setattr(check, "CHUNK_TICKS", 2)  # ticks 0-1, then 2-3: the swap is 2 -> 3
+    with pytest.raises(PlanError, match=r"ticks 2->3: edge conflict, robots 0 and 1 swap"):
+        check_plan(line, np.array([[0, 3], [0, 3], [1, 2], [2, 1]]))
+    summary = check_plan(line, np.array([[0, 3], [1, 3], [2, 3], [1, 3], [1, 2]]))
+    assert (summary.moves, summary.waits) == (4, 4)
