@@ -53,7 +53,7 @@ PANEL_ARRAYS = (
     "leg_path_node",
     "leg_path_m",
 )
-OPTIONAL_ARRAYS = ("forecast_step", "forecast_sum")
+OPTIONAL_ARRAYS = ("forecast_step", "forecast_sum", "tick_nodes", "tick_blocked")
 TAGS = {"float64": "f8", "float32": "f4", "int32": "i4", "int16": "i2", "int8": "i1", "uint8": "u1"}
 
 

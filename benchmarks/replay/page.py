@@ -8,11 +8,14 @@ state with a line to their target, and the ends of pre-positioning legs for two 
 ring: guided, red cross: misguided). Charts below: open tasks and rolling mean pickup time of
 every recording, and each recording's robot-time shares by state.
 
+Under traffic (a recording with ``tick_nodes``) robots move cell by cell as planned and a robot
+blocked by another is ringed in black.
+
 ``window.replay`` lets tests and users drive it: ``panelCount()``, ``robotCount(p)`` (robots
-drawn in panel ``p`` in the last frame), ``time()``, ``setTime(t)``, ``setStep(k)``, ``play()``,
-``pause()``, ``playing()``, ``worldToPixel(p, x, y)``, ``robotPixel(p, r)``, ``stateColour(s)``,
-``select(p, r)`` and ``benchmark(ms)`` (a promise of the frames per second reached and the draw
-time while playing).
+drawn in panel ``p`` in the last frame), ``blockedCount(p)`` (of them, ringed as blocked),
+``time()``, ``setTime(t)``, ``setStep(k)``, ``play()``, ``pause()``, ``playing()``,
+``worldToPixel(p, x, y)``, ``robotPixel(p, r)``, ``stateColour(s)``, ``select(p, r)`` and
+``benchmark(ms)`` (a promise of the frames per second reached and the draw time while playing).
 """
 
 TEMPLATE = r"""<!DOCTYPE html>
@@ -177,8 +180,21 @@ function stepAt(q, t) {
   while (lo < hi) { const mid = (lo + hi + 1) >> 1; if (s[mid] <= t) lo = mid; else hi = mid - 1; }
   return lo;
 }
+function tickAt(q, t) {  // under traffic: the tick at t, and how far into it
+  const last = q.a.tick_nodes.length / q.R - 1;
+  const f = Math.max(0, Math.min(last, t / q.meta.tick_s));
+  const i0 = Math.floor(f);
+  return [i0, Math.min(i0 + 1, last), f - i0];
+}
 function robotPosition(q, r, t, out) {
   const a = q.a;
+  if (a.tick_nodes) {  // traffic: cell by cell, as planned
+    const [i0, i1, w] = tickAt(q, t);
+    const n0 = a.tick_nodes[i0 * q.R + r], n1 = a.tick_nodes[i1 * q.R + r];
+    out[0] = map.node_xy[2 * n0] * (1 - w) + map.node_xy[2 * n1] * w;
+    out[1] = map.node_xy[2 * n0 + 1] * (1 - w) + map.node_xy[2 * n1 + 1] * w;
+    return -1;
+  }
   let lo = q.legLo[r], hi = q.legHi[r] - 1;
   if (hi < lo || a.leg_start_s[lo] > t) {
     const n = a.robot_start[r];
@@ -258,12 +274,21 @@ function drawPanel(q, t) {
       g.lineTo(wx(map.node_xy[2 * target]), wy(map.node_xy[2 * target + 1])); g.stroke();
     }
   }
-  let drawn = 0;
+  let drawn = 0, blocked = 0;
+  const blockedRow = a.tick_blocked && a.tick_blocked.length
+    ? Math.min(tickAt(q, t)[0], a.tick_blocked.length / q.R - 1) * q.R : -1;
   for (let r = 0; r < q.R; r++) {
     g.fillStyle = rgb(STATE_COLOURS[a.robot_state[row + r]]);
     g.beginPath(); g.arc(q.pos[2 * r], q.pos[2 * r + 1], radius, 0, 2 * Math.PI); g.fill();
+    if (blockedRow >= 0 && a.tick_blocked[blockedRow + r]) {  // waiting for another robot
+      g.strokeStyle = "#000"; g.lineWidth = 2; g.beginPath();
+      g.arc(q.pos[2 * r], q.pos[2 * r + 1], radius + 2, 0, 2 * Math.PI); g.stroke();
+      g.lineWidth = 1;
+      blocked++;
+    }
     drawn++;
   }
+  q.blocked = blocked;
   if (q.selected >= 0) {
     g.strokeStyle = "#000"; g.lineWidth = 2; g.beginPath();
     g.arc(q.pos[2 * q.selected], q.pos[2 * q.selected + 1], radius + 3, 0, 2 * Math.PI);
@@ -450,6 +475,7 @@ function benchmark(ms) {
 window.replay = {
   panelCount: () => panels.length,
   robotCount: (p) => panels[p].drawn,
+  blockedCount: (p) => panels[p].blocked,
   recordedRobots: (p) => panels[p].R,
   time: () => clock, setTime, setStep, play, pause, playing: () => playing,
   step: (p) => panels[p].step,

@@ -45,11 +45,15 @@ map: ``node_xy``       (nodes, 2) f32   node coordinates, metres
 ``forecast_step``      (F,) i32         snapshot at which a forecast was made (only when the
 ``forecast_sum``       (F, λ) f32       policy exposes ``last_forecast``): expected tasks per
                                         sector summed over its horizon
+``tick_nodes``         (K+1, R) i32     under traffic only (meta ``traffic``, ``tick_s``): the
+                                        node of every robot at every tick, the start included
+``tick_blocked``       (K, R) u1        under traffic only: robots blocked in each tick
 =====================  ===============  =====================================================
 
 A robot's position at time ``t`` (:meth:`Recording.positions`) follows its last leg that
 started by ``t``: ``min((t - move_s) * speed, path end)`` metres along the leg's path, at the
-start node before its first leg.
+start node before its first leg. Under traffic it is read from ``tick_nodes`` instead: the robot
+moves cell by cell, between its nodes of the ticks around ``t``.
 """
 
 from __future__ import annotations
@@ -67,6 +71,7 @@ from warehouse_env.recording.legs import build_legs
 from warehouse_env.sim.allocation import Allocator
 from warehouse_env.sim.metrics import compute_metrics
 from warehouse_env.sim.simulator import EpisodeResult, Simulator
+from warehouse_env.sim.traffic import TrafficSimulator
 from warehouse_env.types import RobotState
 
 FORMAT_VERSION = 1
@@ -157,6 +162,8 @@ class Recording:
         """Every robot's position (metres) at each of ``times``. # (T, R, 2) float64"""
         a = self.arrays
         t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        if "tick_nodes" in a:
+            return self._tick_positions(t)
         r_count = self.num_robots
         xy = a["node_xy"].astype(np.float64)
         out = np.broadcast_to(xy[a["robot_start"]], (t.size, r_count, 2)).copy()
@@ -185,6 +192,23 @@ class Recording:
         f = np.clip(f, 0.0, 1.0)[:, None]
         out[has] = xy[node[j]] * (1.0 - f) + xy[node[k]] * f
         return out
+
+    def _tick_positions(self, t: np.ndarray) -> np.ndarray:
+        a = self.arrays
+        xy = a["node_xy"].astype(np.float64)
+        return _tick_positions_of(xy, a["tick_nodes"].astype(np.int64), self.meta["tick_s"], t)
+
+
+def _tick_positions_of(
+    xy: np.ndarray, tick_nodes: np.ndarray, tick_s: float, t: np.ndarray
+) -> np.ndarray:
+    """Positions under traffic: between each robot's nodes at the ticks around each time."""
+    last = tick_nodes.shape[0] - 1
+    f = np.clip(t / tick_s, 0.0, float(last))
+    i0 = np.floor(f).astype(np.int64)
+    i1 = np.minimum(i0 + 1, last)
+    w = (f - i0)[:, None, None]
+    return xy[tick_nodes[i0]] * (1.0 - w) + xy[tick_nodes[i1]] * w
 
 
 class EpisodeRecorder:
@@ -287,6 +311,11 @@ class EpisodeRecorder:
         }
         arrays.update({f"leg_{k}": v for k, v in vars(legs).items()})
         arrays.update(_over_time(arrays, sim.warehouse.sectors.num_sectors, config))
+        traffic: dict[str, Any] = {}
+        if isinstance(sim, TrafficSimulator):
+            arrays["tick_nodes"] = sim.tick_nodes().astype(np.int32)
+            arrays["tick_blocked"] = sim.tick_blocked().astype(np.uint8)
+            traffic = {"traffic": "pibt", "tick_s": sim.tick_s}
         if self._forecast_step:
             arrays["forecast_step"] = np.asarray(self._forecast_step, dtype=np.int32)
             arrays["forecast_sum"] = np.stack(self._forecast_sum).astype(np.float32)
@@ -308,6 +337,7 @@ class EpisodeRecorder:
             "rolling_window_s": config.rolling_window_s,
             "state_names": list(STATE_NAMES),
             "metrics": result.metrics.to_dict(),
+            **traffic,
             **(meta or {}),
         }
         return Recording(meta=info, arrays=arrays)
@@ -474,6 +504,14 @@ def load_recording(path: str | Path) -> Recording:
     missing = [name for name in REQUIRED if name not in arrays]
     if missing:
         raise ValueError(f"{path}: the recording lacks the arrays {missing}")
+    if "tick_nodes" in arrays:
+        ticks = arrays["tick_nodes"]
+        robots = int(meta.get("num_robots", -1))
+        if not float(meta.get("tick_s", 0) or 0) > 0 or ticks.ndim != 2 or ticks.shape[1] != robots:
+            raise ValueError(
+                f"{path}: its traffic arrays are inconsistent: tick_nodes of shape {ticks.shape} "
+                f"for {robots} robots, tick_s {meta.get('tick_s')!r}"
+            )
     return Recording(meta=meta, arrays=arrays)
 
 

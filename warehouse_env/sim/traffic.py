@@ -133,6 +133,7 @@ class TrafficSimulator(Simulator):
         self.stuck = np.zeros(r, dtype=bool)  # (R,) counted stuck on this goal
         self.parking = np.full(r, -1, dtype=np.int64)  # (R,) parking node, pre-positioning
         self._ticks: list[np.ndarray] = [start.astype(np.int32)]
+        self._blocked: list[np.ndarray] = []
         self._parking_order: dict[int, list[int]] = {}
 
     # ------------------------------------------------------------------ reads
@@ -140,6 +141,12 @@ class TrafficSimulator(Simulator):
         """The node of every robot at every tick so far, the start included.
         # (ticks + 1, R) int32"""
         return np.stack(self._ticks)
+
+    def tick_blocked(self) -> np.ndarray:
+        """Which robots were blocked in each tick so far (had a target, stood because another
+        robot was in the way). # (ticks, R) bool"""
+        r = self.num_robots
+        return np.stack(self._blocked) if self._blocked else np.zeros((0, r), dtype=bool)
 
     def view(self) -> AllocationView:
         view = super().view()
@@ -363,6 +370,7 @@ class TrafficSimulator(Simulator):
         )
         self.tick_node = plan.next_node
         self._ticks.append(self.tick_node.astype(np.int32))
+        self._blocked.append(blocked)
         self.goal_since_s[(goal >= 0) & (self.tick_node == goal)] = t_next  # PIBT's reset
         nearer = heading & (plan.distance_left < self.best_left_m - 1e-9)
         self.best_left_m[nearer] = plan.distance_left[nearer]

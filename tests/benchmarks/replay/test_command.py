@@ -229,3 +229,38 @@ def test_simulate_cli__record_writes_a_recording(tmp_path: Path) -> None:
     assert main(argv) == 0
     rec = load_recording(path)
     assert rec.num_robots == 4 and rec.meta["policy"] == "classic-km"
+
+
+@pytest.fixture(scope="module")
+def traffic_page(browser: Any, tmp_path_factory: pytest.TempPathFactory):
+    """A recording under traffic (30 robots: some do block each other) and its page."""
+    from warehouse_env.sim.config import SimConfig
+
+    folder = tmp_path_factory.mktemp("traffic")
+    scenario = preset_scenario("small", seed=3, tasks=150, arrival_window_s=600.0)
+    sim = scenario.simulator(SimConfig(traffic="pibt"))
+    _, rec = run_recorded(sim, allocators.make("classic-km"), meta={"policy": "classic-km"})
+    path = save_recording(rec, folder / "traffic.rec")
+    page = Page(browser, build_replay_page([path], folder / "replay.html"))
+    yield page, load_recording(path)
+    page.page.close()
+
+
+def test_replay_page__under_traffic_robots_sit_on_their_tick_nodes_and_blocked_are_ringed(
+    traffic_page: tuple[Page, Recording],
+) -> None:
+    page, rec = traffic_page
+    assert rec.meta["traffic"] == "pibt" and rec.meta["tick_s"] == 1.0
+    ticks, blocked = rec["tick_nodes"], rec["tick_blocked"].astype(bool)
+    assert page.errors == []
+    # At a whole tick every marker is on its robot's node of that tick.
+    for tick in (17, 123, 301):
+        page.js(f"replay.setTime({tick * rec.meta['tick_s']})")
+        for robot in (0, 7, 29):
+            x, y = rec["node_xy"][ticks[tick, robot]]
+            px, py = page.js("([x, y]) => replay.worldToPixel(0, x, y)", [float(x), float(y)])
+            assert page.js(f"replay.robotPixel(0, {robot})") == pytest.approx([px, py], abs=0.5)
+    busiest = int(np.argmax(blocked.sum(axis=1)))
+    assert blocked[busiest].sum() > 0
+    page.js(f"replay.setTime({busiest + 0.5})")
+    assert page.js("replay.blockedCount(0)") == int(blocked[busiest].sum())

@@ -163,3 +163,42 @@ def test_recording__missing_file_says_so(tmp_path: Path) -> None:
 def test_recording_config__rejects_a_non_positive_window() -> None:
     with pytest.raises(ValueError, match="rolling_window_s"):
         RecordingConfig(rolling_window_s=0.0)
+
+
+def test_recording__under_traffic_keeps_every_tick_and_positions_follow_it(tmp_path) -> None:
+    import allocators
+    from warehouse_env.recording.episode import load_recording, run_recorded, save_recording
+    from warehouse_env.sim.config import SimConfig
+    from warehouse_env.sim.scenario import preset_scenario
+    from warehouse_env.traffic import check_plan
+
+    scenario = preset_scenario("small", seed=2, robots=8, tasks=60, arrival_window_s=600.0)
+    sim = scenario.simulator(SimConfig(traffic="pibt"))
+    result, rec = run_recorded(sim, allocators.make("classic-km"))
+    plain = scenario.simulator(SimConfig(traffic="pibt")).run(allocators.make("classic-km"))
+    assert result.metrics.to_dict() == plain.metrics.to_dict()  # recording changes nothing
+    back = load_recording(save_recording(rec, tmp_path / "t.rec"))
+    ticks = back["tick_nodes"]
+    assert ticks.shape == (result.steps * 5 + 1, 8)
+    assert back["tick_blocked"].shape == (result.steps * 5, 8)
+    check_plan(scenario.warehouse.roadmap, ticks)
+    xy = back["node_xy"].astype(np.float64)
+    at = back.positions(np.array([0.0, 40.0, 40.5]))
+    assert np.array_equal(at[0], xy[ticks[0]]) and np.array_equal(at[1], xy[ticks[40]])
+    assert np.allclose(at[2], (xy[ticks[40]] + xy[ticks[41]]) / 2)
+
+
+def test_recording__with_traffic_arrays_but_no_tick_length_is_refused(tmp_path) -> None:
+    import allocators
+    from warehouse_env.recording.episode import load_recording, run_recorded, save_recording
+    from warehouse_env.sim.config import SimConfig
+    from warehouse_env.sim.scenario import preset_scenario
+
+    scenario = preset_scenario("small", seed=2, robots=3, tasks=10, arrival_window_s=300.0)
+    _, rec = run_recorded(
+        scenario.simulator(SimConfig(traffic="pibt")), allocators.make("classic-km")
+    )
+    rec.meta.pop("tick_s")
+    path = save_recording(rec, tmp_path / "bad.rec")
+    with pytest.raises(ValueError, match="traffic arrays are inconsistent"):
+        load_recording(path)

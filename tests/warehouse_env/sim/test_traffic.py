@@ -61,7 +61,7 @@ def test_traffic__same_scenario_same_episode_bit_for_bit(busy_small: Scenario) -
     two = busy_small.simulator(PIBT).run(allocators.make("dwell-km"))
     for name in ("task_pickup_s", "task_delivered_s", "seg_blocked_s", "seg_distance_m"):
         assert np.array_equal(getattr(one.trace, name), getattr(two.trace, name)), name
-    assert one.metrics == two.metrics
+    assert one.metrics.to_dict() == two.metrics.to_dict()
 
 
 def test_traffic__robots_sent_to_one_sector_park_on_distinct_nodes(busy_small: Scenario) -> None:
