@@ -57,17 +57,22 @@ def _warehouse(name: str) -> Any:
     return Warehouse.from_preset(name) if is_preset(name) else Warehouse.from_file(name)
 
 
-def map_fields(map_name: str) -> dict[str, Any]:
+def map_fields(map_name: str, robots: int | None = None) -> dict[str, Any]:
     """The key fields a map adds to its cells: none for a preset (its cells keep the keys they
     always had), the fleet and tasks of a map file
     (:func:`benchmarks.studies.load_calibration.map_fleet`), so a cell stored with other defaults is
-    never taken for this one."""
+    never taken for this one. ``robots`` sets another fleet, with the tasks in proportion (the
+    same tasks per robot, so the same load)."""
     if is_preset(map_name):
         return {}
     from benchmarks.studies.load_calibration import map_fleet
 
-    robots, tasks = map_fleet(map_name, _warehouse(map_name))
-    return {"robots": robots, "tasks": tasks}
+    fleet, tasks = map_fleet(map_name, _warehouse(map_name))
+    if robots is not None:
+        if robots < 1:
+            raise ValueError(f"--map-robots must be >= 1; got {robots}")
+        fleet, tasks = robots, round(tasks * robots / fleet)
+    return {"robots": fleet, "tasks": tasks}
 
 
 def prepare_maps(cells: list[dict[str, Any]]) -> None:

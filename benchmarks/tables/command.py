@@ -147,6 +147,13 @@ def add_tables_parser(sub: Any) -> None:
         "--load", metavar="NAME", help=f"the load of Tables III and VI: {loads}; default moderate"
     )
     parser.add_argument("--loads", nargs="+", metavar="NAME", help="the loads of Table V")
+    parser.add_argument(
+        "--map-robots",
+        type=int,
+        metavar="N",
+        help="fleet of the map files in --maps (default 100), with their tasks in proportion "
+        "(the same load); presets keep theirs",
+    )
     parser.add_argument("--scenarios", type=int, help="override the scale's scenarios per map")
     parser.add_argument("--runs", type=int, help="override the scale's runs per scenario")
     parser.add_argument(
@@ -261,7 +268,8 @@ def run_tables(args: argparse.Namespace) -> int:
             if cell["kind"] in ("simulate", "lifelong"):  # and every episode --traffic
                 cell.update(traffic_fields(args.traffic))
             if "map" in cell:
-                cell.update(map_fields(cell["map"]))  # a map file's fleet; nothing for presets
+                # A map file's fleet (--map-robots: another, same load); nothing for presets.
+                cell.update(map_fields(cell["map"], args.map_robots))
         prepare_maps(list(cells))  # map files' loads measured once, here, not in each worker
         report = run_cells(
             cells,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import Any
 
 import pytest
 
@@ -105,3 +106,37 @@ def test_tables__unknown_map_is_a_clear_error(capsys: pytest.CaptureFixture[str]
     err = capsys.readouterr().err
     assert "'warehouse_huge' is neither a preset (small, middle, large)" in err
     assert "warehouse_large, warehouse_small" in err
+
+
+def test_tables__map_robots_sets_a_map_files_fleet_with_its_tasks_in_proportion() -> None:
+    assert map_fields("warehouse_large", 300) == {"robots": 300, "tasks": 7_200}
+    assert map_fields("warehouse_large") == {"robots": 100, "tasks": 2_400}
+    assert map_fields("small", 300) == {}  # presets keep their fleet
+    with pytest.raises(ValueError, match="--map-robots must be >= 1"):
+        map_fields("warehouse_large", 0)
+
+
+def test_tables__traffic_enters_only_the_simulated_cells_keys_and_only_when_on() -> None:
+    from benchmarks.tables.cells import traffic_fields
+
+    assert traffic_fields("none") == {}
+    assert traffic_fields("pibt") == {"traffic": "pibt"}
+
+
+def test_tables__a_traffic_cell_runs_its_episode_with_that_traffic(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Any
+) -> None:
+    import benchmarks.runs
+    from benchmarks.tables.cells import execute
+
+    seen: list[Any] = []
+
+    def fake(scenario: Any, policy: str, **kwargs: Any) -> dict[str, Any]:
+        seen.append(kwargs["sim_config"])
+        return {"policy": policy, "mpt_min": 1.0}
+
+    monkeypatch.setattr(benchmarks.runs, "run_on_scenario", fake)
+    cell = {"kind": "simulate", "map": "small", "seed": 0, "run": 0, "policy": "classic-km"}
+    execute({**cell, "traffic": "pibt"}, tmp_path)
+    execute(cell, tmp_path)
+    assert [c.traffic for c in seen] == ["pibt", "none"]
