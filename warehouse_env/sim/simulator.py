@@ -16,9 +16,12 @@ Model (DESIGN 3.4):
   still on its way is taken when the robot arrives. Such a task is picked up with no empty leg
   (pickup = publish for a robot already waiting). Tasks visible at a decision are the
   allocator's to give;
-* collisions and congestion are **not** modelled in v0. Motion is isolated in the motion model,
-  :class:`~warehouse_env.sim.motion.FreeFlowMotion` (leg times, the distance driven, where a
-  moving robot next stands, starting legs), so that a congestion model can replace it later.
+* this class is free flow (``SimConfig(traffic="none")``): robots pass through each other.
+  Motion is isolated in the motion model, :class:`~warehouse_env.sim.motion.FreeFlowMotion` (leg
+  times, the distance driven, where a moving robot next stands, starting legs); with
+  ``traffic="pibt"``, :class:`~warehouse_env.sim.traffic.TrafficSimulator` replaces it and the
+  time advance: one robot per cell, planned collision-free tick by tick
+  (:func:`~warehouse_env.sim.factory.make_simulator` picks the class).
 
 Pre-scheduling bookkeeping for MTR: the pre-positioning segments of a robot stay *pending* until
 the robot picks up a task in the sector it serves, or at its target node (then they were well

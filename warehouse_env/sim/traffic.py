@@ -371,13 +371,19 @@ class TrafficSimulator(Simulator):
         self.tick_node = plan.next_node
         self._ticks.append(self.tick_node.astype(np.int32))
         self._blocked.append(blocked)
-        self.goal_since_s[(goal >= 0) & (self.tick_node == goal)] = t_next  # PIBT's reset
+        at_goal = (goal >= 0) & (self.tick_node == goal)
+        self.goal_since_s[at_goal] = t_next  # PIBT's reset of the priority
         nearer = heading & (plan.distance_left < self.best_left_m - 1e-9)
         self.best_left_m[nearer] = plan.distance_left[nearer]
         self.progress_s[nearer] = t_next
         late = heading & ~nearer & ~self.stuck & (t_next - self.progress_s >= self.config.stuck_s)
+        late &= ~at_goal
         self.stuck_events += int(late.sum())
         self.stuck[late] = True
+        # At its goal a robot has made its progress; pushed off later, it starts afresh.
+        self.best_left_m[at_goal] = np.inf
+        self.progress_s[at_goal] = t_next
+        self.stuck[at_goal] = False
         self._arrivals(t_next)
         self._claims_at_publish(t, t_next)
 

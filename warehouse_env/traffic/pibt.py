@@ -17,8 +17,8 @@ What this implementation adds to the published algorithm, for the warehouse:
   an 8-connected map takes ``sqrt(2)`` ticks on average. A robot without the credit for its best
   edge does not take it this tick (it waits, and this wait is travel, not blocking); a robot asked
   to move out of the way may take any edge;
-* **dead ends** (a node with a single out-neighbour: a storage cell off an aisle, a station off
-  the lane) are entered only by a robot whose goal they are. PIBT cannot push a robot out of a
+* **dead ends** (a node joined to a single other node, both ways: a storage cell off an aisle, a
+  station off the lane) are entered only by a robot whose goal they are. PIBT cannot push a robot out of a
   dead end whose only exit is the pusher's own node; keeping everyone else out leaves the
   simulator one case to solve, a robot *leaving* a dead end, which it plans first;
 * ties between equally near candidates are broken by staying, then by a free node, then by the
@@ -84,8 +84,19 @@ class PibtPlanner:
         self._cand_len = np.concatenate([np.zeros((num_nodes, 1)), lengths], axis=1)
         self._occupied = np.zeros(num_nodes, dtype=bool)
         self._is_goal = np.zeros(num_nodes, dtype=bool)
+        # A dead end touches one other node only, by its edges out and in (a node of a one-way
+        # lane has one way out too, but others come in: it is on the way, not a dead end).
+        src = roadmap.edge_sources.astype(np.int64)
+        dst = roadmap.indices.astype(np.int64)
+        loop = src == dst
+        src, dst = src[~loop], dst[~loop]
+        ends = np.concatenate([src, dst])
+        other = np.concatenate([dst, src])
+        pairs = np.unique(ends * num_nodes + other)
+        neighbours = np.bincount(pairs // num_nodes, minlength=num_nodes)
+        self.dead_end = neighbours == 1  # (num_nodes,) bool
         out_degree = np.isfinite(lengths).sum(axis=1)
-        self.dead_end = out_degree == 1  # (num_nodes,) bool
+        self.dead_end &= out_degree == 1  # and it can be left
         self.exit_of = np.where(self.dead_end, heads[:, 0], -1)  # (num_nodes,) its one way out
 
     def step(
