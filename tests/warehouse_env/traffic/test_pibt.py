@@ -136,3 +136,17 @@ def test_pibt__rejects_two_robots_on_one_node() -> None:
         planner_of(grid).step(
             np.array([1, 1]), np.array([-1, -1]), np.zeros(2, bool), np.zeros(2), np.zeros(2)
         )
+
+
+def test_pibt__a_one_way_lane_cell_is_on_the_way_not_a_dead_end() -> None:
+    # A one-way ring 0 -> 1 -> 2 -> 3 -> 0: every node has one way out, but none is a dead end,
+    # so a robot drives round it past an idle one, which is pushed along.
+    xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    ring = Roadmap.from_edges(
+        xy, np.ones(4, dtype=np.int8), np.array([0, 1, 2, 3]), np.array([1, 2, 3, 0]), name="ring"
+    )
+    planner = planner_of(ring)
+    assert not planner.dead_end.any()
+    plan = drive(planner, [0, 1], [3, -1], ticks=4)
+    check_plan(ring, plan)
+    assert plan[3, 0] == 3
