@@ -83,6 +83,7 @@ class PolicyGroup:
             each ``(seed, run)`` pair.
         defaults: The labels at their default settings: no option, no ablation variant, the
             default horizon.
+        traffic: The traffic model the episodes ran under, ``none`` or ``pibt``.
     """
 
     title: str
@@ -92,11 +93,18 @@ class PolicyGroup:
     flow: str
     runs: dict[str, dict[tuple[int, int], dict[str, Any]]]
     defaults: set[str]
+    traffic: str = "none"
 
     @property
     def is_default_setting(self) -> bool:
-        """The default flow and load on a preset scenario: the leaderboard's lead section."""
-        return self.flow == "wave" and self.load == DEFAULT_LOAD and self.scenario == "preset"
+        """The default flow and load on a preset scenario, without traffic: the leaderboard's
+        lead section."""
+        return (
+            self.flow == "wave"
+            and self.load == DEFAULT_LOAD
+            and self.scenario == "preset"
+            and self.traffic == "none"
+        )
 
 
 def _is_default_entry(config: dict[str, Any]) -> bool:
@@ -105,7 +113,8 @@ def _is_default_entry(config: dict[str, Any]) -> bool:
 
 
 def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
-    """The policy rows grouped by map, scenario kind, load, flow and set of (seed, run) pairs.
+    """The policy rows grouped by map, scenario kind, load, flow, traffic and set of (seed, run)
+    pairs.
 
     Policies are only compared with policies run on exactly the same scenarios and runs, so a
     plug-in run on two scenarios is not compared with built-ins averaged over twenty-five.
@@ -117,7 +126,13 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         if config.get("kind") not in ("simulate", "lifelong") or "err" not in row["metrics"]:
             continue
         scenario = str(config.get("scenario", "preset"))
-        where = (str(config["map"]), scenario, config.get("load"), cell_flow(config))
+        where = (
+            str(config["map"]),
+            scenario,
+            config.get("load"),
+            cell_flow(config),
+            str(config.get("traffic", "none")),
+        )
         label = policy_label(config, qualified=True)
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
         by_policy.setdefault((*where, label), {})[pair] = row
@@ -125,7 +140,7 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
             defaults.add((*where, label))
     groups: dict[tuple[Any, ...], PolicyGroup] = {}
     for key, runs in by_policy.items():
-        map_name, scenario, load, flow, label = key
+        map_name, scenario, load, flow, traffic, label = key
         seeds = {p[0] for p in runs}
         run_ids = {p[1] for p in runs}
         full = len(runs) == len(seeds) * len(run_ids)
@@ -137,9 +152,10 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         place = map_name if scenario == "preset" else f"{map_name} ({scenario})"
         if load:
             place += f", {load} load"
-        title = f"{place}, {flow} flow: {sample}"
+        title = f"{place}, {flow} flow" + (f", traffic {traffic}" if traffic != "none" else "")
+        title += f": {sample}"
         group = groups.setdefault(
-            (title,), PolicyGroup(title, map_name, scenario, load, flow, {}, set())
+            (title,), PolicyGroup(title, map_name, scenario, load, flow, {}, set(), traffic)
         )
         group.runs[label] = runs
         if key in defaults:

@@ -3,11 +3,11 @@
 v0 models free flow (DESIGN 3.4, traffic ``none``): every robot drives at ``speed_mps`` along a
 shortest path read from the distance table and passes through the others, so a leg of ``d``
 metres takes ``d / speed_mps`` seconds and a robot's progress is a function of the time since it
-departed. It is a module of its own because it is the part the traffic model (one robot per
-node, PIBT: :class:`~warehouse_env.sim.traffic.TrafficMotion`) replaces: the simulator core has it start legs (departure, leg length, arrival event) and
-asks it only for leg times, the distance driven and where moving robots stand. It reads and
-writes the robot state through :class:`MovingFleet` (the simulator's arrays) and owns only its
-per-leg cursors.
+departed. It is a module of its own because it is the part the traffic model (one robot per node,
+PIBT: :class:`~warehouse_env.sim.traffic.TrafficMotion`) replaces: the simulator core has it start
+legs (departure, leg length, arrival event) and asks it only for leg times, the distance driven and
+where moving robots stand. It reads and writes the robot state through :class:`MovingFleet` (the
+simulator's arrays) and owns only its per-leg cursors.
 """
 
 from __future__ import annotations

@@ -17,10 +17,10 @@ What this implementation adds to the published algorithm, for the warehouse:
   an 8-connected map takes ``sqrt(2)`` ticks on average. A robot without the credit for its best
   edge does not take it this tick (it waits, and this wait is travel, not blocking); a robot asked
   to move out of the way may take any edge;
-* **dead ends** (a node joined to a single other node, both ways: a storage cell off an aisle, a
-  station off the lane) are entered only by a robot whose goal they are. PIBT cannot push a robot out of a
-  dead end whose only exit is the pusher's own node; keeping everyone else out leaves the
-  simulator one case to solve, a robot *leaving* a dead end, which it plans first;
+* **dead ends** (a node joined to a single other node, both ways: a storage cell off an aisle,
+  a station off the lane) are entered only by a robot whose goal they are. PIBT cannot push a
+  robot out of a dead end whose only exit is the pusher's own node; keeping everyone else out
+  leaves the simulator one case to solve, a robot *leaving* a dead end, which it plans first;
 * ties between equally near candidates are broken by staying, then by a free node, then by the
   candidate's slot in the roadmap's edge order: deterministic, no random draws.
 

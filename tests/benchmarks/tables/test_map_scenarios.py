@@ -140,3 +140,22 @@ def test_tables__a_traffic_cell_runs_its_episode_with_that_traffic(
     execute({**cell, "traffic": "pibt"}, tmp_path)
     execute(cell, tmp_path)
     assert [c.traffic for c in seen] == ["pibt", "none"]
+
+
+def test_leaderboard__traffic_runs_form_their_own_group_beside_the_free_flow_ones() -> None:
+    from benchmarks.tables.leaderboard import policy_groups
+
+    def row(traffic: str | None, mpt: float) -> dict[str, Any]:
+        config = {"kind": "simulate", "map": "small", "seed": 10, "run": 0, "load": "moderate"}
+        config |= {"flow": "wave", "policy": "null-km"}
+        if traffic:
+            config["traffic"] = traffic
+        return {"config": config, "metrics": {"err": 0.4, "mpt_min": mpt}}
+
+    groups = policy_groups([row(None, 1.0), row("pibt", 2.0)])
+    assert len(groups) == 2
+    free, traffic = sorted(groups, key=lambda g: g.traffic)
+    assert free.traffic == "none" and free.is_default_setting
+    assert traffic.traffic == "pibt" and not traffic.is_default_setting
+    assert "traffic pibt" in traffic.title
+    assert traffic.runs["null-km"][(10, 0)]["metrics"]["mpt_min"] == 2.0
