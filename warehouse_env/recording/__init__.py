@@ -2,6 +2,7 @@
 
 * :mod:`~warehouse_env.recording.episode`: the recording, its recorder and its file format.
 * :mod:`~warehouse_env.recording.legs`: robot legs rebuilt node by node after the run.
+* :mod:`~warehouse_env.recording.over_time`: the metrics over time of a recording.
 """
 
 from warehouse_env.recording.episode import (

@@ -68,6 +68,7 @@ from typing import Any
 import numpy as np
 
 from warehouse_env.recording.legs import build_legs
+from warehouse_env.recording.over_time import metrics_over_time
 from warehouse_env.sim.allocation import Allocator
 from warehouse_env.sim.metrics import compute_metrics
 from warehouse_env.sim.simulator import EpisodeResult, Simulator
@@ -310,7 +311,11 @@ class EpisodeRecorder:
             "task_robot": trace.task_robot.astype(np.int32),
         }
         arrays.update({f"leg_{k}": v for k, v in vars(legs).items()})
-        arrays.update(_over_time(arrays, sim.warehouse.sectors.num_sectors, config))
+        arrays.update(
+            metrics_over_time(
+                arrays, sim.warehouse.sectors.num_sectors, config.rolling_window_s, len(STATE_NAMES)
+            )
+        )
         traffic: dict[str, Any] = {}
         if isinstance(sim, TrafficSimulator):
             arrays["tick_nodes"] = sim.tick_nodes().astype(np.int32)
@@ -341,44 +346,6 @@ class EpisodeRecorder:
             **(meta or {}),
         }
         return Recording(meta=info, arrays=arrays)
-
-
-def _over_time(a: dict[str, np.ndarray], lam: int, config: RecordingConfig) -> dict[str, Any]:
-    """Open tasks, deliveries, rolling MPT and rolling state shares at every snapshot."""
-    t = a["step_s"]
-    publish, pickup = a["task_publish_s"], a["task_pickup_s"]
-    sector = a["task_sector"].astype(np.int64)
-    picked = ~np.isnan(pickup)
-    sector_open = np.zeros((t.size, lam), dtype=np.int32)
-    for s in range(lam):
-        mine = sector == s
-        pub = np.searchsorted(publish[mine], t, side="right")
-        got = np.searchsorted(np.sort(pickup[mine & picked]), t, side="right")
-        sector_open[:, s] = pub - got
-    delivered = np.sort(a["task_delivered_s"][~np.isnan(a["task_delivered_s"])])
-    # Rolling mean pickup time over the tasks picked up in (t - window, t].
-    window = config.rolling_window_s
-    by_pick = np.argsort(pickup[picked], kind="stable")
-    when = pickup[picked][by_pick]
-    wait = np.concatenate([[0.0], np.cumsum((pickup - publish)[picked][by_pick])])
-    hi = np.searchsorted(when, t, side="right")
-    lo = np.searchsorted(when, t - window, side="right")
-    count = hi - lo
-    mpt = np.divide(wait[hi] - wait[lo], 60.0 * count, out=np.full(t.size, np.nan), where=count > 0)
-    # Rolling share of robots in each state over the snapshots of the last window.
-    state = a["robot_state"]
-    counts = np.stack([(state == k).sum(axis=1) for k in range(len(STATE_NAMES))], axis=1)
-    cum = np.concatenate([np.zeros((1, counts.shape[1])), np.cumsum(counts, axis=0)])
-    first = np.searchsorted(t, t - window, side="right")
-    rows = np.arange(1, t.size + 1)
-    share = (cum[rows] - cum[first]) / ((rows - first)[:, None] * max(1, state.shape[1]))
-    return {
-        "open_tasks": sector_open.sum(axis=1).astype(np.int32),
-        "sector_open": sector_open.astype(np.int16),
-        "delivered": np.searchsorted(delivered, t, side="right").astype(np.int32),
-        "rolling_mpt_min": mpt.astype(np.float32),
-        "state_share": share.astype(np.float32),
-    }
 
 
 def run_recorded(
