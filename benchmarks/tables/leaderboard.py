@@ -113,8 +113,8 @@ def _is_default_entry(config: dict[str, Any]) -> bool:
 
 
 def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
-    """The policy rows grouped by map, scenario kind, load, flow, traffic and set of (seed, run)
-    pairs.
+    """The policy rows grouped by map, scenario kind, load, flow, traffic, fleet (of a map file)
+    and set of (seed, run) pairs.
 
     Policies are only compared with policies run on exactly the same scenarios and runs, so a
     plug-in run on two scenarios is not compared with built-ins averaged over twenty-five.
@@ -132,6 +132,7 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
             config.get("load"),
             cell_flow(config),
             str(config.get("traffic", "none")),
+            config.get("robots"),  # a map file's fleet (presets store none: theirs is fixed)
         )
         label = policy_label(config, qualified=True)
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
@@ -140,7 +141,7 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
             defaults.add((*where, label))
     groups: dict[tuple[Any, ...], PolicyGroup] = {}
     for key, runs in by_policy.items():
-        map_name, scenario, load, flow, traffic, label = key
+        map_name, scenario, load, flow, traffic, robots, label = key
         seeds = {p[0] for p in runs}
         run_ids = {p[1] for p in runs}
         full = len(runs) == len(seeds) * len(run_ids)
@@ -150,6 +151,8 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
             else ("runs " + ", ".join(f"{s}/{r}" for s, r in sorted(runs)))
         )
         place = map_name if scenario == "preset" else f"{map_name} ({scenario})"
+        if robots is not None:
+            place += f" ({robots} robots)"
         if load:
             place += f", {load} load"
         title = f"{place}, {flow} flow" + (f", traffic {traffic}" if traffic != "none" else "")
@@ -330,7 +333,7 @@ def render_leaderboard(rows: Sequence[dict[str, Any]]) -> str:
         parts += variants
     others = _groups_part(other_loads, defaults_only=True)
     if others:
-        parts += ["## Other loads\n", *others]
+        parts += ["## Other loads, fleets and traffic\n", *others]
     lifelong_parts = _groups_part(lifelong, defaults_only=True)
     if lifelong_parts:
         parts += ["## Lifelong scenarios\n", *lifelong_parts]

@@ -50,7 +50,7 @@ def test_leaderboard__leads_with_the_default_flow_and_load_at_default_settings()
         "## Policies: wave flow, moderate load",
         "## Predictors: wave flow",
         "## Variants: other horizons, options and ablation variants",
-        "## Other loads",
+        "## Other loads, fleets and traffic",
         "## Legacy Poisson flow",
     ]
     lead = _section(text, "Policies: wave flow, moderate load")
@@ -61,7 +61,7 @@ def test_leaderboard__leads_with_the_default_flow_and_load_at_default_settings()
     assert "| 1 | hybrid-km (p, 7 days) h=10 [x=1] | **0.70** |" in variants
     assert "| 2 | hybrid-km (p, 7 days) h=5 | <u>0.90</u> |" in variants
     assert "null-km" not in variants
-    assert "### small, heavy load, wave flow" in _section(text, "Other loads")
+    assert "### small, heavy load, wave flow" in _section(text, "Other loads, fleets and traffic")
     legacy = _section(text, "Legacy Poisson flow")
     assert "### small, moderate load, poisson flow" in legacy and "| 1 | q |" in legacy
     assert "| 1 | p |" in _section(text, "Predictors: wave flow")

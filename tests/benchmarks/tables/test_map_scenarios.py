@@ -159,3 +159,19 @@ def test_leaderboard__traffic_runs_form_their_own_group_beside_the_free_flow_one
     assert traffic.traffic == "pibt" and not traffic.is_default_setting
     assert "traffic pibt" in traffic.title
     assert traffic.runs["null-km"][(10, 0)]["metrics"]["mpt_min"] == 2.0
+
+
+def test_leaderboard__a_map_files_fleets_form_their_own_groups() -> None:
+    from benchmarks.tables.leaderboard import policy_groups
+
+    def row(robots: int, mpt: float) -> dict[str, Any]:
+        config = {"kind": "simulate", "map": "warehouse_large", "seed": 10, "run": 0}
+        config |= {"load": "moderate", "flow": "wave", "policy": "null-km", "robots": robots}
+        return {"config": config, "metrics": {"err": 0.5, "mpt_min": mpt}}
+
+    groups = sorted(policy_groups([row(100, 2.4), row(300, 2.3)]), key=lambda g: g.title)
+    assert [g.title.split(",")[0] for g in groups] == [
+        "warehouse_large (100 robots)",
+        "warehouse_large (300 robots)",
+    ]
+    assert [g.runs["null-km"][(10, 0)]["metrics"]["mpt_min"] for g in groups] == [2.4, 2.3]
