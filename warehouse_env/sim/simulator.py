@@ -298,8 +298,10 @@ class Simulator(SimulatorState):
         free = here[(self.task_robot[here] < 0) & ~self._picked[here]]
         return int(free[0]) if free.size else -1
 
-    def _claim(self, r: int, task: int, t: float) -> None:
-        """Robot r, waiting at ``task``'s pickup node, takes it at time t (an empty leg of 0 m)."""
+    def _hand_over(self, r: int, task: int, t: float) -> int:
+        """Robot r, waiting pre-positioned, is given ``task`` at time t (published where it
+        waits; module docstring): the assignment and the end of its hold. Returns the pickup
+        node, the goal of its leg; where the leg starts is the caller's (the motion model's)."""
         node = int(self.tasks.pickup[task])
         self.robot_state[r] = TO_PICKUP
         self.robot_task[r] = task
@@ -310,10 +312,14 @@ class Simulator(SimulatorState):
         self.robot_target_node[r] = -1
         self.robot_hold_until_s[r] = np.inf
         self.robot_arrived[r] = False
-        self.robot_node[r] = node
         self.robot_goal[r] = node
-        self.robot_leg_m[r] = 0.0
         self.robot_ready_s[r] = t
+        return node
+
+    def _claim(self, r: int, task: int, t: float) -> None:
+        """Robot r, waiting at ``task``'s pickup node, takes it at time t (an empty leg of 0 m)."""
+        self.robot_node[r] = self._hand_over(r, task, t)
+        self.robot_leg_m[r] = 0.0
         self.robot_next_event_s[r] = t
         self._motion.reset_cursors(r)
         self._handle_event(r)  # the pickup, now

@@ -304,20 +304,10 @@ class TrafficSimulator(Simulator):
             self._begin_loading(r, t)
 
     def _pending_claim(self, r: int, task: int, t: float) -> None:
-        node = int(self.tasks.pickup[task])
-        self.robot_state[r] = TO_PICKUP
-        self.robot_task[r] = task
-        self.task_robot[task] = r
-        if np.isnan(self.task_assign_s[task]):
-            self.task_assign_s[task] = t
-        self.robot_sector[r] = -1
-        self.robot_target_node[r] = -1
-        self.robot_hold_until_s[r] = np.inf
-        self.robot_arrived[r] = False
+        """The hand-over of the core, with the leg from where the robot stands."""
+        node = self._hand_over(r, task, t)
         self.robot_node[r] = self.tick_node[r]
-        self.robot_goal[r] = node
         self.robot_leg_m[r] = float(self.warehouse.distances.between(self.tick_node[r], node))
-        self.robot_ready_s[r] = t
         self.parking[r] = -1
         self._new_goal(np.array([r]), np.array([node]), t)
 
