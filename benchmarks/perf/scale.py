@@ -250,8 +250,14 @@ def run_child(spec: dict[str, Any], cache: Path) -> dict[str, Any]:
 
 
 def _child(spec: dict[str, Any]) -> dict[str, Any]:
+    return measure_in_child("benchmarks.perf.scale", spec)
+
+
+def measure_in_child(module: str, spec: dict[str, Any]) -> dict[str, Any]:
+    """``python -m MODULE --child SPEC`` in a fresh process (its peak memory is its own): the
+    JSON object it prints last. A failure raises with the spec's key and the child's stderr."""
     done = subprocess.run(
-        [sys.executable, "-m", "benchmarks.perf.scale", "--child", json.dumps(spec)],
+        [sys.executable, "-m", module, "--child", json.dumps(spec)],
         capture_output=True,
         text=True,
     )

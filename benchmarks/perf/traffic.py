@@ -21,12 +21,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from benchmarks.perf.scale import measure_in_child, spread
 
 TARGET = {"map": "warehouse_large", "robots": 500, "tasks": 20_000, "window_h": 4.0}
 QUICK_TARGET = {"map": "warehouse_large", "robots": 100, "tasks": 4_000, "window_h": 4.0}
@@ -107,27 +105,6 @@ def plan(quick: bool, repeats: int) -> list[dict[str, Any]]:
     return specs
 
 
-def _child(spec: dict[str, Any]) -> dict[str, Any]:
-    done = subprocess.run(
-        [sys.executable, "-m", "benchmarks.perf.traffic", "--child", json.dumps(spec)],
-        capture_output=True,
-        text=True,
-    )
-    if done.returncode != 0:
-        raise RuntimeError(f"measurement {spec['key']} failed:\n{done.stderr[-3000:]}")
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
-def spread(values: list[float], fmt: str = ".1f") -> str:
-    """``median`` or ``median (min-max, n runs)``."""
-    if len(values) == 1:
-        return format(values[0], fmt)
-    return (
-        f"{format(float(np.median(values)), fmt)} ({format(min(values), fmt)}-"
-        f"{format(max(values), fmt)}, {len(values)} runs)"
-    )
-
-
 def report(rows: list[dict[str, Any]]) -> str:
     """The markdown report of finished measurements."""
     lines = ["# Traffic at scale (benchmarks.perf.traffic)", ""]
@@ -141,7 +118,7 @@ def report(rows: list[dict[str, Any]]) -> str:
             "| steps | steps/s | robot-moves/s | delivered | blocked share | stuck events "
             "| plan checked | peak RSS MB (episode / with the check) |",
             "|---|---|---|---|---|---|---|---|",
-            f"| {first['steps']} | {spread([r['steps_per_s'] for r in target])} | "
+            f"| {first['steps']} | {spread([r['steps_per_s'] for r in target], '.1f')} | "
             f"{spread([r['moves_per_s'] for r in target], '.0f')} | "
             f"{min(r['delivered'] for r in target)} / {first['tasks']} | "
             f"{first['blocked_share']:.3f} | {first['stuck_events']} | "
@@ -161,8 +138,8 @@ def report(rows: list[dict[str, Any]]) -> str:
             "",
             "| traffic | episode s | MPT min | blocked share |",
             "|---|---|---|---|",
-            f"| none | {spread(none)} | {mpt['none']:.3f} | 0 |",
-            f"| pibt | {spread(pibt)} | {mpt['pibt']:.3f} | "
+            f"| none | {spread(none, '.1f')} | {mpt['none']:.3f} | 0 |",
+            f"| pibt | {spread(pibt, '.1f')} | {mpt['pibt']:.3f} | "
             f"{next(r['blocked_share'] for r in preset if r['traffic'] == 'pibt'):.3f} |",
             "",
             f"pibt / none wall time: {spread(ratios, '.2f')}.",
@@ -192,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         if spec["key"] in done:
             continue
         print(f"measuring {spec['key']}", flush=True)
-        row = {**spec, **_child(spec)}
+        row = {**spec, **measure_in_child("benchmarks.perf.traffic", spec)}
         with store.open("a") as fh:
             fh.write(json.dumps(row) + "\n")
         rows.append(row)
