@@ -116,25 +116,30 @@ class Simulator(SimulatorState):
             node, ready, driven = self._motion.moving_positions(en_route, t)
             drove = driven > 0
             if drove.any():
-                who = en_route[drove]
-                kinds = np.where(
-                    self.robot_state[who] == TO_PICKUP, SEG_TO_PICKUP, SEG_PREPOSITION
-                ).astype(np.int64)
-                ids = self._log.record_many(
-                    who, kinds, self.robot_ready_s[who], ready[drove], driven[drove]
-                )
-                for r, i in zip(
-                    who[kinds == SEG_PREPOSITION].tolist(),
-                    ids[kinds == SEG_PREPOSITION].tolist(),
-                    strict=True,
-                ):
-                    self._pending.add(r, i)
+                self._record_empty_legs(en_route[drove], ready[drove], driven[drove])
             self.robot_node[en_route] = node
             self.robot_ready_s[en_route] = ready
         at_goal = robots[arrived]
         if at_goal.size:
             self.robot_node[at_goal] = self.robot_goal[at_goal]
             self.robot_ready_s[at_goal] = np.maximum(t, self.robot_ready_s[at_goal])
+
+    def _record_empty_legs(
+        self,
+        who: np.ndarray,
+        end: np.ndarray,
+        driven: np.ndarray,
+        blocked_s: np.ndarray | None = None,
+    ) -> None:
+        """Records the empty legs of robots ``who`` (from their departure to ``end``, ``driven``
+        metres); the pre-positioning ones become pending for MTR. # (k,) each"""
+        kinds = np.where(self.robot_state[who] == TO_PICKUP, SEG_TO_PICKUP, SEG_PREPOSITION).astype(
+            np.int64
+        )
+        ids = self._log.record_many(who, kinds, self.robot_ready_s[who], end, driven, blocked_s)
+        pre = kinds == SEG_PREPOSITION
+        for r, i in zip(who[pre].tolist(), ids[pre].tolist(), strict=True):
+            self._pending.add(r, i)
 
     # ------------------------------------------------------------------ decisions
     def apply(self, assignment: Assignment) -> None:

@@ -223,23 +223,9 @@ class TrafficSimulator(Simulator):
             went = (t > began) | (self.leg_driven_m[en_route] > 0)
             who = en_route[went]
             if who.size:
-                kinds = np.where(
-                    self.robot_state[who] == TO_PICKUP, SEG_TO_PICKUP, SEG_PREPOSITION
-                ).astype(np.int64)
-                ids = self._log.record_many(
-                    who,
-                    kinds,
-                    self.robot_ready_s[who],
-                    np.full(who.size, t),
-                    self.leg_driven_m[who],
-                    self.leg_blocked_s[who],
+                self._record_empty_legs(
+                    who, np.full(who.size, t), self.leg_driven_m[who], self.leg_blocked_s[who]
                 )
-                for r, i in zip(
-                    who[kinds == SEG_PREPOSITION].tolist(),
-                    ids[kinds == SEG_PREPOSITION].tolist(),
-                    strict=True,
-                ):
-                    self._pending.add(r, i)
             self.robot_ready_s[en_route] = t
         at_goal = robots[arrived]
         self.robot_ready_s[at_goal] = np.maximum(t, self.robot_ready_s[at_goal])
