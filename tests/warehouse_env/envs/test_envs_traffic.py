@@ -58,7 +58,12 @@ def test_envs_traffic__the_residual_env_takes_traffic_and_its_spaces_are_unchang
     assert env.observation_space == free.observation_space
     assert env.action_space == free.action_space
     env.reset(seed=0)
-    env.step(env.action_space.sample())
+    for _ in range(3):
+        env.step(env.action_space.sample())
+    sim = env.core.sim
+    assert isinstance(sim, TrafficSimulator)  # the traffic setting reached the simulator
+    assert sim.tick_nodes().shape[0] == 1 + 3 * env.config.decision_steps * sim.ticks_per_step
+    check_plan(sim.warehouse.roadmap, sim.tick_nodes())
 
 
 def test_envs_traffic__an_unknown_traffic_model_is_refused() -> None:
