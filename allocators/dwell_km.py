@@ -4,15 +4,15 @@ The strongest policy here without foresight, and the control a gain of foresight
 against. Real tasks are served by ``null-km``'s matcher
 (:class:`~warehouse_env.sim.matching.RealTaskMatcher`, bit for bit the same decisions); the
 robots it leaves idle are sent to **home positions**, a quota per sector
-(:mod:`allocators.dwell_plan`) at the sector's greedy p-median homes of past pickups, and held
-there (:func:`~warehouse_env.sim.holding.fill_held_targets`) until the matcher gives them a real
-task. The quotas are made, once a frame, from the **pre-episode history only** (its calendar
+(:mod:`warehouse_env.sim.dwell_plan`) at the sector's greedy p-median homes of past pickups, and
+held there (:func:`~warehouse_env.sim.holding.fill_held_targets`) until the matcher gives them a
+real task. The quotas are made, once a frame, from the **pre-episode history only** (its calendar
 rate over the next ``horizon_frames`` frames), never from the episode: changing the episode's
 future tasks leaves the plan unchanged.
 
 The same policy with a ``forecaster`` makes its quotas from the forecast instead of the
 calendar (``hybrid-km`` with ``floor="dwell"``, :func:`make_dwell_hybrid`): fed a forecast equal
-to the history's calendar (:class:`~allocators.dwell_plan.CalendarForecaster`) it is
+to the history's calendar (:class:`~warehouse_env.sim.dwell_plan.CalendarForecaster`) it is
 ``dwell-km``, and what it gains over ``dwell-km`` is what the forecast adds.
 """
 
@@ -23,25 +23,24 @@ from typing import Any
 
 import numpy as np
 
-from allocators.dwell_plan import (
+from allocators.hybrid_rounds import Forecaster, round_forecast
+from allocators.registry import register
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.dwell_plan import (
     CalendarRates,
     DwellConfig,
     calendar_table,
     dwell_quotas,
     frame_time,
+    margin_targets,
 )
-from allocators.hybrid_rounds import Forecaster, round_forecast
-from allocators.registry import register
-from warehouse_env.flow.formats import TaskFlowDataset
-from warehouse_env.sim.allocation import AllocationView, Assignment
-from warehouse_env.sim.holding import fill_held_targets
+from warehouse_env.sim.holding import fill_held_targets, held_per_sector
 from warehouse_env.sim.matching import EXACT_TIES_UP_TO, RealTaskMatcher, RealTaskWeights
-from warehouse_env.types import RobotState
 from warehouse_env.world.placement import sector_anchors
 from warehouse_env.world.warehouse import Warehouse
 
 _DWELL_FIELDS = {f.name for f in fields(DwellConfig)}
-PREPOSITIONING = int(RobotState.PREPOSITIONING)
 _WEIGHT_FIELDS = {f.name for f in fields(RealTaskWeights)}
 
 
@@ -145,10 +144,9 @@ class DwellKMAllocator:
         real = self.matcher(view)
         target = self.quota
         if self.config.release_margin:  # keep held robots until the quota falls past the margin
-            held = (view.robot_state == PREPOSITIONING) & (view.robot_sector >= 0)
-            now = np.bincount(view.robot_sector[held], minlength=self.quota.size)
-            keep = np.minimum(now, self.quota + self.config.release_margin)
-            target = np.minimum(np.maximum(self.quota, keep), self._homes.shape[1])
+            target = margin_targets(
+                self.quota, held_per_sector(view), self.config.release_margin, self._homes.shape[1]
+            )
         hold = fill_held_targets(view, real, self._homes, target)
         return real if len(hold) == 0 else Assignment.concat([real, hold])
 

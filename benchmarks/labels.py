@@ -25,7 +25,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from benchmarks.rl.ppo import env_settings_path
+from benchmarks.rl.ppo import env_settings_path, resolve_model
 
 __all__ = ["AGENT_PREFIXES", "agent_name", "policy_label"]
 
@@ -42,7 +42,7 @@ def agent_name(policy: str) -> str | None:
     kind, sep, model = policy.partition(":")
     if not sep or kind not in AGENT_PREFIXES:
         return None
-    settings = env_settings_path(model)
+    settings = env_settings_path(resolve_model(model))
     if not settings.is_file():
         return None
     try:

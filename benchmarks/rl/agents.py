@@ -3,6 +3,9 @@
 Two training scripts write these agents, each as ``NAME.zip`` (stable-baselines3 / sb3-contrib)
 with ``NAME.json`` beside it holding what rebuilds the environment it was trained in:
 
+``MODEL.zip`` may also be the bare name of an agent shipped in ``benchmarks/rl/shipped/``
+(:func:`~benchmarks.rl.ppo.shipped_agents`): ``residual-ppo:NAME``.
+
 * ``residual-ppo:MODEL.zip`` (``benchmarks/rl/train_residual.py``): PPO on
   ``warehouse_env/PreScheduleSectors-v0``, the residual env (how many robots to hold per sector
   every 30 s frame, real tasks served by null-km's matcher), optionally with a forecast in the
@@ -30,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 import warehouse_env  # registers the environments
-from benchmarks.rl.ppo import env_settings_path
+from benchmarks.rl.ppo import env_settings_path, resolve_model, shipped_agents
 from warehouse_env.flow.waves import WaveFlowModel
 
 AGENT_KINDS = ("residual-ppo", "maskable-ppo")
@@ -174,6 +177,19 @@ def save_agent(model: Any, path: str | Path, settings: dict[str, Any]) -> Path:
     return zipped
 
 
+def model_file(kind: str, model: str | Path) -> Path:
+    """The archive of ``model``: a path (``.zip`` optional) or the name of a shipped agent.
+
+    Raises:
+        ValueError: Neither a file nor a shipped agent (the message lists those).
+    """
+    path = resolve_model(model)
+    if path.is_file():
+        return path
+    shipped = ", ".join(shipped_agents()) or "none"
+    raise ValueError(f"no {kind} model at {path} (and no shipped agent of that name: {shipped})")
+
+
 def load_agent(kind: str, model_path: str | Path) -> tuple[Any, dict[str, Any]]:
     """Loads a saved residual-ppo or maskable-ppo model and its settings.
 
@@ -181,11 +197,7 @@ def load_agent(kind: str, model_path: str | Path) -> tuple[Any, dict[str, Any]]:
         ValueError: The file or its settings JSON is missing, the settings are another kind's,
             or the archive does not load (the message says which).
     """
-    path = Path(model_path)
-    if not path.exists() and Path(f"{path}.zip").exists():
-        path = Path(f"{path}.zip")
-    if not path.exists():
-        raise ValueError(f"no {kind} model at {path}")
+    path = model_file(kind, model_path)
     json_path = env_settings_path(path)
     if not json_path.exists():
         raise ValueError(

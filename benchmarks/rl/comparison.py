@@ -8,13 +8,14 @@
 
 and prints, per policy on the map (every policy run on the same scenario seeds), the mean MPT,
 the **paired** reduction of MPT against null-km on the same scenario (mean and 95 % interval over
-the seeds: the same matcher without a forecast, so the difference is what the policy adds), its
-share of oracle-km's paired reduction, ERR (pickup) and MTR. ``--constant-hold K ...`` adds the
-residual env played with the same action every frame, ``K`` robots held in every sector, on the
-same seeds: the static answer an agent must beat to show it uses what it sees. ``--curves``
-plots each training's ``progress.csv`` (evaluation MPT against training wall time, log scale)
-into ``learning_curves.png`` and states its training time. The Markdown goes to
-``OUT/rl_comparison.md``.
+the seeds: the same matcher without a forecast, so the difference is what the policy adds), the
+paired reduction against dwell-km (the best policy without foresight, when the store holds it:
+what the policy adds beyond dwelling), its share of oracle-km's paired reduction, ERR (pickup)
+and MTR. ``--constant-hold K ...`` adds the residual env played with the same action every
+frame, ``K`` robots held in every sector, on the same seeds: the static answer an agent must
+beat to show it uses what it sees. ``--curves`` plots each training's ``progress.csv``
+(evaluation MPT against training wall time, log scale) into ``learning_curves.png`` and states
+its training time. The Markdown goes to ``OUT/rl_comparison.md``.
 """
 
 from __future__ import annotations
@@ -46,12 +47,20 @@ def comparison_rows(
         and r["metrics"].get("mpt_min") is not None
     ]
     null = null_mpt(mine)
+    dwell = {
+        (r["config"]["map"], int(r["config"]["seed"])): r["metrics"]["mpt_min"]
+        for r in mine
+        if r["config"]["policy"] == "dwell-km"
+    }
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in mine:
         groups.setdefault(policy_label(r["config"]), []).append(r)
     records = []
     for label, members in groups.items():
         _, record = paired_map_stats(members, null, map_name)
+        record["vs_dwell_pct"] = (
+            paired_map_stats(members, dwell, map_name)[1]["vs_null_pct"] if dwell else None
+        )
         pickup = scenario_means(members, "err_pickup", 100.0)
         record.update(
             policy=label,
@@ -108,14 +117,15 @@ def render(records: Sequence[dict[str, Any]], map_name: str) -> str:
     lines = [
         f"### {map_name}: paired against null-km over scenario seeds "
         f"{', '.join(map(str, records[0]['seeds'])) if records else '-'}\n",
-        "| policy | MPT (min) | MPT vs null-km (%) | share of oracle-km's gain | ERR (pickup) (%) "
-        "| MTR (%) | n |",
-        "|---|---|---|---|---|---|---|",
+        "| policy | MPT (min) | MPT vs null-km (%) | MPT vs dwell-km (%) "
+        "| share of oracle-km's gain | ERR (pickup) (%) | MTR (%) | n |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in records:
         share = "-" if r["share_of_oracle"] is None else f"{100 * r['share_of_oracle']:.0f} %"
         lines.append(
-            f"| {r['policy']} | {_fmt(r['mpt_min'])} | {_fmt(r['vs_null_pct'], 1)} | {share} "
+            f"| {r['policy']} | {_fmt(r['mpt_min'])} | {_fmt(r['vs_null_pct'], 1)} "
+            f"| {_fmt(r.get('vs_dwell_pct'), 1)} | {share} "
             f"| {_fmt(r['err_pickup'], 1)} | {_fmt(r['mtr_pct'])} | {r['n']} |"
         )
     return "\n".join(lines) + "\n"

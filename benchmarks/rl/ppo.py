@@ -19,8 +19,29 @@ import numpy as np
 
 from warehouse_env.envs import PreScheduleEnv, PreScheduleSectorsEnv
 
+SHIPPED_DIR = Path(__file__).parent / "shipped"
+"""Agents shipped with the package, played by name (``residual-ppo:NAME``)."""
+
+
+def shipped_agents() -> list[str]:
+    """The names of the agents shipped with the package (``benchmarks/rl/shipped/NAME.zip``)."""
+    return sorted(p.stem for p in SHIPPED_DIR.glob("*.zip"))
+
+
+def resolve_model(model: str | Path) -> Path:
+    """The archive ``model`` names: a file (``.zip`` optional), else the shipped agent of that
+    bare name, else ``model`` itself (which does not exist)."""
+    path = Path(model)
+    for candidate in (path, Path(f"{path}.zip")):
+        if candidate.is_file():
+            return candidate
+    if path.parent == Path(".") and (SHIPPED_DIR / f"{path.name}.zip").is_file():
+        return SHIPPED_DIR / f"{path.name}.zip"
+    return path
+
 
 def env_settings_path(model_path: str | Path) -> Path:
+    """The settings JSON saved beside a model archive (``NAME.zip`` -> ``NAME.json``)."""
     path = Path(model_path)
     return path.with_suffix(".json") if path.suffix == ".zip" else Path(f"{path}.json")
 

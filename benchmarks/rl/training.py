@@ -32,8 +32,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import importlib.util
 import math
+import resource
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -44,7 +46,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Logger
 
-from benchmarks.rl.agents import Observation, save_agent
+from benchmarks.rl.agents import Observation, make_env, save_agent
 from benchmarks.rl.ppo import run_env_episode
 
 PROGRESS_COLUMNS = (
@@ -75,6 +77,37 @@ class ReturnTracker(gym.Wrapper[Any, Any, Any, Any]):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.episode_return += float(reward)
         return obs, reward, terminated, truncated, info
+
+
+def vector_env(settings: dict[str, Any], envs: int, seed: int) -> Any:
+    """``envs`` copies of the agent's env (:func:`~benchmarks.rl.agents.make_env`), each seeded
+    ``seed + i``: in worker processes (``SubprocVecEnv``, spawned: children of this process, so
+    :func:`cpu_minutes` counts them once closed) when ``envs > 1``, so
+    rollouts use every core, else in this process (``DummyVecEnv``). The same seed gives the
+    same rollouts either way: each env's stream depends only on its own seed."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    build = functools.partial(make_env, settings)
+    if envs == 1:
+        return make_vec_env(build, n_envs=1, seed=seed, vec_env_cls=DummyVecEnv)
+    return make_vec_env(
+        build,
+        n_envs=envs,
+        seed=seed,
+        vec_env_cls=SubprocVecEnv,
+        vec_env_kwargs={"start_method": "spawn"},
+    )
+
+
+def cpu_minutes() -> float:
+    """CPU minutes (user + system) of this process and its finished children (the workers of a
+    closed vector env)."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        usage = resource.getrusage(who)
+        total += usage.ru_utime + usage.ru_stime
+    return total / 60.0
 
 
 def _mean(values: Sequence[Any]) -> float:

@@ -3,8 +3,8 @@
 ``python -m benchmarks.studies.dwell_tuning [--maps small middle large] [--seeds 0 1 ... 9]
 [--load moderate] [--grid rule=sqrt,per_sector=2 ...] [--workers 2]
 [--out results/dwell-tuning]`` runs ``null-km`` and ``dwell-km`` at every setting of the grid
-(:class:`~allocators.dwell_plan.DwellConfig` fields, ``key=value`` joined by commas; the default
-grid is :data:`DEFAULT_GRID`) on the same scenarios, through a resumable results store
+(:class:`~warehouse_env.sim.dwell_plan.DwellConfig` fields, ``key=value`` joined by commas; the
+default grid is :data:`DEFAULT_GRID`) on the same scenarios, through a resumable results store
 (``OUT/results.jsonl``), and writes ``dwell-tuning.md`` / ``.json``: per map and setting, the
 mean MPT, its paired reduction against null-km and the MTR, best first by the mean reduction
 over the maps. The tuning seeds are 0-9: every figure reported for dwell-km is on seeds 10 and
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="results/dwell-tuning")
     args = parser.parse_args(argv)
-    from allocators.dwell_plan import DwellConfig
+    from warehouse_env.sim.dwell_plan import DwellConfig
 
     settings = [parse_setting(text) for text in args.grid]
     for options in settings:

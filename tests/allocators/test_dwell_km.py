@@ -9,9 +9,9 @@ import pytest
 import allocators
 import warehouse_env  # noqa: F401  (registers the environments)
 from allocators.dwell_km import DwellKMAllocator, make_dwell_hybrid
-from allocators.dwell_plan import CalendarForecaster
 from benchmarks.runs import run_policy
 from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.dwell_plan import CalendarForecaster
 from warehouse_env.sim.scenario import ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.sim.simulator import Simulator
 from warehouse_env.types import RobotState, TaskSet

@@ -32,13 +32,14 @@ import numpy as np
 from gymnasium import spaces
 
 from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig, episode_of
+from warehouse_env.envs.floors import FLOORS, DwellFloor, HoldFloor, NullFloor
 from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.dwell_plan import DwellConfig
 from warehouse_env.sim.holding import fill_held_targets
 from warehouse_env.sim.matching import RealTaskMatcher
 from warehouse_env.sim.metrics import EpisodeMetrics
 from warehouse_env.types import RobotState
 from warehouse_env.world.layouts import DEFAULT_LOAD
-from warehouse_env.world.placement import sector_anchors
 from warehouse_env.world.warehouse import Warehouse
 
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
@@ -53,7 +54,13 @@ class SectorsEnvConfig:
             frame_s, horizon_frames, traffic: The world, as in
             :class:`~warehouse_env.envs.core.EnvConfig` (``horizon_frames``: the forecast
             horizon of a predictor wrapper; ``traffic``: "none" or "pibt").
-        max_held_per_sector: ``H``: a sector's target is ``0 .. H`` held robots.
+        max_held_per_sector: ``H``: a sector's target is ``0 .. H`` held robots (the null
+            floor), or dwell-km's quota moved by ``-H .. H`` (the dwell floor).
+        floor: ``"null"`` (the action is the target: the zero action is null-km) or
+            ``"dwell"`` (the action moves dwell-km's quota: the zero action is dwell-km),
+            :mod:`warehouse_env.envs.floors`.
+        history_days: Days of pre-episode history dwell-km's plan is made of (the dwell
+            floor; ``simulate``'s ``--history-days``).
         max_episode_steps: Truncation after this many steps (frames); None = the arrival window
             plus 4 hours.
     """
@@ -71,9 +78,16 @@ class SectorsEnvConfig:
     max_held_per_sector: int = 2
     max_episode_steps: int | None = None
     traffic: str = "none"
+    floor: str = "null"
+    history_days: float = 7.0
 
     def __post_init__(self) -> None:
         self.env_config()  # validates the world settings
+        if self.floor not in FLOORS:
+            raise ValueError(f"floor must be one of {FLOORS}; got {self.floor!r}")
+        days = self.history_days
+        if isinstance(days, bool) or not isinstance(days, int | float) or not 0 < days < np.inf:
+            raise ValueError(f"history_days must be a positive number of days; got {days!r}")
         held = self.max_held_per_sector
         if not isinstance(held, int | np.integer) or held < 1:
             raise ValueError(f"max_held_per_sector must be a positive integer; got {held!r}")
@@ -127,6 +141,11 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     Values out of range are clipped and counted in ``info["invalid_actions"]``; an action of the
     wrong shape or a non-integer dtype raises ``ValueError``.
 
+    With ``floor="dwell"``: ``MultiDiscrete([2H + 1] * λ)``, a deviation from ``dwell-km``'s
+    quota per sector, zigzag coded (``0, 1, 2, 3, 4 -> 0, +1, -1, +2, -2``), clipped to ``0 ..
+    4`` robots at dwell-km's homes with its release margin: the zero action is ``dwell-km`` bit
+    for bit (:mod:`warehouse_env.envs.floors`).
+
     ## Observation Space
     A ``Dict`` of float32 arrays, normalised: task counts are divided by ``count_scale`` (the
     scenario's mean tasks per sector and frame, ``tasks * frame_s / (window * λ)``, so 1 is an
@@ -140,8 +159,9 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     | ``held`` | (λ,) | robots held for the sector (heading there or waiting) / R |
     | ``busy`` | (λ,) | robots with a task, by the sector where they are next free (the |
     |  |  | pickup's when fetching, the drop-off station's when loaded) / R |
-    | ``target`` | (λ,) | the held target in force / H |
+    | ``target`` | (λ,) | the held target in force / H (dwell floor: quota + deviation / 4) |
     | ``clock`` | (1,) | time / (max_episode_steps * frame_s), in [0, 1] |
+    | ``quota`` | (λ,) | dwell floor only: dwell-km's quota for the coming frame / 4 |
 
     A node outside the sectors (aisle, station) counts for the sector whose centre is nearest.
     With :class:`~warehouse_env.envs.wrappers.ForecastObservation`, also ``forecast_mean`` and
@@ -169,11 +189,11 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ## Arguments
     ``gymnasium.make("warehouse_env/PreScheduleSectors-v0", preset="small", map_file=None,
     sectors=None, robots=None, tasks=None, arrival_window_s=None, load="moderate",
-    decision_interval_s=5.0, frame_s=30.0, horizon_frames=10, max_held_per_sector=2, seed=None,
-    render_mode=None)``; ``PreScheduleSectors-{small,middle,large}-v0`` fix the preset.
+    decision_interval_s=5.0, frame_s=30.0, horizon_frames=10, max_held_per_sector=2,
+    traffic="none", floor="null", history_days=7.0, seed=None, render_mode=None)``; ``PreScheduleSectors-{small,middle,large}-v0`` fix the preset.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version; ``floor="dwell"`` added (the default ``"null"`` is unchanged).
     """
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "human"], "render_fps": 4}  # noqa: RUF012
@@ -199,7 +219,18 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         wh = self.core.warehouse
         self.num_robots, self.num_sectors = self.core.num_robots, self.core.num_sectors
         self.max_held = int(self.config.max_held_per_sector)
-        self.anchors = sector_anchors(wh, self.max_held).nodes  # (λ, H) best first
+        self.floor: HoldFloor
+        if self.config.floor == "dwell":
+            self.floor = DwellFloor(
+                wh,
+                self.num_robots,
+                self.max_held,
+                self.config.frame_s,
+                self.config.history_days,
+                DwellConfig(horizon_frames=self.config.horizon_frames),
+            )
+        else:
+            self.floor = NullFloor(wh, self.max_held)
         own = wh.roadmap.sector.astype(np.int64)  # (num_nodes,) -1 outside the sectors
         nearest = np.argmin(wh.distances.rows(wh.sectors.centre), axis=0)  # (num_nodes,)
         self.node_sector = np.where(own >= 0, own, nearest).astype(np.int64)  # (num_nodes,)
@@ -208,9 +239,9 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             scenario.tasks * self.config.frame_s / (scenario.arrival_window_s * self.num_sectors)
         )
         self.matcher = RealTaskMatcher()
-        self._target = np.zeros(self.num_sectors, dtype=np.int64)  # (λ,)
+        self._action = np.zeros(self.num_sectors, dtype=np.int64)  # (λ,) in force
         self.action_space = spaces.MultiDiscrete(
-            np.full(self.num_sectors, self.max_held + 1, dtype=np.int64)
+            np.full(self.num_sectors, self.floor.codes, dtype=np.int64)
         )
         self._episode_s = self.config.max_steps() * self.config.frame_s  # the clock's 1
         self.observation_space = self._observation_space()  # type: ignore[assignment]
@@ -233,22 +264,28 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         def box(high: float, shape: tuple[int, ...]) -> spaces.Box:
             return spaces.Box(0.0, high, shape=shape, dtype=np.float32)
 
-        return spaces.Dict(
-            {
-                "history": box(most, (lam, HISTORY_FRAMES)),
-                "waiting": box(most, (lam,)),
-                "idle": box(1.0, (lam,)),
-                "held": box(1.0, (lam,)),
-                "busy": box(1.0, (lam,)),
-                "target": box(1.0, (lam,)),
-                "clock": box(1.0, (1,)),
-            }
-        )
+        keys: dict[str, spaces.Space[Any]] = {
+            "history": box(most, (lam, HISTORY_FRAMES)),
+            "waiting": box(most, (lam,)),
+            "idle": box(1.0, (lam,)),
+            "held": box(1.0, (lam,)),
+            "busy": box(1.0, (lam,)),
+            "target": box(1.0, (lam,)),
+            "clock": box(1.0, (1,)),
+        }
+        if self.config.floor == "dwell":
+            keys["quota"] = box(1.0, (lam,))
+        return spaces.Dict(keys)
 
     # ------------------------------------------------------------------ episodes
     @property
     def warehouse(self) -> Warehouse:
         return self.core.warehouse
+
+    @property
+    def anchors(self) -> np.ndarray:
+        """The home nodes held robots wait at, per sector, best first. # (λ, H)"""
+        return self.floor.homes
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -259,7 +296,9 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         scenario_seed, run = episode_of(self.np_random, options)
         self.core.new_episode(scenario_seed, run)
         self.matcher.reset(self.core.warehouse, self.num_robots)
-        self._target = np.zeros(self.num_sectors, dtype=np.int64)
+        assert self.core.scenario is not None  # new_episode made it
+        self.floor.reset(self.core.scenario)
+        self._action = np.zeros(self.num_sectors, dtype=np.int64)
         info = {"scenario_seed": scenario_seed, "time_s": 0.0, "tasks": len(self._sim().tasks)}
         if self.render_mode == "human":
             self.render()
@@ -272,7 +311,7 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         sim = self._sim()
-        self._target, invalid = self._decode(action)
+        self._action, invalid = self._decode(action)
         publish = sim.tasks.publish_s
         t0 = float(sim.now_s)
         before = sim.open_task_ids()  # open at t0
@@ -326,13 +365,14 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if not integral:
             raise ValueError(f"action must hold integer targets; got dtype {act.dtype}")
         act = act.astype(np.int64)
-        target = np.clip(act, 0, self.max_held)  # (λ,)
-        return target, int(np.count_nonzero(target != act))
+        code = np.clip(act, 0, self.floor.codes - 1)  # (λ,)
+        return code, int(np.count_nonzero(code != act))
 
     def _fill_targets(self, view: AllocationView, real: Assignment) -> Assignment:
-        """Sends idle robots to the free anchors of sectors short of their target and takes
+        """Sends idle robots to the free homes of sectors short of the floor's target and takes
         robots off sectors over it (:func:`~warehouse_env.sim.holding.fill_held_targets`)."""
-        return fill_held_targets(view, real, self.anchors, self._target)
+        target = self.floor.targets(view, self._action)
+        return fill_held_targets(view, real, self.floor.homes, target)
 
     # ------------------------------------------------------------------ observations
     def _observe(self) -> dict[str, np.ndarray]:
@@ -354,14 +394,19 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         def share(mask: np.ndarray, where: np.ndarray) -> np.ndarray:
             return (np.bincount(where[mask], minlength=lam) / r).astype(np.float32)
 
+        if isinstance(self.floor, DwellFloor):
+            target = self.floor.base / self.floor.cap  # quota + deviation, of the last step
+        else:
+            target = self._action / self.max_held
         return {
             "history": np.minimum(history, most).astype(np.float32),
             "waiting": np.minimum(waiting, most).astype(np.float32),
             "idle": share(state == IDLE, at),
             "held": share(held, sim.robot_sector),
             "busy": share(busy, busy_sector),
-            "target": (self._target / self.max_held).astype(np.float32),
+            "target": target.astype(np.float32),
             "clock": np.array([min(1.0, clock)], dtype=np.float32),
+            **self.floor.observe(float(sim.now_s)),
         }
 
     # ------------------------------------------------------------------ rendering

@@ -24,7 +24,7 @@ from warehouse_env.sim.allocation import AllocationView, Assignment
 from warehouse_env.sim.matching import BIG
 from warehouse_env.types import RobotState
 
-__all__ = ["fill_held_targets"]
+__all__ = ["fill_held_targets", "held_per_sector"]
 
 IDLE, PREPOSITIONING = int(RobotState.IDLE), int(RobotState.PREPOSITIONING)
 
@@ -100,3 +100,11 @@ def fill_held_targets(
             Assignment.releases(released),
         ]
     )
+
+
+def held_per_sector(view: AllocationView) -> np.ndarray:
+    """Robots held per sector now: pre-positioning for it (heading to a home or waiting there).
+    # (λ,) int64"""
+    held = (view.robot_state == PREPOSITIONING) & (view.robot_sector >= 0)
+    lam = view.warehouse.sectors.num_sectors
+    return np.bincount(view.robot_sector[held], minlength=lam).astype(np.int64)

@@ -40,6 +40,17 @@ def test_rl_comparison__paired_reduction_and_share_of_the_oracle_by_hand() -> No
     assert "| residual-ppo:agent.zip | 1.10 ± " in render(list(records.values()), "small")
 
 
+def test_rl_comparison__paired_reduction_against_dwell_km_by_hand() -> None:
+    rows = [*ROWS, _row("dwell-km", 0, 0.9), _row("dwell-km", 1, 1.6)]
+    records = {r["policy"]: r for r in comparison_rows(rows, "small", 10)}
+    # agent 0.8 vs 0.9 (-11.1 %), 1.4 vs 1.6 (-12.5 %): mean 11.8 %
+    expected = 100.0 * ((1 - 0.8 / 0.9) + (1 - 1.4 / 1.6)) / 2
+    assert records["residual-ppo:agent.zip"]["vs_dwell_pct"][0] == pytest.approx(expected)
+    assert records["dwell-km"]["vs_dwell_pct"] == (0.0, 0.0)
+    assert comparison_rows(ROWS, "small", 10)[0]["vs_dwell_pct"] is None  # no dwell-km rows
+    assert "MPT vs dwell-km (%)" in render(list(records.values()), "small")
+
+
 def test_rl_comparison__cli_writes_markdown_and_learning_curves(tmp_path: Path) -> None:
     (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in ROWS))
     curve = tmp_path / "progress.csv"

@@ -149,3 +149,42 @@ def test_simulate__agent_of_another_kind_or_missing_is_a_clear_error(
         run_policy("small", f"maskable-ppo:{residual['best_model']}", 0, tasks=30, window_h=0.05)
     with pytest.raises(ValueError, match="no residual-ppo model"):
         run_policy("small", f"residual-ppo:{tmp_path / 'none.zip'}", 0, tasks=30, window_h=0.05)
+
+
+def test_train_residual__worker_envs_reproduce_with_a_seed(tmp_path: Path) -> None:
+    from benchmarks.rl.agents import load_agent
+
+    argv = [*TINY, "--envs", "2", "--timesteps", "128", "--n-steps", "32", "--batch-size", "32"]
+    argv += ["--eval-every", "100000"]
+
+    def weights(seed: int, name: str) -> dict[str, Any]:
+        report = train_residual.main([*argv, "--seed", str(seed), "--out", str(tmp_path / name)])
+        assert report["envs"] == 2 and report["floor"] == "dwell" and report["timesteps"] == 128
+        assert report["cpu_minutes"] > 0.0
+        model, _ = load_agent("residual-ppo", report["last_model"])
+        return {k: v.clone() for k, v in model.policy.state_dict().items()}
+
+    first, again, other = weights(3, "a"), weights(3, "b"), weights(4, "c")
+    assert all(np.array_equal(first[k].numpy(), again[k].numpy()) for k in first)
+    assert any(not np.array_equal(first[k].numpy(), other[k].numpy()) for k in first)
+
+
+def test_residual_agent__plays_by_name_from_the_shipped_folder(
+    residual: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shutil
+
+    from benchmarks.labels import agent_name
+    from benchmarks.rl import ppo
+
+    best = Path(residual["best_model"])
+    shutil.copy(best, tmp_path / "tiny.zip")
+    shutil.copy(best.with_suffix(".json"), tmp_path / "tiny.json")
+    monkeypatch.setattr(ppo, "SHIPPED_DIR", tmp_path)
+    assert ppo.shipped_agents() == ["tiny"]
+    result = run_policy("small", "residual-ppo:tiny", 5, tasks=30, window_h=0.05)
+    by_path = run_policy("small", f"residual-ppo:{best}", 5, tasks=30, window_h=0.05)
+    assert result["mpt_min"] == by_path["mpt_min"] and result["tasks_delivered"] == 30
+    assert agent_name("residual-ppo:tiny") == agent_name(f"residual-ppo:{best}")
+    with pytest.raises(ValueError, match=r"no shipped agent of that name: tiny"):
+        run_policy("small", "residual-ppo:nameless", 5, tasks=30, window_h=0.05)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from allocators.dwell_plan import DwellConfig
 from benchmarks.studies.dwell_tuning import DEFAULT_GRID, parse_setting
+from warehouse_env.sim.dwell_plan import DwellConfig
 
 
 def test_parse_setting__casts_numbers_and_none_like_simulate_options() -> None:

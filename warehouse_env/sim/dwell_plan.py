@@ -190,6 +190,23 @@ def dwell_quotas(expected: np.ndarray, config: DwellConfig, num_robots: int) -> 
     return capped_shares(weights, total, cap)
 
 
+def margin_targets(quota: np.ndarray, held_now: np.ndarray, margin: int, cap: int) -> np.ndarray:
+    """The held targets in force: ``quota``, except that a sector keeps the robots it holds until
+    its quota falls more than ``margin`` below them (``DwellConfig.release_margin``), at most
+    ``cap`` (its homes). With ``margin`` 0 the quota itself. # (λ,) int64
+
+    Args:
+        quota: The plan's robots per sector. # (λ,)
+        held_now: Robots held per sector now (heading to a home or waiting there). # (λ,)
+        margin: Robots a sector may hold above its quota before it gives one up.
+        cap: Homes per sector.
+    """
+    if not margin:
+        return quota
+    keep = np.minimum(held_now, quota + margin)
+    return np.minimum(np.maximum(quota, keep), cap)
+
+
 def _seconds(time: np.datetime64) -> np.datetime64:
     """``time`` at 1 s resolution."""
     return np.datetime64(time).astype("datetime64[s]")

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from allocators.dwell_plan import (
+from warehouse_env.flow.formats import TaskFlowDataset
+from warehouse_env.sim.dwell_plan import (
     CalendarForecaster,
     DwellConfig,
     calendar_table,
@@ -15,7 +16,6 @@ from allocators.dwell_plan import (
     held_total,
     poisson_quotas,
 )
-from warehouse_env.flow.formats import TaskFlowDataset
 
 
 def test_capped_shares__floors_then_largest_remainders_to_the_lower_index() -> None:
