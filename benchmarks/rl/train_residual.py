@@ -65,6 +65,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="what the zero action plays: dwell-km (default) or null-km",
     )
     parser.add_argument(
+        "--reward",
+        choices=("wait", "vs_floor"),
+        default="wait",
+        help="minus the frame's waiting time, or the floor's own waiting time on the same frame "
+        "minus the agent's (a copy of the simulator plays action 0 beside it)",
+    )
+    parser.add_argument(
         "--envs", type=int, default=2, help="environments in worker processes (1: in-process)"
     )
     parser.add_argument(
@@ -94,6 +101,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "max_held_per_sector": args.max_held,
         "floor": args.floor,
     }
+    if args.reward != "wait":
+        world["reward"] = args.reward
     if args.tasks is not None:
         world["tasks"] = args.tasks
     if args.window_h is not None:
@@ -134,7 +143,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         report = learn_and_save(model, KIND, eval_env, settings, args, what)
     finally:
         env.close()  # joins the workers, so their CPU time is counted below
-    report.update(forecast=args.forecast, floor=args.floor, envs=args.envs)
+    report.update(forecast=args.forecast, floor=args.floor, envs=args.envs, reward=args.reward)
     report["cpu_minutes"] = cpu_minutes()
     print(f"CPU time: {report['cpu_minutes']:.1f} min (this process and its workers)")
     return report

@@ -24,6 +24,7 @@ With every target 0, step (2) never assigns anything and the assignment is step 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
@@ -33,7 +34,7 @@ from gymnasium import spaces
 
 from warehouse_env.envs.core import HISTORY_FRAMES, DecisionCore, EnvConfig, episode_of
 from warehouse_env.envs.floors import FLOORS, DwellFloor, HoldFloor, NullFloor
-from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.allocation import Assignment
 from warehouse_env.sim.dwell_plan import DwellConfig
 from warehouse_env.sim.holding import fill_held_targets
 from warehouse_env.sim.matching import RealTaskMatcher
@@ -43,6 +44,7 @@ from warehouse_env.world.layouts import DEFAULT_LOAD
 from warehouse_env.world.warehouse import Warehouse
 
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
+REWARDS = ("wait", "vs_floor")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,6 +61,10 @@ class SectorsEnvConfig:
         floor: ``"null"`` (the action is the target: the zero action is null-km) or
             ``"dwell"`` (the action moves dwell-km's quota: the zero action is dwell-km),
             :mod:`warehouse_env.envs.floors`.
+        reward: ``"wait"`` (minus the waiting time of the frame) or ``"vs_floor"`` (the waiting
+            time the floor's own plan, action 0, has on the same frame from the same state,
+            minus the agent's: a lower-noise signal of what the action changed; costs a copy
+            of the simulator and a second frame per step).
         history_days: Days of pre-episode history dwell-km's plan is made of (the dwell
             floor; ``simulate``'s ``--history-days``).
         max_episode_steps: Truncation after this many steps (frames); None = the arrival window
@@ -80,11 +86,14 @@ class SectorsEnvConfig:
     traffic: str = "none"
     floor: str = "null"
     history_days: float = 7.0
+    reward: str = "wait"
 
     def __post_init__(self) -> None:
         self.env_config()  # validates the world settings
         if self.floor not in FLOORS:
             raise ValueError(f"floor must be one of {FLOORS}; got {self.floor!r}")
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}; got {self.reward!r}")
         days = self.history_days
         if isinstance(days, bool) or not isinstance(days, int | float) or not 0 < days < np.inf:
             raise ValueError(f"history_days must be a positive number of days; got {days!r}")
@@ -120,6 +129,32 @@ class SectorsEnvConfig:
     def max_steps(self) -> int:
         """The episode limit: ``max_episode_steps``, or the scenario's default when None."""
         return int(self.max_episode_steps or self.default_max_steps())
+
+
+def play_frame(
+    sim: Any, matcher: RealTaskMatcher, floor: HoldFloor, action: np.ndarray, steps: int
+) -> float:
+    """Plays one frame (``steps`` decision steps, fewer when the episode ends): at each, the
+    real-task matcher, then the floor's held targets filled (module docstring). Returns the
+    waiting time (s) of published tasks not yet picked up, accumulated over the frame."""
+    publish = sim.tasks.publish_s
+    t0 = float(sim.now_s)
+    before = sim.open_task_ids()  # open at t0
+    first_new = int(np.searchsorted(publish, t0, side="right"))
+    for _ in range(steps):
+        if sim.done:
+            break
+        view = sim.view()
+        real = matcher(view)
+        target = floor.targets(view, action)
+        hold = fill_held_targets(view, real, floor.homes, target)
+        sim.step(real if len(hold) == 0 else Assignment.concat([real, hold]))
+    t1 = float(sim.now_s)
+    new = np.arange(first_new, int(np.searchsorted(publish, t1, side="right")))
+    ids = np.concatenate([before, new])
+    picked = sim.task_pickup_s[ids]
+    end = np.where(np.isnan(picked), t1, np.minimum(picked, t1))
+    return float(np.maximum(0.0, end - np.maximum(publish[ids], t0)).sum())
 
 
 class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -168,11 +203,14 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ``forecast_std`` of shape (λ, horizon), divided by ``count_scale`` too.
 
     ## Rewards
-    ``r = -W / (R * frame_s)``: ``W`` the waiting time (s) of published tasks not yet picked
-    up, accumulated over the step (each task counts the part of ``[publish, pickup)`` that
-    falls in the step). So ``r`` is minus the mean number of waiting tasks per robot over the
-    step, and the return of a finished episode is ``-N * MPT / (R * frame_s)`` (``N`` tasks,
-    ``MPT`` the mean pickup time in seconds): maximising it minimises MPT.
+    ``reward="wait"`` (the default): ``r = -W / (R * frame_s)``, ``W`` the waiting time (s) of
+    published tasks not yet picked up, accumulated over the step (each task counts the part of
+    ``[publish, pickup)`` that falls in the step). So ``r`` is minus the mean number of waiting
+    tasks per robot over the step, and the return of a finished episode is ``-N * MPT / (R *
+    frame_s)`` (``N`` tasks, ``MPT`` the mean pickup time in seconds): maximising it minimises
+    MPT. ``reward="vs_floor"``: ``r = (W_0 - W) / (R * frame_s)``, ``W_0`` the waiting time of
+    the same frame played from the same state with action 0 (the floor's own plan, on a copy of
+    the simulator; ``info["floor_wait_s"]``): 0 whenever the agent plays the floor.
 
     ## Starting State
     As ``warehouse_env/PreSchedule-v0``: ``reset(seed=...)`` draws a scenario seed from
@@ -190,7 +228,8 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ``gymnasium.make("warehouse_env/PreScheduleSectors-v0", preset="small", map_file=None,
     sectors=None, robots=None, tasks=None, arrival_window_s=None, load="moderate",
     decision_interval_s=5.0, frame_s=30.0, horizon_frames=10, max_held_per_sector=2,
-    traffic="none", floor="null", history_days=7.0, seed=None, render_mode=None)``; ``PreScheduleSectors-{small,middle,large}-v0`` fix the preset.
+    traffic="none", floor="null", history_days=7.0, reward="wait", seed=None,
+    render_mode=None)``; ``PreScheduleSectors-{small,middle,large}-v0`` fix the preset.
 
     ## Version History
     * v0: initial version; ``floor="dwell"`` added (the default ``"null"`` is unchanged).
@@ -240,6 +279,7 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         )
         self.matcher = RealTaskMatcher()
         self._action = np.zeros(self.num_sectors, dtype=np.int64)  # (λ,) in force
+        self._steps = self.config.decision_steps
         self.action_space = spaces.MultiDiscrete(
             np.full(self.num_sectors, self.floor.codes, dtype=np.int64)
         )
@@ -312,24 +352,16 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         sim = self._sim()
         self._action, invalid = self._decode(action)
-        publish = sim.tasks.publish_s
-        t0 = float(sim.now_s)
-        before = sim.open_task_ids()  # open at t0
-        first_new = int(np.searchsorted(publish, t0, side="right"))
-        for _ in range(self.config.decision_steps):
-            if sim.done:
-                break
-            view = sim.view()
-            real = self.matcher(view)
-            hold = self._fill_targets(view, real)
-            sim.step(real if len(hold) == 0 else Assignment.concat([real, hold]))
+        floor_wait_s = None
+        if self.config.reward == "vs_floor":  # the same frame from the same state, action 0
+            shadow_sim = copy.deepcopy(sim, memo=self._shared_memo(sim))
+            shadow = (shadow_sim, copy.copy(self.matcher), copy.copy(self.floor))
+            floor_wait_s = play_frame(*shadow, np.zeros_like(self._action), self._steps)
+        wait_s = play_frame(sim, self.matcher, self.floor, self._action, self._steps)
         t1 = float(sim.now_s)
-        new = np.arange(first_new, int(np.searchsorted(publish, t1, side="right")))
-        ids = np.concatenate([before, new])
-        picked = sim.task_pickup_s[ids]
-        end = np.where(np.isnan(picked), t1, np.minimum(picked, t1))
-        wait_s = float(np.maximum(0.0, end - np.maximum(publish[ids], t0)).sum())
         reward = -wait_s / (self.num_robots * self.config.frame_s)
+        if floor_wait_s is not None:
+            reward = (floor_wait_s - wait_s) / (self.num_robots * self.config.frame_s)
         terminated = bool(sim.done)
         held = (sim.robot_state == PREPOSITIONING) & (sim.robot_sector >= 0)
         info: dict[str, Any] = {
@@ -340,11 +372,17 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "wait_s": wait_s,
             "invalid_actions": invalid,
         }
+        if floor_wait_s is not None:
+            info["floor_wait_s"] = floor_wait_s
         if terminated:
             info["metrics"] = self.metrics().to_dict()
         if self.render_mode == "human":
             self.render()
         return self._observe(), float(reward), terminated, False, info
+
+    def _shared_memo(self, sim: Any) -> dict[int, Any]:
+        """What a copy of the simulator shares with it: the map and the task set (read-only)."""
+        return {id(self.core.warehouse): self.core.warehouse, id(sim.tasks): sim.tasks}
 
     def metrics(self) -> EpisodeMetrics:
         """The metrics of the episode so far (DESIGN 3.5)."""
@@ -367,12 +405,6 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         act = act.astype(np.int64)
         code = np.clip(act, 0, self.floor.codes - 1)  # (λ,)
         return code, int(np.count_nonzero(code != act))
-
-    def _fill_targets(self, view: AllocationView, real: Assignment) -> Assignment:
-        """Sends idle robots to the free homes of sectors short of the floor's target and takes
-        robots off sectors over it (:func:`~warehouse_env.sim.holding.fill_held_targets`)."""
-        target = self.floor.targets(view, self._action)
-        return fill_held_targets(view, real, self.floor.homes, target)
 
     # ------------------------------------------------------------------ observations
     def _observe(self) -> dict[str, np.ndarray]:

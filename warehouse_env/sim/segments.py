@@ -11,6 +11,9 @@ from the simulator core because they only record: they never decide where a robo
 
 from __future__ import annotations
 
+import copy
+from typing import Any
+
 import numpy as np
 
 
@@ -25,6 +28,16 @@ class SegmentLog:
         self.distance: list[float] = []
         self.misled: list[bool] = []
         self.blocked: list[float] = []  # seconds of the segment spent blocked (traffic only)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> SegmentLog:
+        """A copy whose lists are copied shallowly: their items are immutable numbers, so this
+        is a full copy, many times faster than copying item by item (the residual env copies
+        the simulator once a frame for its ``vs_floor`` reward)."""
+        out = SegmentLog.__new__(SegmentLog)
+        memo[id(self)] = out
+        for name, value in self.__dict__.items():
+            setattr(out, name, value.copy() if isinstance(value, list) else copy.deepcopy(value))
+        return out
 
     def record(
         self, r: int, kind: int, start: float, end: float, distance: float, blocked_s: float = 0.0

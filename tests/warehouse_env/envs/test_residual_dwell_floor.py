@@ -92,3 +92,32 @@ def test_sectors_env__floor_settings_are_validated() -> None:
         PreScheduleSectorsEnv(floor="median")
     with pytest.raises(ValueError, match="history_days"):
         PreScheduleSectorsEnv(floor="dwell", history_days=0.0)
+
+
+def test_sectors_env__vs_floor_reward_is_the_floor_frame_wait_minus_the_agents() -> None:
+    plain = PreScheduleSectorsEnv(**SMALL, floor="dwell")
+    versus = PreScheduleSectorsEnv(**SMALL, floor="dwell", reward="vs_floor")
+    plain.reset(seed=6)
+    versus.reset(seed=6)
+    rng = np.random.default_rng(0)
+    rewards = []
+    for step in range(30):
+        action = ZERO if step % 3 == 0 else rng.integers(0, 5, SECTORS)
+        obs_p, _, term, _, info_p = plain.step(action)
+        obs_v, reward, _, _, info_v = versus.step(action)
+        # The copy played beside it leaves the real episode as it is.
+        assert info_v["wait_s"] == info_p["wait_s"]
+        for key in obs_p:
+            np.testing.assert_array_equal(obs_p[key], obs_v[key])
+        assert reward == pytest.approx((info_v["floor_wait_s"] - info_v["wait_s"]) / (30 * 30.0))
+        if step % 3 == 0:
+            assert reward == 0.0  # the floor's own action: the same frame exactly
+        rewards.append(reward)
+        if term:
+            break
+    assert any(r != 0.0 for r in rewards)
+
+
+def test_sectors_env__reward_setting_is_validated() -> None:
+    with pytest.raises(ValueError, match="reward must be one of"):
+        PreScheduleSectorsEnv(reward="mpt")
