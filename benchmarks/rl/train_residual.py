@@ -66,10 +66,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--reward",
-        choices=("wait", "vs_floor"),
-        default="wait",
-        help="minus the frame's waiting time, or the floor's own waiting time on the same frame "
-        "minus the agent's (a copy of the simulator plays action 0 beside it)",
+        choices=("wait", "vs_floor_episode", "vs_floor_frame"),
+        default="vs_floor_episode",
+        help="minus the frame's waiting time; or the same frame's waiting time in the floor's "
+        "own episode (action 0 throughout, played once at reset) minus the agent's; or that of "
+        "the same frame played with action 0 from the same state (myopic)",
     )
     parser.add_argument(
         "--envs", type=int, default=2, help="environments in worker processes (1: in-process)"

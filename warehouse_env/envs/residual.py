@@ -44,7 +44,7 @@ from warehouse_env.world.layouts import DEFAULT_LOAD
 from warehouse_env.world.warehouse import Warehouse
 
 IDLE, TO_PICKUP, PREPOSITIONING, LOADED = (int(s) for s in RobotState)
-REWARDS = ("wait", "vs_floor")
+REWARDS = ("wait", "vs_floor_frame", "vs_floor_episode")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,10 +61,11 @@ class SectorsEnvConfig:
         floor: ``"null"`` (the action is the target: the zero action is null-km) or
             ``"dwell"`` (the action moves dwell-km's quota: the zero action is dwell-km),
             :mod:`warehouse_env.envs.floors`.
-        reward: ``"wait"`` (minus the waiting time of the frame) or ``"vs_floor"`` (the waiting
-            time the floor's own plan, action 0, has on the same frame from the same state,
-            minus the agent's: a lower-noise signal of what the action changed; costs a copy
-            of the simulator and a second frame per step).
+        reward: ``"wait"`` (minus the waiting time of the frame), ``"vs_floor_episode"`` (the
+            waiting time of the same frame in the floor's own episode of the scenario, action
+            0 throughout, played once at reset, minus the agent's) or ``"vs_floor_frame"``
+            (the waiting time of the same frame played with action 0 from the same state, on
+            a copy of the simulator, minus the agent's). Class docstring, Rewards.
         history_days: Days of pre-episode history dwell-km's plan is made of (the dwell
             floor; ``simulate``'s ``--history-days``).
         max_episode_steps: Truncation after this many steps (frames); None = the arrival window
@@ -208,9 +209,15 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ``[publish, pickup)`` that falls in the step). So ``r`` is minus the mean number of waiting
     tasks per robot over the step, and the return of a finished episode is ``-N * MPT / (R *
     frame_s)`` (``N`` tasks, ``MPT`` the mean pickup time in seconds): maximising it minimises
-    MPT. ``reward="vs_floor"``: ``r = (W_0 - W) / (R * frame_s)``, ``W_0`` the waiting time of
-    the same frame played from the same state with action 0 (the floor's own plan, on a copy of
-    the simulator; ``info["floor_wait_s"]``): 0 whenever the agent plays the floor.
+    MPT. ``reward="vs_floor_episode"``: ``r = (W_0 - W) / (R * frame_s)``, ``W_0`` the waiting
+    time of the same frame in the floor's own episode of the scenario (action 0 throughout,
+    played on a copy of the simulator at reset; ``info["floor_wait_s"]``). ``W_0`` depends on
+    the scenario and the frame only, never on the agent, so it is a baseline: the return is
+    ``N * (MPT_floor - MPT) / (R * frame_s)`` and the best policy is unchanged, while the
+    return no longer swings with how busy the scenario is. ``reward="vs_floor_frame"``: ``W_0``
+    the waiting time of the same frame played from the same state with action 0 (a copy of
+    the simulator each step): 0 whenever the agent plays the floor, but myopic, since what a
+    deviation changes after its frame is in the state both share.
 
     ## Starting State
     As ``warehouse_env/PreSchedule-v0``: ``reset(seed=...)`` draws a scenario seed from
@@ -280,6 +287,8 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.matcher = RealTaskMatcher()
         self._action = np.zeros(self.num_sectors, dtype=np.int64)  # (λ,) in force
         self._steps = self.config.decision_steps
+        self._frame_index = 0  # steps played in the episode
+        self._floor_waits = np.zeros(0)  # (frames,) the floor's episode, vs_floor_episode only
         self.action_space = spaces.MultiDiscrete(
             np.full(self.num_sectors, self.floor.codes, dtype=np.int64)
         )
@@ -339,6 +348,9 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         assert self.core.scenario is not None  # new_episode made it
         self.floor.reset(self.core.scenario)
         self._action = np.zeros(self.num_sectors, dtype=np.int64)
+        self._frame_index = 0
+        if self.config.reward == "vs_floor_episode":
+            self._floor_waits = np.asarray(self._floor_frames(self.config.max_steps()))
         info = {"scenario_seed": scenario_seed, "time_s": 0.0, "tasks": len(self._sim().tasks)}
         if self.render_mode == "human":
             self.render()
@@ -353,11 +365,13 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         sim = self._sim()
         self._action, invalid = self._decode(action)
         floor_wait_s = None
-        if self.config.reward == "vs_floor":  # the same frame from the same state, action 0
-            shadow_sim = copy.deepcopy(sim, memo=self._shared_memo(sim))
-            shadow = (shadow_sim, copy.copy(self.matcher), copy.copy(self.floor))
-            floor_wait_s = play_frame(*shadow, np.zeros_like(self._action), self._steps)
+        if self.config.reward == "vs_floor_frame":  # the same frame from the same state, action 0
+            floor_wait_s = self._floor_frames(1)[0]
+        elif self.config.reward == "vs_floor_episode":  # the same frame of the floor's episode
+            k = self._frame_index
+            floor_wait_s = float(self._floor_waits[k]) if k < self._floor_waits.size else 0.0
         wait_s = play_frame(sim, self.matcher, self.floor, self._action, self._steps)
+        self._frame_index += 1
         t1 = float(sim.now_s)
         reward = -wait_s / (self.num_robots * self.config.frame_s)
         if floor_wait_s is not None:
@@ -380,9 +394,21 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self.render()
         return self._observe(), float(reward), terminated, False, info
 
-    def _shared_memo(self, sim: Any) -> dict[int, Any]:
-        """What a copy of the simulator shares with it: the map and the task set (read-only)."""
-        return {id(self.core.warehouse): self.core.warehouse, id(sim.tasks): sim.tasks}
+    def _floor_frames(self, frames: int) -> list[float]:
+        """The waiting time of each of the next ``frames`` frames (fewer when the episode ends)
+        played with action 0 from the current state, on a copy of the simulator, matcher and
+        floor; the episode itself is left as it is."""
+        sim = self._sim()
+        memo = {id(self.core.warehouse): self.core.warehouse, id(sim.tasks): sim.tasks}
+        shadow = copy.deepcopy(sim, memo=memo)
+        matcher, floor = copy.copy(self.matcher), copy.copy(self.floor)
+        zero = np.zeros_like(self._action)
+        waits = []
+        for _ in range(frames):
+            if shadow.done:
+                break
+            waits.append(play_frame(shadow, matcher, floor, zero, self._steps))
+        return waits
 
     def metrics(self) -> EpisodeMetrics:
         """The metrics of the episode so far (DESIGN 3.5)."""

@@ -94,9 +94,9 @@ def test_sectors_env__floor_settings_are_validated() -> None:
         PreScheduleSectorsEnv(floor="dwell", history_days=0.0)
 
 
-def test_sectors_env__vs_floor_reward_is_the_floor_frame_wait_minus_the_agents() -> None:
+def test_sectors_env__vs_floor_frame_reward_is_the_floor_frame_wait_minus_the_agents() -> None:
     plain = PreScheduleSectorsEnv(**SMALL, floor="dwell")
-    versus = PreScheduleSectorsEnv(**SMALL, floor="dwell", reward="vs_floor")
+    versus = PreScheduleSectorsEnv(**SMALL, floor="dwell", reward="vs_floor_frame")
     plain.reset(seed=6)
     versus.reset(seed=6)
     rng = np.random.default_rng(0)
@@ -116,6 +116,42 @@ def test_sectors_env__vs_floor_reward_is_the_floor_frame_wait_minus_the_agents()
         if term:
             break
     assert any(r != 0.0 for r in rewards)
+
+
+def test_sectors_env__vs_floor_episode_reward_sums_to_the_wait_saved_on_the_floor() -> None:
+    floor = PreScheduleSectorsEnv(**SMALL, floor="dwell")
+    _, _, floor_info = play_to_end(floor, lambda _: ZERO, seed=6)
+    versus = PreScheduleSectorsEnv(**SMALL, floor="dwell", reward="vs_floor_episode")
+    plain = PreScheduleSectorsEnv(**SMALL, floor="dwell")
+    rng = np.random.default_rng(1)
+    actions = [rng.integers(0, 5, SECTORS) for _ in range(600)]
+    total, waits, info = play_to_end(versus, replay(actions), seed=6)
+    _, plain_waits, plain_info = play_to_end(plain, replay(actions), seed=6)
+    assert waits == plain_waits and info["metrics"] == plain_info["metrics"]  # same episode
+    # Return = (total floor wait - total wait) / (R * frame_s) = N (MPT_floor - MPT) / (R * 30)
+    mpt_floor, mpt = floor_info["metrics"]["mpt_min"], info["metrics"]["mpt_min"]
+    assert total == pytest.approx(300 * (mpt_floor - mpt) * 60.0 / (30 * 30.0), rel=1e-6)
+    assert mpt != mpt_floor
+    _, _, zero_info = play_to_end(versus, lambda _: ZERO, seed=6)
+    assert zero_info["floor_wait_s"] == zero_info["wait_s"]  # the floor's own episode
+
+
+def replay(actions: list[np.ndarray]):
+    """An ``act(obs)`` that plays ``actions`` in order."""
+    stream = iter(actions)
+    return lambda _obs: next(stream)
+
+
+def play_to_end(env: PreScheduleSectorsEnv, act, seed: int) -> tuple[float, list[float], dict]:
+    """Plays ``act(obs)`` to the end; the return, each step's wait and the last info."""
+    obs, _ = env.reset(options={"scenario_seed": seed})
+    total, waits, done, info = 0.0, [], False, {}
+    while not done:
+        obs, reward, term, trunc, info = env.step(act(obs))
+        total += float(reward)
+        waits.append(info["wait_s"])
+        done = term or trunc
+    return total, waits, info
 
 
 def test_sectors_env__reward_setting_is_validated() -> None:
