@@ -4,6 +4,11 @@
 picks uniformly among its valid candidates (from ``action_mask``) every step; episodes are reset
 when they end. Reported: median steps/s over ``--repeats`` timed runs after a warm-up, for one
 env in this process and for an ``AsyncVectorEnv`` of ``--vector`` envs (steps counted per env).
+
+``python -m benchmarks.perf.env --residual [--presets small] [--steps 600]`` times the residual
+env ``PreScheduleSectors`` instead, on each floor (null, dwell) and reward (wait,
+vs_floor_episode): frames per second (a frame is ``frame_s / decision_interval_s`` decision
+steps, 6 by default) with a uniformly random action per sector, resets included.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ import argparse
 import json
 import statistics
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -55,14 +61,51 @@ def time_vector(env_id: str, steps: int, seed: int, n: int) -> float:
     return n * steps / elapsed
 
 
+def time_residual(preset: str, frames: int, seed: int, **settings: Any) -> float:
+    """Frames per second of ``PreScheduleSectors-{preset}`` with random actions, resets (and
+    their cost) included, after a warm-up of 20 frames."""
+    env = gym.make(f"warehouse_env/PreScheduleSectors-{preset}-v0", **settings)
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    codes = env.action_space.nvec  # type: ignore[attr-defined]
+
+    def play(n: int) -> None:
+        for _ in range(n):
+            _, _, term, trunc, _ = env.step(rng.integers(0, codes))
+            if term or trunc:
+                env.reset()
+
+    play(20)
+    start = time.perf_counter()
+    play(frames)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return frames / elapsed
+
+
+RESIDUAL_VARIANTS = (
+    {"floor": "null"},
+    {"floor": "dwell"},
+    {"floor": "dwell", "reward": "vs_floor_episode"},
+)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["small", "large"])
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--vector", type=int, default=8)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--residual", action="store_true", help="time PreScheduleSectors")
     args = parser.parse_args()
-    rows = []
+    rows: list[dict[str, object]] = []
+    if args.residual:
+        for name in args.presets:
+            for variant in RESIDUAL_VARIANTS:
+                runs = [time_residual(name, args.steps, s, **variant) for s in range(args.repeats)]
+                rows.append({"preset": name, **variant, "frames_per_s": statistics.median(runs)})
+                print(json.dumps(rows[-1]), flush=True)
+        return
     for name in args.presets:
         env_id = f"warehouse_env/PreSchedule-{name}-v0"
         single = [time_single(env_id, args.steps, seed) for seed in range(args.repeats)]

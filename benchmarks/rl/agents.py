@@ -318,6 +318,8 @@ def play_agent(
         "decision_interval_s": float(decision_interval_s),
     }
     played = {**settings, "env": {**settings["env"], **world}}
+    if kind == "residual-ppo":  # the reward does not change a played episode; skip its cost
+        played["env"]["reward"] = "wait"
     env = make_env(played, warehouse=scenario.warehouse)
     check_compatible(kind, path, model, settings, env)
     threads = torch.get_num_threads()

@@ -51,11 +51,15 @@ def fill_held_targets(
     held = (state == PREPOSITIONING) & (sector >= 0) & ~taken  # (R,)
     if not target.any() and not held.any():
         return Assignment.empty()
+    held_ids = np.flatnonzero(held)
+    count = np.bincount(sector[held_ids], minlength=homes.shape[0])  # (λ,) held now
+    if not (count > target).any():  # nothing to give up: only short sectors may change
+        if not (count < target).any() or not ((state == IDLE) & ~taken).any():
+            return Assignment.empty()  # every target met, or no idle robot to send
     h = homes.shape[1]
     target_node = view.robot_target_node
     # Rank of each held robot's node among its sector's homes (h: not a home).
     rank = np.full(num_robots, h, dtype=np.int64)  # (R,)
-    held_ids = np.flatnonzero(held)
     hits = homes[sector[held_ids]] == target_node[held_ids][:, None]  # (held, H)
     rank[held_ids] = np.where(hits.any(axis=1), hits.argmax(axis=1), h)
     slot_node: list[int] = []
