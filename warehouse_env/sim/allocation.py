@@ -302,8 +302,10 @@ class AllocationView:
         """Where each robot will next stand and when it is there.
 
         Args:
-            robots: Only these robots, in this order (all when None). Asking only for the robots
-                you need is cheaper: a moving robot's position needs its path.
+            robots: Only these robots, in this order (all when None). Once every robot's
+                position is known (a call with None), any subset is read from it; before,
+                asking only for the robots you need is cheaper (a moving robot's position
+                needs its path).
 
         Returns:
             ``node``: the node each robot is at, or the next node of its path, or (loaded) its
@@ -312,6 +314,10 @@ class AllocationView:
             robot, the end of unloading). # (R,) float64
         """
         if robots is not None:
+            if self._positions is not None:
+                node, ready = self._positions
+                picked = np.asarray(robots, dtype=np.int64)
+                return node[picked], ready[picked]
             return self._queries.robot_positions(robots)
         if self._positions is None:
             self._positions = self._queries.robot_positions(None)

@@ -53,9 +53,10 @@ def fill_held_targets(
         return Assignment.empty()
     held_ids = np.flatnonzero(held)
     count = np.bincount(sector[held_ids], minlength=homes.shape[0])  # (λ,) held now
-    if not (count > target).any():  # nothing to give up: only short sectors may change
-        if not (count < target).any() or not ((state == IDLE) & ~taken).any():
-            return Assignment.empty()  # every target met, or no idle robot to send
+    # Nothing to give up, and every target met or no idle robot to send: nothing changes.
+    nothing_to_fill = not (count < target).any() or not ((state == IDLE) & ~taken).any()
+    if not (count > target).any() and nothing_to_fill:
+        return Assignment.empty()
     h = homes.shape[1]
     target_node = view.robot_target_node
     # Rank of each held robot's node among its sector's homes (h: not a home).

@@ -313,7 +313,11 @@ class RealTaskMatcher:
         self._signature = signature
         if robots.size == 0 or (unchanged and not new_round):
             return Assignment.empty()
-        node, ready = view.robot_positions(robots)
+        if robots.size * 2 >= state.size:  # most robots: read them off everyone's, which the
+            every_node, every_ready = view.robot_positions()  # filling of held targets reuses
+            node, ready = every_node[robots], every_ready[robots]
+        else:
+            node, ready = view.robot_positions(robots)
         delay_m = np.maximum(0.0, ready - view.now_s) * view.speed_mps  # (robots,)
         eta = view.recent_completion(self.weights.completion_window_s)
         real_cost, real_tasks = real_task_costs(
