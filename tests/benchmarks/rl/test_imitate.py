@@ -1,0 +1,40 @@
+"""Imitation of the privileged oracle deviation: the student fits the teacher and plays unaided."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks.rl import imitate
+from benchmarks.runs import run_policy
+
+pytest.importorskip("stable_baselines3")
+
+TINY = ["--tasks", "60", "--window-h", "0.1", "--eval-seeds", "3", "--epochs", "3"]
+
+
+def test_imitate__fits_the_teacher_saves_a_residual_agent_and_plays_it(tmp_path: Path) -> None:
+    argv = [*TINY, "--episodes", "2", "--dagger-rounds", "1", "--dagger-episodes", "1"]
+    report = imitate.main([*argv, "--out", str(tmp_path / "agent")])
+    with (tmp_path / "agent" / "progress.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["round"]) for r in rows] == [0, 1]
+    assert int(rows[1]["samples"]) > int(rows[0]["samples"]) > 0  # DAgger added states
+    # Cross-entropy of 6 sectors' codes starts at 6 ln 5 = 9.66 for a uniform policy.
+    assert float(rows[-1]["loss"]) < 6 * np.log(5)
+    result = run_policy("small", f"residual-ppo:{report['best_model']}", 4, tasks=60, window_h=0.1)
+    assert result["tasks_delivered"] == 60 and result["policy"].startswith("residual-ppo:")
+
+
+def test_collect__labels_every_frame_with_the_teachers_action() -> None:
+    from benchmarks.rl.agents import make_env
+
+    env = make_env(
+        {"kind": "residual-ppo", "env": {"tasks": 40, "arrival_window_s": 300.0, "floor": "dwell"}}
+    )
+    observations, labels = imitate.collect(env, [5], None, np.random.default_rng(0))
+    assert len(labels) == len(observations["quota"]) > 0
+    assert all(label.shape == (6,) and label.min() >= 0 and label.max() <= 4 for label in labels)
