@@ -15,8 +15,9 @@ PPO from scratch on the dwell floor does not find the room above dwell-km within
    ``train_residual`` trains), its action head fitted by cross-entropy to the teacher's codes
    (Adam, ``--epochs`` passes, minibatches of 256). What it learns is the teacher's action given
    what the student sees: a forecast of where the coming tasks make dwell-km's plan wrong.
-4. **Saved and evaluated** as ``best_model.zip`` with its settings (``residual-ppo:...``), on
-   the held-out ``--eval-seeds``, and ``progress.csv`` per round.
+4. **Evaluated** after every round on the held-out ``--eval-seeds`` (``progress.csv``); the
+   round of the lowest evaluation MPT is saved as ``best_model.zip`` with its settings
+   (``residual-ppo:...``), the last as ``last_model.zip``.
 
     python -m benchmarks.rl.imitate --episodes 40 --out results/rl/imitate_small
     warehouse-bench simulate --policy residual-ppo:results/rl/imitate_small/best_model.zip
@@ -134,6 +135,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     used = args.episodes
+    best_mpt, best = float("inf"), args.out / "best_model.zip"
     for round_ in range(args.dagger_rounds + 1):
         loss = fit(model, observations, labels, args.epochs)
         act = agent_policy(KIND, model)
@@ -146,6 +148,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             f"{row['mpt_min']:.4f} min",
             flush=True,
         )
+        if row["mpt_min"] < best_mpt:  # the best round on the evaluation seeds is the agent
+            best_mpt = row["mpt_min"]
+            best = save_agent(model, args.out / "best_model.zip", settings)
         if round_ == args.dagger_rounds:
             break
         more_obs, more_labels = collect(env, seeds[used : used + args.dagger_episodes], act, rng)
@@ -157,9 +162,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    best = save_agent(model, args.out / "best_model.zip", settings)
+    last = save_agent(model, args.out / "last_model.zip", settings)
     report = {
         "best_model": str(best),
+        "last_model": str(last),
         "rounds": rows,
         "train_s": time.perf_counter() - start,
         "cpu_minutes": cpu_minutes(),
