@@ -15,7 +15,8 @@ PPO from scratch on the dwell floor does not find the room above dwell-km within
    ``train_residual`` trains), its action head fitted by cross-entropy to the teacher's codes
    (Adam, ``--epochs`` passes, minibatches of 256). What it learns is the teacher's action given
    what the student sees: a forecast of where the coming tasks make dwell-km's plan wrong.
-4. **Evaluated** after every round on the held-out ``--eval-seeds`` (``progress.csv``); the
+4. **Evaluated** after every round on the held-out ``--eval-seeds`` (``progress.csv``:
+   ``round``, ``timesteps`` the frames labelled so far, ``loss``, the evaluation's means); the
    round of the lowest evaluation MPT is saved as ``best_model.zip`` with its settings
    (``residual-ppo:...``), the last as ``last_model.zip``.
 
@@ -139,7 +140,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for round_ in range(args.dagger_rounds + 1):
         loss = fit(model, observations, labels, args.epochs)
         act = agent_policy(KIND, model)
-        row = {"round": round_, "samples": len(labels), "loss": loss}
+        row = {"round": round_, "timesteps": len(labels), "loss": loss}  # frames labelled
         row.update(evaluate(eval_env, act, args.eval_seeds))
         row["wall_s"] = time.perf_counter() - start
         rows.append(row)

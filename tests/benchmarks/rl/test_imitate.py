@@ -22,7 +22,7 @@ def test_imitate__fits_the_teacher_saves_a_residual_agent_and_plays_it(tmp_path:
     with (tmp_path / "agent" / "progress.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["round"]) for r in rows] == [0, 1]
-    assert int(rows[1]["samples"]) > int(rows[0]["samples"]) > 0  # DAgger added states
+    assert int(rows[1]["timesteps"]) > int(rows[0]["timesteps"]) > 0  # DAgger added states
     # Cross-entropy of 6 sectors' codes starts at 6 ln 5 = 9.66 for a uniform policy.
     assert float(rows[-1]["loss"]) < 6 * np.log(5)
     result = run_policy("small", f"residual-ppo:{report['best_model']}", 4, tasks=60, window_h=0.1)
