@@ -188,3 +188,15 @@ def test_residual_agent__plays_by_name_from_the_shipped_folder(
     assert agent_name("residual-ppo:tiny") == agent_name(f"residual-ppo:{best}")
     with pytest.raises(ValueError, match=r"no shipped agent of that name: tiny"):
         run_policy("small", "residual-ppo:nameless", 5, tasks=30, window_h=0.05)
+
+
+def test_shipped_agents__each_is_small_loads_and_plays_a_short_episode() -> None:
+    from benchmarks.rl.ppo import SHIPPED_DIR, shipped_agents
+
+    names = shipped_agents()
+    assert names, "the package ships at least one residual-ppo agent"
+    for name in names:
+        assert (SHIPPED_DIR / f"{name}.zip").stat().st_size <= 5 * 2**20
+        result = run_policy("small", f"residual-ppo:{name}", 1, tasks=40, window_h=0.05)
+        assert result["tasks_delivered"] == result["tasks_total"] == 40
+        assert result["policy"] == f"residual-ppo:{name}"
