@@ -30,9 +30,9 @@ from warehouse_env.sim.allocation import AllocationView, Assignment
 from warehouse_env.sim.dwell_plan import (
     CalendarRates,
     DwellConfig,
+    calendar_expected,
     calendar_table,
     dwell_quotas,
-    frame_time,
     margin_targets,
 )
 from warehouse_env.sim.holding import fill_held_targets, held_per_sector
@@ -131,8 +131,7 @@ class DwellKMAllocator:
         if self._calendar is None:
             return np.ones(lam)
         assert self.past is not None  # the calendar is made of it
-        first = frame_time(self.past, self.past.num_frames + frame)
-        return self._calendar.rates(first, h).sum(axis=1)
+        return calendar_expected(self._calendar, self.past, frame, h)
 
     def __call__(self, view: AllocationView) -> Assignment:
         frame = int(np.floor(view.now_s / view.frame_s))

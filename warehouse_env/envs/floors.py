@@ -26,9 +26,9 @@ from warehouse_env.sim.allocation import AllocationView
 from warehouse_env.sim.dwell_plan import (
     CalendarRates,
     DwellConfig,
+    calendar_expected,
     calendar_table,
     dwell_quotas,
-    frame_time,
     margin_targets,
 )
 from warehouse_env.sim.holding import held_per_sector
@@ -157,8 +157,8 @@ class DwellFloor:
             expected = np.zeros(lam)
         else:
             assert self._calendar is not None, "reset() first"
-            first = frame_time(self._past, self._past.num_frames + frame)
-            expected = self._calendar.rates(first, self.config.horizon_frames).sum(axis=1)
+            horizon = self.config.horizon_frames
+            expected = calendar_expected(self._calendar, self._past, frame, horizon)
         return dwell_quotas(expected, self.config, self.num_robots)
 
     def targets(self, view: AllocationView, action: np.ndarray) -> np.ndarray:

@@ -254,6 +254,16 @@ def frame_time(history: TaskFlowDataset, frame: int) -> np.datetime64:
     return _seconds(history.start_time) + np.timedelta64(round(frame * history.interval_s), "s")
 
 
+def calendar_expected(
+    calendar: CalendarRates, past: TaskFlowDataset, frame: int, horizon_frames: int
+) -> np.ndarray:
+    """Expected tasks per sector over the ``horizon_frames`` frames from the episode's frame
+    ``frame`` on (frame 0 is the first after ``past``), by the calendar: the ``m_s`` a quota is
+    made from. # (λ,)"""
+    first = frame_time(past, past.num_frames + frame)
+    return calendar.rates(first, horizon_frames).sum(axis=1)
+
+
 def calendar_table(history: TaskFlowDataset, calendar: str) -> CalendarRates:
     """Per-bin mean counts of ``history`` (module docstring); an empty bin has the static mean."""
     if calendar not in CALENDARS:

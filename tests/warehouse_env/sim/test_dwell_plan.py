@@ -9,6 +9,7 @@ from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.sim.dwell_plan import (
     CalendarForecaster,
     DwellConfig,
+    calendar_expected,
     calendar_table,
     capped_shares,
     dwell_quotas,
@@ -138,3 +139,10 @@ def test_calendar_forecaster__forecasts_the_frames_after_the_history() -> None:
     )
     np.testing.assert_allclose(forecast.mean[0], [5.0, 5.0, 6.0, 6.0])
     assert forecast.frame == 10 and (forecast.std == 0).all()
+
+
+def test_calendar_expected__sums_the_calendar_over_the_window_after_the_past() -> None:
+    history = day_history()  # 48 frames: the episode's frame 0 is Tuesday 00:00
+    hourly = calendar_table(history, "hour_of_day")
+    # Episode frame 10 is Tuesday 05:00: frames at hours 5, 5, 6 give 5 + 5 + 6 and 2 + 2 + 2.
+    np.testing.assert_allclose(calendar_expected(hourly, history, 10, 3), [16.0, 6.0])
