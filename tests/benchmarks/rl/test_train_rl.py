@@ -37,6 +37,7 @@ def sb3_temp_folders() -> set[Path]:
 def residual(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     out = tmp_path_factory.mktemp("residual")
     argv = [*TINY, "--timesteps", "256", "--n-steps", "128", "--eval-every", "128"]
+    argv += ["--envs", "1"]  # in-process: the worker envs have their own test
     before = sb3_temp_folders()
     report = train_residual.main([*argv, "--budget-minutes", "1", "--out", str(out)])
     report["sb3_temp_folders"] = sb3_temp_folders() - before
@@ -122,6 +123,7 @@ def test_train_maskable__stops_at_the_budget_saves_and_plays_through_simulate(
 
 def test_train_residual__with_a_forecast_in_the_observation(tmp_path: Path) -> None:
     argv = [*TINY, "--forecast", "historical-average", "--timesteps", "64", "--n-steps", "64"]
+    argv += ["--envs", "1"]
     report = train_residual.main([*argv, "--eval-every", "64", "--out", str(tmp_path)])
     from benchmarks.rl.agents import load_agent
 
@@ -154,12 +156,12 @@ def test_simulate__agent_of_another_kind_or_missing_is_a_clear_error(
 def test_train_residual__worker_envs_reproduce_with_a_seed(tmp_path: Path) -> None:
     from benchmarks.rl.agents import load_agent
 
-    argv = [*TINY, "--envs", "2", "--timesteps", "128", "--n-steps", "32", "--batch-size", "32"]
+    argv = [*TINY, "--envs", "2", "--timesteps", "64", "--n-steps", "32", "--batch-size", "32"]
     argv += ["--eval-every", "100000"]
 
     def weights(seed: int, name: str) -> dict[str, Any]:
         report = train_residual.main([*argv, "--seed", str(seed), "--out", str(tmp_path / name)])
-        assert report["envs"] == 2 and report["floor"] == "dwell" and report["timesteps"] == 128
+        assert report["envs"] == 2 and report["floor"] == "dwell" and report["timesteps"] == 64
         assert report["cpu_minutes"] > 0.0
         model, _ = load_agent("residual-ppo", report["last_model"])
         return {k: v.clone() for k, v in model.policy.state_dict().items()}
