@@ -61,8 +61,9 @@ class HoldFloor(Protocol):
         """Held robots wanted per sector at this decision step. # (λ,) int64"""
         ...
 
-    def observe(self, now_s: float) -> dict[str, np.ndarray]:
-        """Floor-specific observation keys at ``now_s`` (normalised float32)."""
+    def observe(self, now_s: float, action: np.ndarray) -> dict[str, np.ndarray]:
+        """The observation keys the floor makes at ``now_s`` under ``action`` (normalised
+        float32): ``target``, the target in force, and any of its own."""
         ...
 
 
@@ -83,9 +84,9 @@ class NullFloor:
         del view
         return action
 
-    def observe(self, now_s: float) -> dict[str, np.ndarray]:
+    def observe(self, now_s: float, action: np.ndarray) -> dict[str, np.ndarray]:
         del now_s
-        return {}
+        return {"target": (action / self.max_held).astype(np.float32)}
 
 
 class DwellFloor:
@@ -170,6 +171,8 @@ class DwellFloor:
             self.base, held_per_sector(view), self.config.release_margin, self.cap
         )
 
-    def observe(self, now_s: float) -> dict[str, np.ndarray]:
+    def observe(self, now_s: float, action: np.ndarray) -> dict[str, np.ndarray]:
+        del action  # the target is quota + deviation of the last step, already in base
+        target = (self.base / self.cap).astype(np.float32)
         self._plan_for(now_s)  # the plan of the coming frame
-        return {"quota": (self.quota / self.cap).astype(np.float32)}
+        return {"target": target, "quota": (self.quota / self.cap).astype(np.float32)}

@@ -452,19 +452,16 @@ class PreScheduleSectorsEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         def share(mask: np.ndarray, where: np.ndarray) -> np.ndarray:
             return (np.bincount(where[mask], minlength=lam) / r).astype(np.float32)
 
-        if isinstance(self.floor, DwellFloor):
-            target = self.floor.base / self.floor.cap  # quota + deviation, of the last step
-        else:
-            target = self._action / self.max_held
+        floor = self.floor.observe(float(sim.now_s), self._action)  # "target" and its own
         return {
             "history": np.minimum(history, most).astype(np.float32),
             "waiting": np.minimum(waiting, most).astype(np.float32),
             "idle": share(state == IDLE, at),
             "held": share(held, sim.robot_sector),
             "busy": share(busy, busy_sector),
-            "target": target.astype(np.float32),
+            "target": floor.pop("target"),
             "clock": np.array([min(1.0, clock)], dtype=np.float32),
-            **self.floor.observe(float(sim.now_s)),
+            **floor,
         }
 
     # ------------------------------------------------------------------ rendering
