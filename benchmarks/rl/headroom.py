@@ -77,18 +77,16 @@ POLICIES: dict[str, Policy] = {
 
 
 def play(preset: str, seed: int, policy: Policy) -> dict[str, Any]:
-    """One episode of ``policy`` on scenario ``seed``: its metrics and both rewards' returns."""
-    env = PreScheduleSectorsEnv(preset=preset, floor="dwell", reward="vs_floor_episode")
+    """One episode of ``policy`` on scenario ``seed``: its metrics and its ``wait`` return
+    (:func:`summarise` takes the floor's off it: the ``vs_floor_episode`` return)."""
+    env = PreScheduleSectorsEnv(preset=preset, floor="dwell")
     env.reset(options={"scenario_seed": seed})
     rng = np.random.default_rng(seed)
-    scale = env.num_robots * env.config.frame_s
-    versus = wait = 0.0
+    wait = 0.0
     steps, done = 0, False
-    info: dict[str, Any] = {}
     while not done and steps < env.max_episode_steps():
-        _, reward, terminated, _, info = env.step(policy(env, rng))
-        versus += float(reward)
-        wait -= info["wait_s"] / scale
+        _, reward, terminated, _, _ = env.step(policy(env, rng))
+        wait += float(reward)
         steps += 1
         done = terminated
     metrics = env.metrics().to_dict()
@@ -97,7 +95,6 @@ def play(preset: str, seed: int, policy: Policy) -> dict[str, Any]:
         "mpt_min": metrics["mpt_min"],
         "mtr": metrics["mtr"],
         "return_wait": wait,
-        "return_vs_floor": versus,
         "steps": steps,
     }
 
@@ -105,6 +102,9 @@ def play(preset: str, seed: int, policy: Policy) -> dict[str, Any]:
 def summarise(runs: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
     """Per policy: MPT, the paired reduction against the floor, MTR and both returns."""
     floor = {r["seed"]: r for r in runs["floor (dwell-km)"]}
+    for rows in runs.values():  # vs_floor_episode's return: the wait return over the floor's
+        for r in rows:
+            r["return_vs_floor"] = r["return_wait"] - floor[r["seed"]]["return_wait"]
     out: dict[str, Any] = {}
     for name, rows in runs.items():
         paired = [100.0 * (1.0 - r["mpt_min"] / floor[r["seed"]]["mpt_min"]) for r in rows]

@@ -45,8 +45,14 @@ def test_headroom__floor_policy_returns_zero_against_itself(
     summary = headroom.summarise(runs)
     assert summary["floor (dwell-km)"]["vs_floor_pct"] == (0.0, 0.0)
     assert summary["floor (dwell-km)"]["return_vs_floor"] == (0.0, 0.0)
-    # The vs_floor return is the wait return minus the floor's, scenario by scenario.
-    for name in headroom.POLICIES:
-        for row, base in zip(runs[name], runs["floor (dwell-km)"], strict=True):
-            assert row["return_vs_floor"] == pytest.approx(row["return_wait"] - base["return_wait"])
+    # The summary's vs_floor return is the env's own vs_floor_episode return on that episode.
+    versus = PreScheduleSectorsEnv(
+        tasks=200, arrival_window_s=600.0, floor="dwell", reward="vs_floor_episode"
+    )
+    versus.reset(options={"scenario_seed": 2})
+    total, done, rng = 0.0, False, np.random.default_rng(2)
+    while not done:
+        _, reward, done, _, _ = versus.step(headroom.random_deviation(versus, rng))
+        total += float(reward)
+    assert runs["random deviation"][1]["return_vs_floor"] == pytest.approx(total, rel=1e-9)
     assert "| oracle deviation (privileged) |" in headroom.render(summary, "small", [1, 2])
