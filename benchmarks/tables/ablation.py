@@ -7,8 +7,12 @@ only. The redesign changes six things, each a :class:`~allocators.hybrid_km.Hybr
 flag (:data:`CHANGES`). The table runs, on the same scenarios (moderate load by default), ``v0``,
 ``v0`` plus each change alone, the full redesign, and the full redesign minus each change,
 for ``hybrid-km`` with a predictor fitted on history (historical-average by default: no
-training, so the table isolates the allocator) and for ``oracle-km``; every MPT is also given as
-the reduction against ``null-km`` on the same scenario (paired, as in Table V).
+training, so the table isolates the allocator) and for ``oracle-km``. These variants all plan
+with the paper's slots (``floor=none``); the last row, :data:`DWELL_VARIANT`, is the package's
+default Hybrid-KM, whose floor is dwell-km's plan. ``dwell-km`` runs once per scenario beside
+``null-km``, and every MPT is also given as the reduction against each of them on the same
+scenario (paired, as in Table V): against ``null-km`` a gain of dispersion and foresight
+together, against ``dwell-km`` what the forecast adds over the best plan without one.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from benchmarks.tables.formatting import Cell, mean_ci
 from benchmarks.tables.render import scenario_means
 
 ABLATION_HORIZON = 10
+CONTROLS = ("null-km", "dwell-km")  # each runs once per scenario; every MPT is paired with both
+DWELL_VARIANT = "default (dwell floor)"  # hybrid-km as it ships: no floor override
 CHANGES: dict[str, dict[str, Any]] = {
     "no sector lock": {"sector_lock": False},
     "own hold (600 s)": {"hold_s": 600.0},
@@ -51,6 +57,19 @@ def variants() -> dict[str, dict[str, Any]]:
     return out
 
 
+def variant_options(label: str) -> dict[str, Any]:
+    """The options of a variant's cells: the paper's slots (``floor=none``) with the variant's
+    overrides, or none at all for :data:`DWELL_VARIANT` (the default, dwell-km's floor)."""
+    if label == DWELL_VARIANT:
+        return {}
+    return {**variants()[label], "floor": "none"}
+
+
+def table_variants() -> list[str]:
+    """The variant labels in table order: :func:`variants`, then :data:`DWELL_VARIANT`."""
+    return [*variants(), DWELL_VARIANT]
+
+
 def plan_table6(
     maps: Sequence[str],
     seeds: Sequence[int],
@@ -58,23 +77,22 @@ def plan_table6(
     predictor: str,
     history_days: float,
 ) -> list[dict[str, Any]]:
-    """The simulate cells of Table VI (null-km once per scenario, then every variant)."""
+    """The simulate cells of Table VI (the controls once per scenario, then every variant)."""
     from benchmarks.tables.cells import simulate_cell
 
     cells = []
     for map_name in maps:
         for seed in seeds:
             base = simulate_cell("6", map_name, seed, load)
-            cells.append({**base, "policy": "null-km"})
-            for label, options in variants().items():
+            cells += [{**base, "policy": control} for control in CONTROLS]
+            for label in table_variants():
                 for policy in ("hybrid-km", "oracle-km"):
                     cell = {
                         **base,
                         "policy": policy,
                         "horizon": ABLATION_HORIZON,
                         "variant": label,
-                        # The paper's slot formulation, whose changes the table measures.
-                        "options": {**options, "floor": "none"},
+                        "options": variant_options(label),
                     }
                     if policy == "hybrid-km":
                         cell.update(predictor=predictor, history_days=history_days)
@@ -85,39 +103,51 @@ def plan_table6(
 def render_table6(
     rows: Sequence[dict[str, Any]], maps: Sequence[str]
 ) -> tuple[list[str], list[list[Cell | str]], list[dict[str, Any]]]:
-    """Rows per variant and policy; per map MPT (min), its paired reduction against null-km
-    (%) and MTR (%)."""
-    null = null_mpt(rows)
+    """Rows per variant and policy, after a row for dwell-km (the control variant ``-``); per
+    map MPT (min), its paired reductions against null-km and against dwell-km (%) and MTR
+    (%)."""
+    null, dwell = null_mpt(rows), null_mpt(rows, "dwell-km")
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for row in rows:
         c = row["config"]
-        if c["policy"] != "null-km":
-            name = c["policy"] if c["policy"] != "hybrid-km" else f"hybrid-km ({c['predictor']})"
-            groups.setdefault((c["variant"], name, c["map"]), []).append(row)
+        if c["policy"] in CONTROLS:
+            if c["policy"] == "dwell-km":
+                groups.setdefault(("-", "dwell-km", c["map"]), []).append(row)
+            continue
+        name = c["policy"] if c["policy"] != "hybrid-km" else f"hybrid-km ({c['predictor']})"
+        groups.setdefault((c["variant"], name, c["map"]), []).append(row)
     header = ["Variant", "Policy"]
     for m in maps:
-        header += [f"{m} MPT (min)", f"{m} vs null-km (%)", f"{m} MTR (%)"]
+        header += [f"{m} MPT (min)", f"{m} vs null-km (%)", f"{m} vs dwell-km (%)", f"{m} MTR (%)"]
     body: list[list[Cell | str]] = []
     records: list[dict[str, Any]] = []
-    names = sorted({k[1] for k in groups})
-    for label in variants():
-        for i, name in enumerate(names):
+    names = sorted({k[1] for k in groups if k[0] != "-"})
+    lines = [("-", ["dwell-km"])] + [(label, names) for label in table_variants()]
+    for label, policies in lines:
+        for i, name in enumerate(policies):
             line: list[Cell | str] = [label if i == 0 else "", name]
             record: dict[str, Any] = {"variant": label, "policy": name}
             for m in maps:
-                cells, record[m] = paired_map_stats(groups.get((label, name, m), []), null, m)
-                line += cells
+                members = groups.get((label, name, m), [])
+                cells, record[m] = paired_map_stats(members, null, m)
+                vs_dwell = paired_map_stats(members, dwell, m)[1]["vs_null_pct"]
+                record[m]["vs_dwell_pct"] = None if name == "dwell-km" else vs_dwell
+                shown = "-" if record[m]["vs_dwell_pct"] is None else _fmt(vs_dwell, 1)
+                line += [*cells[:2], Cell(shown), cells[2]]
             body.append(line)
             records.append(record)
     return header, body, records
 
 
-def null_mpt(rows: Sequence[dict[str, Any]]) -> dict[tuple[str, int], float]:
-    """``(map, seed) -> MPT`` of the null-km rows: the control each paired reduction divides by."""
+def null_mpt(
+    rows: Sequence[dict[str, Any]], control: str = "null-km"
+) -> dict[tuple[str, int], float]:
+    """``(map, seed) -> MPT`` of the ``control`` rows (null-km by default): what each paired
+    reduction divides by."""
     return {
         (r["config"]["map"], int(r["config"]["seed"])): r["metrics"]["mpt_min"]
         for r in rows
-        if r["config"]["policy"] == "null-km"
+        if r["config"]["policy"] == control and r["metrics"].get("mpt_min")
     }
 
 

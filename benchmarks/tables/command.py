@@ -13,12 +13,17 @@
   clairvoyant-km as reference rows; ERR, ERR (pickup), MPT and MTR as the mean and 95 %
   interval over scenarios.
 * **Table IV** (lifelong): days of task flow on one map (daily and weekly periods; the busiest
-  hour at the saturated load) with greedy, classic-km, null-km, hybrid-km and the bounds.
+  hour at the saturated load; the scenario seed is ``--first-seed``) with greedy, classic-km,
+  null-km, dwell-km, hybrid-km and the bounds.
 * **Table V** (headroom sweep, :mod:`benchmarks.tables.headroom`): MPT and ERR (pickup) reduction
-  against null-km of oracle-km, clairvoyant-km and hybrid-km (historical-average and the learned
-  predictor) at each load (classic-km about 60, 75, 90 and 95 % busy) on each map, with a plot.
+  against null-km of dwell-km, oracle-km, clairvoyant-km and hybrid-km (historical-average and
+  the learned predictor), and the MPT reduction against dwell-km, at each load (classic-km about
+  60, 75, 90 and 95 % busy) on each map, with a plot.
 * **Table VI** (Hybrid-KM ablation, :mod:`benchmarks.tables.ablation`): the paper's first
-  version, each change of the redesign alone and the redesign without each, on the same scenarios.
+  version, each change of the redesign alone and the redesign without each, and the default
+  Hybrid-KM (dwell-km's floor), each against null-km and dwell-km on the same scenarios.
+
+Tables III and IV end with the paired MPT reductions against null-km and against dwell-km.
 
 Every finished cell goes at once into ``OUT/results.jsonl`` (:mod:`benchmarks.tables.store`); a
 rerun skips it, so an interrupted sweep resumes where it stopped. Each table is written as Markdown
@@ -348,7 +353,8 @@ def run_tables(args: argparse.Namespace) -> int:
         note5 = (
             "Reduction against null-km on the same scenario, 100 * (1 - policy / null-km), "
             "computed per scenario, then mean ± 95 % interval over the scenarios; higher is a "
-            f"larger gain. Horizon {10} frames (clairvoyant-km: 300 s lookahead).\n" + POLICY_NOTE
+            "larger gain. 'MPT vs dwell-km' is the same against dwell-km: what the forecast adds "
+            f"over dwelling. Horizon {10} frames (clairvoyant-km: 300 s lookahead).\n" + POLICY_NOTE
         )
         markdown.append(
             write_table(
@@ -371,8 +377,10 @@ def run_tables(args: argparse.Namespace) -> int:
         rows6 = rows_of(store, cells6)
         header6, body6, records6 = render_table6(rows6, scale.maps)
         note6 = (
-            "Mean ± 95 % interval over the scenarios; 'vs null-km' is the paired MPT reduction "
-            "against null-km (higher is better). v0 = sector lock, hold = forecast horizon, "
+            "Mean ± 95 % interval over the scenarios; 'vs null-km' and 'vs dwell-km' are the "
+            "paired MPT reductions against null-km and dwell-km (higher is better). The variants "
+            "plan with the paper's slots (floor=none); 'default (dwell floor)' is hybrid-km as "
+            "it ships. v0 = sector lock, hold = forecast horizon, "
             "slots due at once at the sector centre, sent when the paper's cost is below "
             "stay_cost, robots free now only (see benchmarks/tables/ablation.py).\n"
         )

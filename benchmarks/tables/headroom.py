@@ -2,14 +2,16 @@
 
 For each preset and each load of :data:`~warehouse_env.world.layouts.LOADS` (classic-km about 60,
 75, 90 and 95 % busy), the same scenarios run under ``classic-km`` (whose utilisation names the
-load), ``null-km`` (the control: Hybrid-KM's matcher with no forecast), ``oracle-km`` and
+load), ``null-km`` (the control: Hybrid-KM's matcher with no forecast), ``dwell-km`` (the best
+policy without foresight: null-km plus home positions planned from the history), ``oracle-km`` and
 ``clairvoyant-km`` (the bounds) and ``hybrid-km`` with each predictor asked for (by default
 historical-average and the sweep's learned predictor, fitted on each scenario's past at that
 load). The table gives, per map and load, the measured utilisation of classic-km, null-km's MPT,
 and each policy's **reduction against null-km** of MPT and of ERR (pickup), ``100 * (1 -
 policy / null-km)``, paired: computed per scenario (its runs averaged first), then the mean and
-95 % interval over the scenarios. ``table5_headroom.png`` plots the MPT reduction against
-utilisation, one panel per map.
+95 % interval over the scenarios; beside it the MPT reduction against dwell-km, paired the same
+way, which is what a forecast adds over dwelling. ``table5_headroom.png`` plots the MPT reduction
+against utilisation, one panel per map.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from benchmarks.tables.render import paired_reduction, scenario_means
 HEADROOM_LOADS = ("light", "moderate", "heavy", "saturated")
 HEADROOM_HORIZON = 10
 FORESIGHT = ("oracle-km", "clairvoyant-km")
+CONTROLS = ("classic-km", "null-km", "dwell-km")  # no horizon; dwell-km also a row of its own
 REDUCED = (("mpt_min", "MPT"), ("err_pickup", "ERR (pickup)"))
 
 
@@ -49,7 +52,7 @@ def plan_table5(
         for load in loads:
             for seed in seeds:
                 base = simulate_cell("5", map_name, seed, load)
-                sims += [{**base, "policy": p} for p in ("classic-km", "null-km")]
+                sims += [{**base, "policy": p} for p in CONTROLS]
                 sims += [{**base, "policy": p, "horizon": HEADROOM_HORIZON} for p in FORESIGHT]
                 for name in predictors:
                     cell = {
@@ -71,7 +74,8 @@ def reductions(
     rows: Sequence[dict[str, Any]],
 ) -> dict[tuple[str, str], dict[str, Any]]:
     """Per ``(map, load)``: classic-km's utilisation, null-km's MPT, and per policy label the
-    paired reductions ``{metric: (mean, ci, n)}`` against null-km (module docstring)."""
+    paired reductions ``{metric: (mean, ci, n)}`` against null-km and ``vs_dwell`` (MPT against
+    dwell-km; None for dwell-km itself or without its rows) (module docstring)."""
     groups: dict[tuple[str, str], dict[str, list[dict[str, Any]]]] = {}
     for row in rows:
         c = row["config"]
@@ -85,6 +89,7 @@ def reductions(
         util = scenario_means(classic, "utilisation", 100.0)
         entry["utilisation"] = (*mean_ci(util), len(util)) if util else None
         null = by_label.get("null-km", [])
+        dwell = by_label.get("dwell-km", [])
         null_mpt = scenario_means(null, "mpt_min", 1.0)
         entry["null_mpt"] = (*mean_ci(null_mpt), len(null_mpt)) if null_mpt else None
         for label, members in by_label.items():
@@ -93,6 +98,9 @@ def reductions(
             stats: dict[str, Any] = {
                 metric: paired_reduction(members, null, metric) for metric, _ in REDUCED
             }
+            stats["vs_dwell"] = (
+                paired_reduction(members, dwell, "mpt_min") if label != "dwell-km" else None
+            )
             mtr = scenario_means(members, "mtr", 100.0)
             stats["mtr"] = (*mean_ci(mtr), len(mtr)) if mtr else None
             entry["policies"][label] = stats
@@ -112,6 +120,7 @@ def render_table5(
         "null-km MPT (min)",
         "Policy",
         "MPT reduction (%)",
+        "MPT vs dwell-km (%)",
         "ERR (pickup) reduction (%)",
         "MTR (%)",
     ]
@@ -133,6 +142,7 @@ def render_table5(
                         Cell(plus_minus(entry["null_mpt"], 2) if first else ""),
                         label,
                         Cell(plus_minus(stats["mpt_min"], 1)),
+                        Cell(plus_minus(stats["vs_dwell"], 1)),
                         Cell(plus_minus(stats["err_pickup"], 1)),
                         Cell(plus_minus(stats["mtr"], 2)),
                     ]
@@ -146,6 +156,7 @@ def render_table5(
                         "classic_utilisation": _record(entry["utilisation"]),
                         "null_mpt_min": _record(entry["null_mpt"]),
                         "mpt_reduction_pct": _record(stats["mpt_min"]),
+                        "mpt_vs_dwell_pct": _record(stats["vs_dwell"]),
                         "err_pickup_reduction_pct": _record(stats["err_pickup"]),
                         "mtr_pct": _record(stats["mtr"]),
                     }
@@ -154,10 +165,10 @@ def render_table5(
 
 
 def _order(label: str) -> tuple[int, str]:
-    for i, prefix in enumerate(("hybrid-km", "oracle-km", "clairvoyant-km")):
+    for i, prefix in enumerate(("dwell-km", "hybrid-km", "oracle-km", "clairvoyant-km")):
         if label.startswith(prefix):
             return (i, label)
-    return (3, label)
+    return (4, label)
 
 
 def _record(stat: tuple[float, float, int] | None) -> dict[str, float] | None:

@@ -273,11 +273,13 @@ def plan_table3(
 def plan_table4(
     scale: Scale, predictor: str, extra_policies: Sequence[str] = (), horizon: int = 10
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """``(train cells, lifelong cells)`` of Table IV (one map, one long scenario)."""
+    """``(train cells, lifelong cells)`` of Table IV (one map, one long scenario: its seed is
+    ``scale.first_seed``, so a held-out sweep holds this table out too)."""
     learned = _is_learned(predictor)
     scenario = f"lifelong-{scale.lifelong_days:g}d"
-    train = _train_cell(scale, scale.lifelong_map, scenario, 0, predictor, "saturated")
-    base = {"table": "4", "kind": "lifelong", "map": scale.lifelong_map, "seed": 0, "run": 0}
+    seed = scale.first_seed
+    train = _train_cell(scale, scale.lifelong_map, scenario, seed, predictor, "saturated")
+    base = {"table": "4", "kind": "lifelong", "map": scale.lifelong_map, "seed": seed, "run": 0}
     base.update(scenario=scenario, load="saturated")
     cells = _policy_cells(base, scale, predictor, learned, (horizon,), extra_policies, train)
     return ([train] if learned else []), cells

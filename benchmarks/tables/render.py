@@ -5,6 +5,11 @@ averaged first (runs share the scenario's tasks, so they are not independent sam
 mean and 95 % interval (Student t) are taken over the scenarios. Best **bold**, second
 underlined, reference rows (greedy and the bounds) in italics.
 
+Below the metrics, the paired MPT reductions: ``100 (1 - policy / control)`` per scenario seed
+(each side's runs averaged first), then the mean and interval over the seeds, against
+``null-km`` (the control: dispersion and foresight together) and against ``dwell-km`` (the best
+policy without foresight: what the forecast adds). Higher is better there.
+
 Both ERR readings are shown, named so that nobody confuses them: **ERR** is the paper's
 equation taken literally (idle or empty robot-time over all robot-time; with a fixed task set it
 moves only with the makespan), **ERR (pickup)** the robot-time driving empty toward published
@@ -41,6 +46,8 @@ METRICS = (
     ("mpt_min", "MPT (min)", 1.0),
     ("mtr", "MTR (%)", 100.0),
 )
+# The paired MPT reductions of Tables III and IV: (control policy, row title).
+PAIRED = (("null-km", "MPT vs null-km (%)"), ("dwell-km", "MPT vs dwell-km (%)"))
 # Robot-time spent waiting for another robot: shown when a table's runs had traffic.
 BLOCKED = ("blocked_share", "blocked (%)", 100.0)
 
@@ -210,6 +217,35 @@ def aggregate(rows: Sequence[dict[str, Any]]) -> dict[Key, dict[str, Any]]:
     return out
 
 
+def paired_mpt(rows: Sequence[dict[str, Any]]) -> dict[str, dict[Key, tuple[float, float, int]]]:
+    """Per control of :data:`PAIRED`, ``(map, policy label, horizon) -> (mean, ci, n)``: each
+    group's MPT reduction against the control on the same map, paired per scenario seed
+    (:func:`paired_reduction`). The control itself and groups without a shared seed are left
+    out, and so is a control without rows."""
+    groups: dict[Key, list[dict[str, Any]]] = {}
+    for row in rows:
+        c = row["config"]
+        groups.setdefault((c["map"], policy_label(c), c.get("horizon")), []).append(row)
+    out: dict[str, dict[Key, tuple[float, float, int]]] = {}
+    for control, _ in PAIRED:
+        for key, members in groups.items():
+            base = groups.get((key[0], control, None))
+            if base is None or key[1] == control:
+                continue
+            stat = paired_reduction(members, base, "mpt_min")
+            if stat is not None:
+                out.setdefault(control, {})[key] = stat
+    return out
+
+
+def _paired_marks(
+    stats: dict[Key, tuple[float, float, int]], keys: Sequence[Key]
+) -> dict[Key, str]:
+    """Best and second of the ranked (non-reference) keys by the highest reduction."""
+    ranked = [k for k in keys if k in stats and not _is_reference(k[1])]
+    return dict(zip(ranked, mark_best([-stats[k][0] for k in ranked]), strict=True))
+
+
 TRUNCATED_MARK = " †"
 TRUNCATED_NOTE = "† some runs of this cell were cut before every task was delivered.\n"
 
@@ -287,6 +323,26 @@ def render_table3(
                 mark = "reference" if _is_reference(label) else marks.get((label, col), "")
                 line.append(stat_cell(stat, most, mark, (col[0], label, col[1]) in cut))
             body.append(line)
+    paired = paired_mpt(rows)
+    for control, title in PAIRED:
+        stats = paired.get(control, {})
+        if not stats:
+            continue
+        seeds = max(st[2] for st in stats.values())
+        shown = [label for label in labels if any(k[1] == label for k in stats)]
+        best: dict[Key, str] = {}
+        for m in maps:
+            best.update(_paired_marks(stats, [k for k in stats if k[0] == m]))
+        for i, label in enumerate(shown):
+            line = [title if i == 0 else "", label]
+            for col in columns:
+                key = (col[0], label, col[1])
+                if key not in stats:
+                    line.append(Cell(""))
+                    continue
+                mark = "reference" if _is_reference(label) else best.get(key, "")
+                line.append(stat_cell(stats[key], seeds, mark))
+            body.append(line)
     return header, body
 
 
@@ -298,7 +354,9 @@ def render_table4(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     cut = truncated(rows)
     keys = sorted(agg, key=lambda k: (policy_order(k[1]), k[2] or 0))
     shown = metrics_for(rows)
-    header = ["Policy"] + [title for _, title, _ in shown]
+    paired = paired_mpt(rows)
+    controls = [(c, title) for c, title in PAIRED if paired.get(c)]
+    header = ["Policy"] + [title for _, title, _ in shown] + [title for _, title in controls]
     ranked = [k for k in keys if not _is_reference(k[1])]
     marks: dict[str, dict[Key, str]] = {}
     for metric, _, _ in shown:
@@ -312,6 +370,11 @@ def render_table4(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
         for metric, _, _ in shown:
             mark = "reference" if _is_reference(k[1]) else marks[metric].get(k, "")
             line.append(stat_cell(agg[k][metric], most, mark, k in cut))
+        for control, _ in controls:
+            stats = paired[control]
+            seeds = max(st[2] for st in stats.values())
+            mark = "reference" if _is_reference(k[1]) else _paired_marks(stats, keys).get(k, "")
+            line.append(stat_cell(stats[k], seeds, mark) if k in stats else Cell("-"))
         body.append(line)
     return header, body
 
@@ -319,6 +382,7 @@ def render_table4(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
 def table_records(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """The aggregated numbers of Tables III / IV for the JSON file (not rounded)."""
     records = []
+    paired = paired_mpt(rows)
     for (map_name, label, horizon), stats in sorted(
         aggregate(rows).items(), key=lambda kv: (kv[0][0], policy_order(kv[0][1]), kv[0][2] or 0)
     ):
@@ -330,6 +394,13 @@ def table_records(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 None
                 if stat is None
                 else {"mean": stat[0], "ci95": stat[1], "n": stat[2], "unit": unit}
+            )
+        for control, _ in PAIRED:
+            pair = paired.get(control, {}).get((map_name, label, horizon))
+            record[f"mpt_vs_{control.split('-')[0]}_pct"] = (
+                None
+                if pair is None
+                else {"mean": pair[0], "ci95": pair[1], "n": pair[2], "unit": "percent"}
             )
         records.append(record)
     return records

@@ -130,7 +130,17 @@ def test_render_table3__matches_a_hand_written_table() -> None:
 |  | greedy | *0.00 ± 0.00* |  |
 |  | oracle-km |  | *0.05 ± 0.00* |
 |  | clairvoyant-km |  | *0.00 ± 0.00* |
+| MPT vs null-km (%) | classic-km | <u>-10.87 ± 3.00</u> |  |
+|  | hybrid-km (historical-average) |  | **10.87 ± 3.00** |
+|  | greedy | *-334.99 ± 120.15* |  |
+|  | oracle-km |  | *15.18 ± 23.43* |
+|  | clairvoyant-km |  | *56.50 ± 12.02* |
 """
+    # The paired rows by hand, 100 (1 - policy / null-km) per seed against null-km's 4.5, 4.7:
+    # classic-km -11.11, -10.64 (mean -10.87, d = 0.47 -> 6.353 d = 3.00); hybrid-km +11.11,
+    # +10.64; greedy -344.44, -325.53 (d = 18.91 -> 120.15); oracle-km 13.33, 17.02 (d = 3.69
+    # -> 23.43); clairvoyant-km 55.56, 57.45 (d = 1.89 -> 12.02). Higher is better there; no
+    # dwell-km rows, so no "vs dwell-km" block.
     assert markdown_table(header, body, left=2) == expected
 
 
@@ -501,8 +511,15 @@ def test_table5__reductions_are_paired_per_scenario_by_hand() -> None:
         _load_row("oracle-km", "moderate", 1, 0.4),  # 20 % below
         _load_row("hybrid-km", "moderate", 0, 0.9, mtr=0.02),
         _load_row("hybrid-km", "moderate", 1, 0.45, mtr=0.02),
+        _load_row("dwell-km", "moderate", 0, 0.8),  # hybrid 12.5 % below it, then 10 % above
+        _load_row("dwell-km", "moderate", 1, 0.5),
     ]
     entry = reductions(rows)[("small", "moderate")]
+    vs_dwell = entry["policies"]["hybrid-km (historical-average)"]["vs_dwell"]
+    # 1 - 0.9 / 0.8 = -12.5 %, 1 - 0.45 / 0.5 = +10 %: mean -1.25, d = 22.5 -> 6.353 d = 142.9.
+    assert vs_dwell[0] == pytest.approx(-1.25) and vs_dwell[1] == pytest.approx(142.94, rel=1e-3)
+    assert entry["policies"]["dwell-km"]["vs_dwell"] is None
+    assert entry["policies"]["dwell-km"]["mpt_min"][0] == pytest.approx(10.0)  # 20 % and 0 %
     mean, ci, n = entry["policies"]["oracle-km"]["mpt_min"]
     # Paired 40 and 20 %: mean 30 (not 1 - 0.5 / 0.75 = 33 % of the pooled means), half-width
     # t(0.975, 1) * sd / sqrt 2 = 12.706 * 14.142 / 1.414 = 127.06.
@@ -511,28 +528,37 @@ def test_table5__reductions_are_paired_per_scenario_by_hand() -> None:
     assert entry["utilisation"][0] == pytest.approx(75.0)
     assert entry["null_mpt"][0] == pytest.approx(0.75)
     header, body, records = render_table5(rows, ["small"], ["moderate", "saturated"])
-    assert header[5] == "MPT reduction (%)"
-    assert [r[4] for r in body] == ["hybrid-km (historical-average)", "oracle-km"]
-    assert body[1][5].text == "30.0 ± 127.1"
-    assert records[1]["mtr_pct"]["mean"] == pytest.approx(1.0)
+    assert header[5:7] == ["MPT reduction (%)", "MPT vs dwell-km (%)"]
+    assert [r[4] for r in body] == ["dwell-km", "hybrid-km (historical-average)", "oracle-km"]
+    assert body[2][5].text == "30.0 ± 127.1"
+    assert [body[0][6].text, body[1][6].text] == [
+        "-",
+        "-1.3 ± 142.9",
+    ]  # -1.25 rounds away from zero in float
+    assert records[2]["mtr_pct"]["mean"] == pytest.approx(1.0)
+    assert records[1]["mpt_vs_dwell_pct"]["mean"] == pytest.approx(-1.25)
 
 
 def test_table5_and_6__plans_cover_every_load_policy_and_variant() -> None:
-    from benchmarks.tables.ablation import CHANGES, plan_table6, variants
+    from benchmarks.tables.ablation import CHANGES, DWELL_VARIANT, plan_table6, variants
     from benchmarks.tables.plans import plan_table5
 
     scale = dataclasses.replace(SCALES["smoke"], maps=("small",), scenarios=2)
     trains, cells = plan_table5(scale, "historical-average")
     assert not trains  # a statistical predictor needs no training cell
     assert {c["load"] for c in cells} == {"light", "moderate", "heavy", "saturated"}
-    assert len(cells) == 4 * 2 * 5  # classic, null, oracle, clairvoyant, hybrid (HA)
+    assert len(cells) == 4 * 2 * 6  # classic, null, dwell, oracle, clairvoyant, hybrid (HA)
+    assert sum(c["policy"] == "dwell-km" for c in cells) == 4 * 2
     learned_trains, learned_cells = plan_table5(scale, "stgcn")
-    assert len(learned_trains) == 4 * 2 and len(learned_cells) == 4 * 2 * 6
+    assert len(learned_trains) == 4 * 2 and len(learned_cells) == 4 * 2 * 7
     assert all("-moderate-" in c["checkpoint"] or c.get("load") != "moderate"
                for c in learned_cells if c.get("checkpoint"))  # fmt: skip
     table6 = plan_table6(["small"], [0], "moderate", "historical-average", 7.0)
     assert len(variants()) == 2 + 2 * len(CHANGES)
-    assert len(table6) == 1 + 2 * len(variants())
+    # null-km and dwell-km once, then both policies per slot variant and the default.
+    assert len(table6) == 2 + 2 * (len(variants()) + 1)
+    default = [c for c in table6 if c.get("variant") == DWELL_VARIANT]
+    assert [c["options"] for c in default] == [{}, {}]  # hybrid-km as it ships: dwell floor
     v0 = next(
         c for c in table6 if c.get("variant", "").startswith("v0 (") and c["policy"] == "oracle-km"
     )
@@ -542,7 +568,7 @@ def test_table5_and_6__plans_cover_every_load_policy_and_variant() -> None:
 
 
 def test_table6__renders_paired_reductions_by_hand() -> None:
-    from benchmarks.tables.ablation import render_table6
+    from benchmarks.tables.ablation import DWELL_VARIANT, render_table6
 
     def row(policy: str, seed: int, mpt: float, variant: str | None = None) -> dict:
         config = {"table": "6", "kind": "simulate", "map": "small", "seed": seed, "run": 0}
@@ -554,10 +580,22 @@ def test_table6__renders_paired_reductions_by_hand() -> None:
         return {"config": config, "metrics": {"mpt_min": mpt, "mtr": 0.01}}
 
     rows = [row("null-km", 0, 1.0), row("oracle-km", 0, 0.7, "full redesign")]
-    header, body, _ = render_table6(rows, ["small"])
-    line = next(r for r in body if r[0] == "full redesign")
-    assert line[1] == "oracle-km" and [c.text for c in line[2:]] == ["0.70", "30.0", "1.00"]
-    assert header[2:] == ["small MPT (min)", "small vs null-km (%)", "small MTR (%)"]
+    rows += [row("dwell-km", 0, 0.8), row("hybrid-km", 0, 0.6, DWELL_VARIANT)]
+    header, body, records = render_table6(rows, ["small"])
+    first = next(i for i, r in enumerate(body) if r[0] == "full redesign")
+    assert [c.text for c in body[first][2:]] == ["-", "-", "-", "-"]  # no hybrid-km row there
+    line = body[first + 1]
+    # 0.7 against null-km's 1.0: 30 %; against dwell-km's 0.8: 1 - 0.7 / 0.8 = 12.5 %.
+    assert line[1] == "oracle-km" and [c.text for c in line[2:]] == ["0.70", "30.0", "12.5", "1.00"]
+    assert header[2:] == [
+        "small MPT (min)", "small vs null-km (%)", "small vs dwell-km (%)", "small MTR (%)"
+    ]  # fmt: skip
+    assert body[0][:2] == ["-", "dwell-km"] and [c.text for c in body[0][2:]] == [
+        "0.80", "20.0", "-", "1.00"
+    ]  # fmt: skip
+    default = next(r for r in body if r[0] == DWELL_VARIANT)
+    assert [c.text for c in default[2:5]] == ["0.60", "40.0", "25.0"]  # 1 - 0.6 / 0.8
+    assert records[0]["small"]["vs_dwell_pct"] is None
 
 
 @pytest.mark.slow
@@ -672,3 +710,14 @@ def test_render_table2__skill_against_historical_average_rank_and_the_papers_wma
     ]  # fmt: skip
     assert by_name["tdtgcn"][-2:] == ["0.2036", "0.5644"]  # the paper's TG row of "ours"
     assert by_name["stgcn"][-2:] == ["-", "-"]  # the paper's rows are the +embed variants
+
+
+def test_plan_table4__holds_out_its_scenario_with_first_seed_and_runs_dwell_km() -> None:
+    from benchmarks.tables.plans import plan_table4
+
+    default = plan_table4(SCALES["smoke"], "historical-average")[1]
+    assert {c["seed"] for c in default} == {0}  # the stores made before stay valid
+    held_out = dataclasses.replace(SCALES["smoke"], first_seed=10)
+    trains, cells = plan_table4(held_out, "stgcn")
+    assert {c["seed"] for c in cells} == {10} and trains[0]["seed"] == 10
+    assert "dwell-km" in {c["policy"] for c in cells}
