@@ -33,7 +33,9 @@ from warehouse_env.sim.dwell_plan import (
     calendar_expected,
     calendar_table,
     dwell_quotas,
+    dwell_shares,
     margin_targets,
+    share_margin_targets,
 )
 from warehouse_env.sim.holding import fill_held_targets, held_per_sector
 from warehouse_env.sim.matching import EXACT_TIES_UP_TO, RealTaskMatcher, RealTaskWeights
@@ -100,6 +102,7 @@ class DwellKMAllocator:
         self._homes = np.zeros((0, 1), dtype=np.int64)  # (λ, H)
         self._homes_for: Warehouse | None = None
         self.quota = np.zeros(0, dtype=np.int64)  # (λ,) the plan in force
+        self.share = np.zeros(0, dtype=np.float64)  # (λ,) its unrounded shares (share_margin)
         self._frame = -1
         self._num_robots = 0
 
@@ -140,11 +143,18 @@ class DwellKMAllocator:
             constant = self.config.rule == "constant"  # needs no rate
             expected = np.zeros(self.quota.size) if constant else self.expected(view, frame)
             self.quota = dwell_quotas(expected, self.config, self._num_robots)
+            if self.config.share_margin is not None:
+                self.share = dwell_shares(expected, self.config, self._num_robots)
         real = self.matcher(view)
         target = self.quota
-        if self.config.release_margin:  # keep held robots until the quota falls past the margin
+        cap = self._homes.shape[1]
+        if self.config.share_margin is not None:  # keep held robots up to share + margin
+            target = share_margin_targets(
+                self.quota, self.share, held_per_sector(view), self.config.share_margin, cap
+            )
+        elif self.config.release_margin:  # keep held robots until the quota falls past it
             target = margin_targets(
-                self.quota, held_per_sector(view), self.config.release_margin, self._homes.shape[1]
+                self.quota, held_per_sector(view), self.config.release_margin, cap
             )
         hold = fill_held_targets(view, real, self._homes, target)
         return real if len(hold) == 0 else Assignment.concat([real, hold])

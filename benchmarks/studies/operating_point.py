@@ -2,13 +2,17 @@
 
 ``python -m benchmarks.studies.operating_point --knob misguide_weight --values 1 3 6 12
 [--predictor historical-average] [--maps small middle large] [--seeds 10 11 12]
-[--load moderate] [--out results/operating-point]`` runs ``null-km`` and ``hybrid-km`` (the
-predictor fitted on each scenario's past) at every value of one
-:class:`~allocators.hybrid_km.HybridKMConfig` field, on the same scenarios, and writes
-``KNOB.md`` / ``KNOB.json``: per map and value, the mean MPT, its paired reduction against
-null-km and the MTR. Cells go into a resumable results store (``OUT/results.jsonl``), like the
-tables'. A default is an operating point on the trade-off this table shows (misguided trips
-against pickup time), and the table is the reason written down.
+[--load moderate] [--floor none] [--out results/operating-point]`` runs ``null-km`` and
+``hybrid-km`` (the predictor fitted on each scenario's past) at every value of one knob, on the
+same scenarios, and writes ``KNOB.md`` / ``KNOB.json``: per map and value, the mean MPT, its
+paired reduction against null-km and the MTR. With ``--floor none`` (the default) hybrid-km
+plans with the paper's slots and the knob is a :class:`~allocators.hybrid_config.HybridKMConfig`
+field; with ``--floor dwell`` it is hybrid-km as it ships (dwell-km's plan from the forecast),
+the knob a :class:`~warehouse_env.sim.dwell_plan.DwellConfig` field, and ``dwell-km`` runs on
+every scenario too, so the table adds the paired reduction against it. Cells go into a
+resumable results store (``OUT/results.jsonl``), like the tables'. A default is an operating
+point on the trade-off this table shows (misguided trips against pickup time), and the table is
+the reason written down.
 """
 
 from __future__ import annotations
@@ -25,16 +29,27 @@ from benchmarks.tables.sweep import run_cells
 
 
 def plan(
-    knob: str, values: list[Any], maps: list[str], seeds: list[int], load: str, predictor: str
+    knob: str,
+    values: list[Any],
+    maps: list[str],
+    seeds: list[int],
+    load: str,
+    predictor: str,
+    floor: str = "none",
 ) -> list[dict[str, Any]]:
-    """One null-km cell per scenario and one hybrid-km cell per scenario and value."""
+    """One null-km cell per scenario (and one dwell-km cell on the dwell floor), and one
+    hybrid-km cell per scenario and value."""
     from benchmarks.tables.cells import simulate_cell
 
+    if floor not in ("none", "dwell"):
+        raise ValueError(f"floor must be 'none' or 'dwell'; got {floor!r}")
     cells = []
     for map_name in maps:
         for seed in seeds:
             base = simulate_cell("operating-point", map_name, seed, load)
             cells.append({**base, "policy": "null-km"})
+            if floor == "dwell":
+                cells.append({**base, "policy": "dwell-km"})
             for value in values:
                 cells.append(
                     {
@@ -43,7 +58,8 @@ def plan(
                         "predictor": predictor,
                         "horizon": 10,
                         "history_days": 7.0,
-                        "options": {knob: value, "floor": "none"},  # the slot formulation
+                        # floor none: the slot formulation; no key: the default, dwell-km's floor
+                        "options": {knob: value, **({"floor": "none"} if floor == "none" else {})},
                     }
                 )
     return cells
@@ -52,13 +68,15 @@ def plan(
 def render(
     rows: list[dict[str, Any]], knob: str, values: list[Any], maps: list[str]
 ) -> tuple[list[str], list[list[Cell | str]], list[dict[str, Any]]]:
-    """Rows per value; per map MPT (min), its paired reduction against null-km (%), MTR (%)."""
+    """Rows per value; per map MPT (min), its paired reduction against null-km (%), against
+    dwell-km (%) when dwell-km's rows are there, MTR (%)."""
     from benchmarks.tables.ablation import null_mpt, paired_map_stats
 
-    null = null_mpt(rows)
+    null, dwell = null_mpt(rows), null_mpt(rows, "dwell-km")
     header = [knob]
     for m in maps:
-        header += [f"{m} MPT (min)", f"{m} vs null-km (%)", f"{m} MTR (%)"]
+        versus = [f"{m} vs dwell-km (%)"] if dwell else []
+        header += [f"{m} MPT (min)", f"{m} vs null-km (%)", *versus, f"{m} MTR (%)"]
     body: list[list[Cell | str]] = []
     records = []
     for value in values:
@@ -73,6 +91,10 @@ def render(
                 and r["config"]["options"].get(knob) == value
             ]
             cells, record[m] = paired_map_stats(mine, null, m)
+            if dwell:
+                dwell_cells, against = paired_map_stats(mine, dwell, m)
+                record[m]["vs_dwell_pct"] = against["vs_null_pct"]
+                cells = [*cells[:2], dwell_cells[1], cells[2]]
             line += cells
         body.append(line)
         records.append(record)
@@ -81,7 +103,17 @@ def render(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--knob", default="misguide_weight", help="a HybridKMConfig field")
+    parser.add_argument(
+        "--knob",
+        default="misguide_weight",
+        help="a HybridKMConfig field (--floor none) or a DwellConfig field (--floor dwell)",
+    )
+    parser.add_argument(
+        "--floor",
+        choices=("none", "dwell"),
+        default="none",
+        help="none: the paper's slots (default); dwell: hybrid-km as it ships, with dwell-km",
+    )
     parser.add_argument("--values", nargs="+", required=True)
     parser.add_argument("--predictor", default="historical-average")
     parser.add_argument("--maps", nargs="+", default=["small", "middle", "large"])
@@ -91,9 +123,11 @@ def main() -> None:
     parser.add_argument("--out", default="results/operating-point")
     args = parser.parse_args()
     from allocators.hybrid_config import HybridKMConfig
+    from warehouse_env.sim.dwell_plan import DwellConfig
 
-    if args.knob not in HybridKMConfig.__dataclass_fields__:
-        raise SystemExit(f"--knob {args.knob!r} is not a HybridKMConfig field")
+    config = HybridKMConfig if args.floor == "none" else DwellConfig
+    if args.knob not in config.__dataclass_fields__:
+        raise SystemExit(f"--knob {args.knob!r} is not a {config.__name__} field")
     from benchmarks.simulate import parse_options
 
     values = [parse_options([f"value={v}"])["value"] for v in args.values]
@@ -101,17 +135,18 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()
-    cells = plan(args.knob, values, args.maps, args.seeds, args.load, args.predictor)
+    cells = plan(args.knob, values, args.maps, args.seeds, args.load, args.predictor, args.floor)
     report = run_cells(cells, store, out, workers=args.workers, desc=args.knob)
     rows = rows_of(store, cells)
     header, body, records = render(rows, args.knob, values, args.maps)
     title = (
-        f"## hybrid-km ({args.predictor}) against {args.knob} (load {args.load}, "
-        f"seeds {', '.join(map(str, args.seeds))})\n\n"
+        f"## hybrid-km ({args.predictor}, floor {args.floor}) against {args.knob} (load "
+        f"{args.load}, seeds {', '.join(map(str, args.seeds))})\n\n"
     )
     note = (
-        "\nMean ± 95 % interval over the scenarios; 'vs null-km' is the paired MPT reduction "
-        "against null-km on the same scenario (higher is better).\n\n" + provenance_note(rows)
+        "\nMean ± 95 % interval over the scenarios; 'vs null-km' ('vs dwell-km') is the paired "
+        "MPT reduction against null-km (dwell-km) on the same scenario (higher is better).\n\n"
+        + provenance_note(rows)
     )
     md = title + markdown_table(header, body, left=1) + note
     (out / f"{args.knob}.md").write_text(md)

@@ -158,6 +158,26 @@ def test_hybrid_km_on_a_dwell_floor__release_margin_keeps_robots_through_a_flip(
     assert metrics[1].tasks_delivered == metrics[0].tasks_delivered == 300
 
 
+def test_hybrid_km_on_a_dwell_floor__share_margin_spans_release_margins_0_and_1() -> None:
+    scenario = preset_scenario("small", seed=9, **SMALL)
+    runs = {}
+    for name, options in {
+        "margin 0": {"release_margin": 0},
+        "share 0": {"share_margin": 0.0},
+        "share 0.5": {"share_margin": 0.5},
+        "margin 1": {"release_margin": 1},
+    }.items():
+        policy = make_dwell_hybrid(FlipForecaster(), fleet_share=0.2, **options)
+        runs[name] = scenario.simulator().run(policy).metrics
+    # A share margin of 0 keeps nothing above the quota: release margin 0, bit for bit.
+    assert runs["share 0"].to_dict() == runs["margin 0"].to_dict()
+    # 0.2 of 30 = 6 held; the flipping sector's share is its 4 homes, each other's 0.4. When
+    # it flips away its share falls to 0.4: half a robot of margin keeps floor(0.9) = 0 above
+    # the quota, a whole robot keeps quota + 1, so the share margin pulls more robots.
+    assert runs["share 0.5"].mtr > runs["margin 1"].mtr
+    assert runs["share 0.5"].tasks_delivered == 300
+
+
 def test_dwell_km__release_margin_leaves_a_static_plan_unchanged() -> None:
     scenario = preset_scenario("small", seed=9, **SMALL)
     past = scenario.history(2.0)

@@ -119,6 +119,11 @@ class DwellFloor:
         self.codes = 2 * self.max_deviation + 1
         self.frame_s = float(frame_s)
         self.history_days = float(history_days)
+        if config.share_margin is not None:
+            raise ValueError(
+                "the residual env's dwell floor keeps held robots by release_margin only; "
+                f"got DwellConfig.share_margin={config.share_margin}"
+            )
         self.config = config
         self.cap = int(config.max_per_sector)
         lam = warehouse.sectors.num_sectors

@@ -65,6 +65,12 @@ class DwellConfig:
         release_margin: A sector gives up held robots only when its quota falls more than this
             below the robots it holds: a plan that moves with a forecast does not pull robots
             away at every small change (each one pulled is a misguided trip).
+        share_margin: When set, replaces ``release_margin`` by a margin on the sector's
+            unrounded share of ``D``: it keeps up to ``floor(share + share_margin)`` of the
+            robots it holds (:func:`share_margin_targets`). 0 is ``release_margin`` 0 and 1
+            about ``release_margin`` 1; between them a sector whose share is near 0 lets its
+            robot go, which a whole-robot margin never does when the quota is 0 or 1.
+            ``proportional`` and ``sqrt`` rules only (the others have no share).
     """
 
     rule: DwellRule = "proportional"
@@ -75,6 +81,7 @@ class DwellConfig:
     horizon_frames: int = 10
     placement: Literal["pickups", "uniform"] = "pickups"
     release_margin: int = 1
+    share_margin: float | None = None
 
     def __post_init__(self) -> None:
         if self.rule not in DWELL_RULES:
@@ -108,14 +115,51 @@ class DwellConfig:
         margin = self.release_margin
         if isinstance(margin, bool) or not isinstance(margin, int) or margin < 0:
             raise ValueError(f"DwellConfig.release_margin must be an integer >= 0; got {margin!r}")
+        share_margin = self.share_margin
+        if share_margin is not None:
+            if (
+                isinstance(share_margin, bool)
+                or not isinstance(share_margin, int | float)
+                or not 0 <= share_margin < math.inf
+            ):
+                raise ValueError(
+                    f"DwellConfig.share_margin must be a number >= 0 or None; got {share_margin!r}"
+                )
+            if self.rule not in ("proportional", "sqrt"):
+                raise ValueError(
+                    "DwellConfig.share_margin needs the proportional or sqrt rule (a share of "
+                    f"D per sector); the {self.rule} rule has none"
+                )
 
 
 def capped_shares(weights: np.ndarray, total: int, cap: int) -> np.ndarray:
     """``total`` whole robots shared in proportion to ``weights``, at most ``cap`` each.
 
-    Shares above ``cap`` are fixed at it and the rest shared again among the others; then each
-    sector gets the floor of its share and the largest remainders get one more (ties to the
-    lower index). All-zero weights share evenly. # (λ,) int64
+    Shares above ``cap`` are fixed at it and the rest shared again among the others
+    (:func:`share_values`); then each sector gets the floor of its share and the largest
+    remainders get one more (ties to the lower index). All-zero weights share evenly.
+    # (λ,) int64
+
+    Raises:
+        ValueError: Negative or non-finite weights.
+    """
+    share = share_values(weights, total, cap)
+    lam = share.size
+    total = min(int(total), lam * cap)
+    if total <= 0 or lam == 0:
+        return np.zeros(lam, dtype=np.int64)
+    quota = np.minimum(np.floor(share + 1e-9), cap).astype(np.int64)
+    remainder = np.where(quota < cap, share - quota, -np.inf)
+    short = total - int(quota.sum())
+    if short > 0:
+        order = np.lexsort((np.arange(lam), -remainder))  # largest remainder, lower index first
+        quota[order[:short]] += 1
+    return quota
+
+
+def share_values(weights: np.ndarray, total: int, cap: int) -> np.ndarray:
+    """The unrounded shares of ``total`` robots in proportion to ``weights``, at most ``cap``
+    each: the shares above ``cap`` fixed at it and the rest shared again. # (λ,) float64
 
     Raises:
         ValueError: Negative or non-finite weights.
@@ -126,7 +170,7 @@ def capped_shares(weights: np.ndarray, total: int, cap: int) -> np.ndarray:
     lam = w.size
     total = min(int(total), lam * cap)
     if total <= 0 or lam == 0:
-        return np.zeros(lam, dtype=np.int64)
+        return np.zeros(lam, dtype=np.float64)
     if w.sum() <= 0:
         w = np.ones(lam)
     share = np.zeros(lam)
@@ -141,13 +185,7 @@ def capped_shares(weights: np.ndarray, total: int, cap: int) -> np.ndarray:
         if not over.any():
             break
         fixed |= over
-    quota = np.minimum(np.floor(share + 1e-9), cap).astype(np.int64)
-    remainder = np.where(quota < cap, share - quota, -np.inf)
-    short = total - int(quota.sum())
-    if short > 0:
-        order = np.lexsort((np.arange(lam), -remainder))  # largest remainder, lower index first
-        quota[order[:short]] += 1
-    return quota
+    return share
 
 
 def poisson_quotas(mean: np.ndarray, total: int, cap: int) -> np.ndarray:
@@ -188,6 +226,38 @@ def dwell_quotas(expected: np.ndarray, config: DwellConfig, num_robots: int) -> 
         return poisson_quotas(m, total, cap)
     weights = np.sqrt(np.maximum(m, 0.0)) if config.rule == "sqrt" else m
     return capped_shares(weights, total, cap)
+
+
+def dwell_shares(expected: np.ndarray, config: DwellConfig, num_robots: int) -> np.ndarray:
+    """The unrounded shares :func:`dwell_quotas` rounds (``proportional`` and ``sqrt``).
+    # (λ,) float64
+
+    Raises:
+        ValueError: Another rule (it has no share).
+    """
+    if config.rule not in ("proportional", "sqrt"):
+        raise ValueError(f"the {config.rule} rule has no share of D per sector")
+    m = np.asarray(expected, dtype=np.float64)
+    weights = np.sqrt(np.maximum(m, 0.0)) if config.rule == "sqrt" else m
+    return share_values(weights, held_total(config, m.size, num_robots), config.max_per_sector)
+
+
+def share_margin_targets(
+    quota: np.ndarray, share: np.ndarray, held_now: np.ndarray, margin: float, cap: int
+) -> np.ndarray:
+    """The held targets in force under a margin on the unrounded share
+    (``DwellConfig.share_margin``): ``quota``, except that a sector keeps up to ``floor(share +
+    margin)`` of the robots it holds, at most ``cap``. # (λ,) int64
+
+    Args:
+        quota: The plan's robots per sector (the rounded ``share``). # (λ,)
+        share: The unrounded share of each sector. # (λ,)
+        held_now: Robots held per sector now (heading to a home or waiting there). # (λ,)
+        margin: Robots, fractional, a sector may hold above its share.
+        cap: Homes per sector.
+    """
+    keep = np.minimum(held_now, np.floor(share + margin + 1e-9).astype(np.int64))
+    return np.minimum(np.maximum(quota, keep), cap)
 
 
 def margin_targets(quota: np.ndarray, held_now: np.ndarray, margin: int, cap: int) -> np.ndarray:

@@ -721,3 +721,25 @@ def test_plan_table4__holds_out_its_scenario_with_first_seed_and_runs_dwell_km()
     trains, cells = plan_table4(held_out, "stgcn")
     assert {c["seed"] for c in cells} == {10} and trains[0]["seed"] == 10
     assert "dwell-km" in {c["policy"] for c in cells}
+
+
+def test_operating_point__on_the_dwell_floor_runs_dwell_km_and_pairs_against_it() -> None:
+    from benchmarks.studies.operating_point import plan, render
+
+    cells = plan("share_margin", [0.5], ["small"], [10], "moderate", "zero", floor="dwell")
+    assert [c["policy"] for c in cells] == ["null-km", "dwell-km", "hybrid-km"]
+    assert cells[2]["options"] == {"share_margin": 0.5}  # no floor key: the default, dwell
+    with pytest.raises(ValueError, match="floor must be"):
+        plan("share_margin", [0.5], ["small"], [10], "moderate", "zero", floor="slots")
+    rows = [
+        {"config": cells[0], "metrics": {"mpt_min": 1.0, "mtr": 0.0}},
+        {"config": cells[1], "metrics": {"mpt_min": 0.8, "mtr": 0.01}},
+        {"config": cells[2], "metrics": {"mpt_min": 0.7, "mtr": 0.02}},
+    ]
+    header, body, records = render(rows, "share_margin", [0.5], ["small"])
+    assert header[1:] == [
+        "small MPT (min)", "small vs null-km (%)", "small vs dwell-km (%)", "small MTR (%)"
+    ]  # fmt: skip
+    # 1 - 0.7 / 1.0 = 30 % against null-km, 1 - 0.7 / 0.8 = 12.5 % against dwell-km.
+    assert [c.text for c in body[0][1:]] == ["0.70", "30.0", "12.5", "2.00"]
+    assert records[0]["small"]["vs_dwell_pct"][0] == pytest.approx(12.5)

@@ -157,3 +157,12 @@ def play_to_end(env: PreScheduleSectorsEnv, act, seed: int) -> tuple[float, list
 def test_sectors_env__reward_setting_is_validated() -> None:
     with pytest.raises(ValueError, match="reward must be one of"):
         PreScheduleSectorsEnv(reward="mpt")
+
+
+def test_dwell_floor__refuses_a_share_margin_it_does_not_apply() -> None:
+    from warehouse_env.envs.floors import DwellFloor
+    from warehouse_env.sim.dwell_plan import DwellConfig
+    from warehouse_env.world.warehouse import Warehouse
+
+    with pytest.raises(ValueError, match="release_margin only"):
+        DwellFloor(Warehouse.from_preset("small"), 30, 2, 30.0, 7.0, DwellConfig(share_margin=0.5))

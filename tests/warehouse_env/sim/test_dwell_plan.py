@@ -13,9 +13,12 @@ from warehouse_env.sim.dwell_plan import (
     calendar_table,
     capped_shares,
     dwell_quotas,
+    dwell_shares,
     frame_time,
     held_total,
     poisson_quotas,
+    share_margin_targets,
+    share_values,
 )
 
 
@@ -103,6 +106,40 @@ def test_dwell_config__is_validated() -> None:
         DwellConfig(release_margin=-1)
     with pytest.raises(ValueError, match="calendar must be one of"):
         DwellConfig(calendar="minute")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="share_margin must be a number >= 0"):
+        DwellConfig(share_margin=-0.5)
+    with pytest.raises(ValueError, match="needs the proportional or sqrt rule"):
+        DwellConfig(rule="poisson", share_margin=0.5)
+
+
+def test_share_values__are_the_unrounded_shares_capped_shares_rounds() -> None:
+    # Weights 10, 1, 1 of 6 robots, cap 3: 5, .5, .5 -> sector 0 fixed at 3, then 1.5 and 1.5.
+    np.testing.assert_allclose(share_values(np.array([10.0, 1.0, 1.0]), 6, 3), [3.0, 1.5, 1.5])
+    np.testing.assert_allclose(share_values(np.array([1.0, 2.0]), 0, 2), [0.0, 0.0])
+    # dwell_shares: 0.4 of 10 robots = 4 held in proportion to 1, 3 -> 1, 3; sqrt: to 1, 1.73.
+    config = DwellConfig(fleet_share=0.4, share_margin=0.5)
+    np.testing.assert_allclose(dwell_shares(np.array([1.0, 3.0]), config, 10), [1.0, 3.0])
+    sqrt = DwellConfig(rule="sqrt", fleet_share=0.4)
+    root3 = np.sqrt(3.0)
+    np.testing.assert_allclose(
+        dwell_shares(np.array([1.0, 3.0]), sqrt, 10), [4 / (1 + root3), 4 * root3 / (1 + root3)]
+    )
+    with pytest.raises(ValueError, match="has no share"):
+        dwell_shares(np.array([1.0]), DwellConfig(rule="poisson"), 10)
+
+
+def test_share_margin_targets__keep_held_robots_up_to_share_plus_margin() -> None:
+    # Shares 0.45, 1.6, 0.1, 2.0 with quotas 1, 2, 0, 2; held 1, 3, 1, 2; margin 0.5:
+    # floor(0.95) = 0, floor(2.1) = 2, floor(0.6) = 0, floor(2.5) = 2 -> keep 0, 2, 0, 2;
+    # the targets are the larger of quota and keep, at most the 3 homes: 1, 2, 0, 2.
+    quota, held = np.array([1, 2, 0, 2]), np.array([1, 3, 1, 2])
+    share = np.array([0.45, 1.6, 0.1, 2.0])
+    np.testing.assert_array_equal(share_margin_targets(quota, share, held, 0.5, 3), [1, 2, 0, 2])
+    # Margin 0.9: floor(1.35) = 1, floor(2.5) = 2, floor(1.0) = 1, floor(2.9) = 2 -> the
+    # sector of share 0.1 keeps its robot (1.0 exactly: the 1e-9 guard), 0.45 keeps its 1.
+    np.testing.assert_array_equal(share_margin_targets(quota, share, held, 0.9, 3), [1, 2, 1, 2])
+    # Margin 0 is the quota itself whenever the quota is the rounded share.
+    np.testing.assert_array_equal(share_margin_targets(quota, share, held, 0.0, 3), quota)
 
 
 def day_history() -> TaskFlowDataset:
