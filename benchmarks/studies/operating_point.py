@@ -60,6 +60,8 @@ def plan(
                         "history_days": 7.0,
                         # floor none: the slot formulation; no key: the default, dwell-km's floor
                         "options": {knob: value, **({"floor": "none"} if floor == "none" else {})},
+                        # on the dwell floor a learned predictor fits the mean, as it ships
+                        **({"train_loss": "mse"} if floor == "dwell" else {}),
                     }
                 )
     return cells
