@@ -1,16 +1,20 @@
 """TDTGCN ablation: the full model and the model without each component, on one profile.
 
 ``python -m benchmarks.studies.tdtgcn_ablation --profile synthetic-bb --days 10 --epochs 3
---max-windows 800 --seed 0 [--flow wave|poisson]`` trains every variant with the same data,
-windows and seed, prints MAE and WMAPE per horizon (with historical-average's WMAPE as the
-reference line and each variant's skill against it, ``1 - WMAPE / WMAPE_HA``, at horizon 3),
-parameter counts and seconds per epoch, then times one 29-sector forecast on CPU (20 calls,
-median). Keep ``--days`` at 10 or more so that the test part falls on weekdays.
+--max-windows 800 --seed 0 [--flow wave|poisson] [--variants full "former spread"]`` trains
+every variant (the full model, the model without each component, and ``former spread``: the full
+model with the spread's NLL gradient reaching the mean, as before the audit of docs/tdtgcn.md)
+with the same data, windows and seed and the registry's training settings, prints MAE and WMAPE
+per horizon (with historical-average's WMAPE as the reference line and each variant's skill
+against it, ``1 - WMAPE / WMAPE_HA``, at horizon 3), parameter counts and seconds per epoch,
+then times one 29-sector forecast on CPU (20 calls, median). Keep ``--days`` at 10 or more so
+that the test part falls on weekdays.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -22,8 +26,8 @@ import predictors
 from predictors.base import forecast_split
 from predictors.data import load_dataset
 from predictors.metrics import horizon_metrics
+from predictors.neural import NeuralPredictor
 from predictors.tdtgcn.config import ABLATION_FLAGS
-from predictors.train import TrainConfig
 from warehouse_env.flow.common import FLOWS
 from warehouse_env.flow.formats import TaskFlowDataset
 
@@ -52,11 +56,20 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--flow", choices=FLOWS, default="wave")
     parser.add_argument("--out", default="results/tdtgcn/ablation.json")
+    parser.add_argument(
+        "--variants", nargs="+", metavar="NAME", help="a subset of the variants (default: all)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     data = load_dataset(args.profile, days=args.days, seed=args.seed, flow=args.flow)
     variants: dict[str, dict[str, bool]] = {"full": {}}
     variants.update({f"no {flag[4:]}": {flag: False} for flag in ABLATION_FLAGS})
+    variants["former spread"] = {"spread_trains_mean": True}
+    if args.variants:
+        unknown = sorted(set(args.variants) - set(variants))
+        if unknown:
+            raise SystemExit(f"--variants: unknown {unknown}; the variants are {list(variants)}")
+        variants = {name: variants[name] for name in args.variants}
     report: dict[str, object] = {"settings": vars(args)}
     baseline = predictors.make("historical-average")
     baseline.fit(data)
@@ -68,7 +81,10 @@ def main() -> None:
         flush=True,
     )
     for label, flags in variants.items():
-        config = TrainConfig(
+        model = predictors.make("tdtgcn", **flags)
+        assert isinstance(model, NeuralPredictor)
+        config = dataclasses.replace(  # the registry's settings (e.g. no MC dropout), resized
+            model.train_config,
             epochs=args.epochs,
             max_windows=args.max_windows,
             max_val_windows=args.max_windows,
@@ -76,7 +92,6 @@ def main() -> None:
             progress=False,
             device="cpu",
         )
-        model = predictors.make("tdtgcn", **flags)
         fit = model.fit(data, config)
         _, y_true, y_pred = forecast_split(model, data, "test", max_windows=500)
         metrics = horizon_metrics(y_true, y_pred, (3, 5, 10, 15))

@@ -271,16 +271,27 @@ class ReverseMapping(nn.Module):
 
     The uncertainty is the mixture's spread: with the component forecasts
     ``m_j = g_j W'_j + b~``, ``std = sqrt(sum_j pi_j (m_j - mean)^2 + 1e-6)`` (> 0), per
-    sector and horizon frame.
+    sector and horizon frame. It is made of the same ``pi_j`` and ``m_j`` as the mean, so by
+    default it is computed from them detached: the trainer's NLL term on the spread
+    (``TrainConfig.std_weight``) then cannot move the point forecast, as the trainer promises
+    (the spread's scale is calibrated afterwards on the validation residuals,
+    :func:`predictors.neural_uncertainty.std_calibration`). ``spread_trains_mean=True`` is the
+    former form, where the NLL's gradient reached every weight of the mean: at initialisation
+    53-97x the MAE's (docs/tdtgcn.md). The paper defines no spread; the forward values are
+    the same either way.
 
     Args:
         latent: ``D``, the size of ``X~``.
         horizon: Frames forecast ``H``.
         components: ``k``.
+        spread_trains_mean: Let the spread's gradient flow into the mixture (the former form).
     """
 
-    def __init__(self, latent: int, horizon: int, components: int) -> None:
+    def __init__(
+        self, latent: int, horizon: int, components: int, spread_trains_mean: bool = False
+    ) -> None:
         super().__init__()
+        self.spread_trains_mean = spread_trains_mean
         self.latent = latent
         self.horizon = horizon
         self.components = components
@@ -302,5 +313,9 @@ class ReverseMapping(nn.Module):
         g = torch.exp(-d2 / (2.0 * sigma.square()))  # (B, N, k)
         comp = g[..., None] * self.weight(z).view(b, n, k, h) + self.bias  # (B, N, k, H)
         mean = (pi[..., None] * comp).sum(2)  # (B, N, H)
-        var = (pi[..., None] * (comp - mean[:, :, None]).square()).sum(2)  # (B, N, H)
+        if self.spread_trains_mean:
+            var = (pi[..., None] * (comp - mean[:, :, None]).square()).sum(2)  # (B, N, H)
+        else:
+            w, c, m = pi.detach(), comp.detach(), mean.detach()
+            var = (w[..., None] * (c - m[:, :, None]).square()).sum(2)  # (B, N, H)
         return mean, torch.sqrt(var + 1e-6)

@@ -55,6 +55,10 @@ class TDTGCNConfig:
         use_dgcn: Diffusion GCN (Eq. 4) in every block.
         use_hypergraph: Diffusion hypergraph GCN with the dual transformation (Eq. 5).
         use_hetero: Heterogeneous GCN over the relation types plus the feature reduction.
+        spread_trains_mean: The reverse mapping's spread keeps its gradient into the mixture,
+            so the trainer's NLL term on it also trains the point forecast (the form before
+            the audit, docs/tdtgcn.md; the paper defines no spread). Off by default: the
+            spread is the mixture's, detached, and the mean is trained by the loss alone.
     """
 
     channels: int = 32
@@ -80,6 +84,7 @@ class TDTGCNConfig:
     use_dgcn: bool = True
     use_hypergraph: bool = True
     use_hetero: bool = True
+    spread_trains_mean: bool = False
 
     def __post_init__(self) -> None:
         """Validates every field.
@@ -125,7 +130,7 @@ class TDTGCNConfig:
         p = self.dropout
         if isinstance(p, bool) or not isinstance(p, (int, float)) or not 0.0 <= p < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {p!r}")
-        for name in ABLATION_FLAGS:
+        for name in (*ABLATION_FLAGS, "spread_trains_mean"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
 

@@ -196,7 +196,7 @@ class TDTGCN(nn.Module):
         self.end = nn.Conv2d(config.skip_channels, config.end_channels, kernel_size=(1, remaining))
         d_lat = config.end_channels
         self.decoder: nn.Module = (
-            ReverseMapping(d_lat, horizon, config.mixture_components)
+            ReverseMapping(d_lat, horizon, config.mixture_components, config.spread_trains_mean)
             if config.use_reverse_mapping
             else nn.Linear(d_lat, horizon)
         )

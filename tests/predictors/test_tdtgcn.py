@@ -277,10 +277,34 @@ def test_tdtgcn__eval_forecast_does_not_depend_on_the_rest_of_the_batch() -> Non
     torch.testing.assert_close(together.std[2:3], alone.std, atol=1e-5, rtol=1e-5)
 
 
+def test_reverse_mapping__the_spreads_nll_trains_no_weight_of_the_mean_by_default() -> None:
+    x, y = torch.randn(4, 12, 6, 3), torch.randn(4, 4, 6)
+    grads = {}
+    for former in (False, True):
+        model = _model(dataclasses.replace(TINY, spread_trains_mean=former)).train()
+        out = model(x)
+        assert out.std is not None
+        nll = nn.functional.gaussian_nll_loss(out.mean.detach(), y, out.std.square())
+        assert nll.requires_grad is former  # detached: the NLL is a constant for the optimiser
+        if former:
+            nll.backward()
+            grads = {n: p.grad for n, p in model.named_parameters() if p.grad is not None}
+    # The former form: the NLL's gradient reached the mixture's output weights W'_j (the
+    # point forecast's) and the backbone.
+    assert float(grads["decoder.weight.weight"].abs().sum()) > 0
+    assert any(n.startswith("blocks.") and float(g.abs().sum()) > 0 for n, g in grads.items())
+    # The forward values are the same in both forms: a checkpoint of either gives one forecast.
+    torch.manual_seed(1)
+    a = _model().eval()(x)
+    b = _model(dataclasses.replace(TINY, spread_trains_mean=True)).eval()(x)
+    torch.testing.assert_close(a.mean, b.mean, rtol=0, atol=0)
+    torch.testing.assert_close(a.std, b.std, rtol=0, atol=0)
+
+
 def test_uncertainty__positive_and_larger_on_noisier_input() -> None:
     """Half the windows hold a constant level that the targets keep, half the same kind of level
-    buried in noise, with noisy targets; trained with the NLL term, the mixture spread is wider
-    on the noisy ones."""
+    buried in noise, with noisy targets; trained with the NLL term in the form where it shapes
+    the mixture (``spread_trains_mean``), the spread is wider on the noisy ones."""
     g = torch.Generator().manual_seed(0)
     n, horizon, per = 4, 3, 32
     level = torch.rand(2 * per, 1, n, generator=g) * 2 - 1
@@ -290,7 +314,8 @@ def test_uncertainty__positive_and_larger_on_noisier_input() -> None:
     x = torch.stack([series[:, :12], torch.zeros_like(series[:, :12])], dim=-1)
     y = series[:, 12:]
     torch.manual_seed(0)
-    model = TDTGCN(TINY, n, 2, 12, horizon, kernel_adjacency(n))
+    former = dataclasses.replace(TINY, spread_trains_mean=True)
+    model = TDTGCN(former, n, 2, 12, horizon, kernel_adjacency(n))
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
     model.train()
     for _ in range(150):
@@ -317,6 +342,7 @@ def test_config__defaults_are_the_papers_and_bad_values_are_refused() -> None:
         {"wavelet": "no-such"},
         {"dropout": 1.0},
         {"use_fft": 1},
+        {"spread_trains_mean": 1},
         {"dilation_cycle": ()},
         {"period_kernel": 2},
         {"strong_quantile": 2.0},
