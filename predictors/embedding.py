@@ -1,7 +1,7 @@
-"""The Gaussian-kernel embedding of sparse task flow (paper Sec. IV-A, Eq. 2), shared by TDTGCN
+"""The Gaussian-kernel embedding of sparse task flow (paper Sec. IV-A, Eq. 3), shared by TDTGCN
 and the ``+embed`` variants of STGCN and Graph WaveNet (the paper's "for fairness" plug-in).
 
-Eq. 2 (an RBF network over each sector's input window)::
+Eq. 3 (an RBF network over each sector's input window)::
 
     X~ = sum_j exp(-||X - C_j||^2 / (2 sigma^2)) W_j^T + b
 
@@ -43,7 +43,7 @@ class EmbeddingOutput(NamedTuple):
 
     Attributes:
         features: The input with ``1 + k`` channels appended. # (batch, frames, nodes, F + 1 + k)
-        reconstruction: ``X~`` of Eq. 2. # (batch, nodes, frames)
+        reconstruction: ``X~`` of Eq. 3. # (batch, nodes, frames)
         activations: The kernel activations ``phi``. # (batch, nodes, k)
         loss: ``mean((X~ - X)^2)``, the reconstruction term (a scalar).
     """
@@ -55,7 +55,7 @@ class EmbeddingOutput(NamedTuple):
 
 
 class GaussianKernelEmbedding(nn.Module):
-    """Eq. 2: the Gaussian-kernel (RBF) embedding of each sector's sparse count window.
+    """Eq. 3: the Gaussian-kernel (RBF) embedding of each sector's sparse count window.
 
     Args:
         window: Frames of the input window (the length of ``X``, ``C_j`` and ``W_j``).
@@ -133,7 +133,7 @@ class GaussianKernelEmbedding(nn.Module):
 
 
 class EmbeddedBackbone(nn.Module):
-    """A backbone of the model contract behind the Gaussian-kernel embedding (Eq. 2).
+    """A backbone of the model contract behind the Gaussian-kernel embedding (Eq. 3).
 
     Subclasses set ``backbone_cls``; their config is the backbone's config extended by an
     ``embed_kernels`` field (see ``predictors.stgcn.config.STGCNEmbedConfig``). The backbone

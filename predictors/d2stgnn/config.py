@@ -150,7 +150,7 @@ class D2STGNNConfig:
 
 @dataclass(frozen=True)
 class D2STGNNEmbedConfig(D2STGNNConfig):
-    """D2STGNN behind the Gaussian-kernel embedding (the Eq. 2 plug-in of the paper under study).
+    """D2STGNN behind the Gaussian-kernel embedding (the Eq. 3 plug-in of the paper under study).
 
     Attributes:
         embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.

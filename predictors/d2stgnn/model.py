@@ -400,7 +400,7 @@ class D2STGNN(nn.Module):
 
 
 class EmbeddedD2STGNN(EmbeddedBackbone):
-    """D2STGNN fed through the Gaussian-kernel embedding (Eq. 2; ``d2stgnn+embed``).
+    """D2STGNN fed through the Gaussian-kernel embedding (Eq. 3; ``d2stgnn+embed``).
 
     Takes a :class:`~predictors.d2stgnn.config.D2STGNNEmbedConfig`; see
     :class:`predictors.embedding.EmbeddedBackbone`. The embedding's channels come after the

@@ -126,7 +126,7 @@ class DDSTGCNConfig:
 
 @dataclass(frozen=True)
 class DDSTGCNEmbedConfig(DDSTGCNConfig):
-    """DDSTGCN behind the Gaussian-kernel embedding (the paper's Eq. 2 plug-in, Sec. V-B).
+    """DDSTGCN behind the Gaussian-kernel embedding (the paper's Eq. 3 plug-in, Sec. V-B).
 
     Attributes:
         embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.

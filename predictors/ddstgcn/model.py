@@ -456,7 +456,7 @@ class DDSTGCN(nn.Module):
 
 
 class EmbeddedDDSTGCN(EmbeddedBackbone):
-    """DDSTGCN fed through the Gaussian-kernel embedding (Eq. 2; ``ddstgcn+embed``).
+    """DDSTGCN fed through the Gaussian-kernel embedding (Eq. 3; ``ddstgcn+embed``).
 
     Takes a :class:`~predictors.ddstgcn.config.DDSTGCNEmbedConfig`; see
     :class:`predictors.embedding.EmbeddedBackbone`.

@@ -104,7 +104,7 @@ class GraphWaveNetConfig:
 
 @dataclass(frozen=True)
 class GraphWaveNetEmbedConfig(GraphWaveNetConfig):
-    """GraphWaveNet behind the Gaussian-kernel embedding (the paper's Eq. 2 plug-in, Sec. V-B).
+    """GraphWaveNet behind the Gaussian-kernel embedding (the paper's Eq. 3 plug-in, Sec. V-B).
 
     Attributes:
         embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.

@@ -284,7 +284,7 @@ class GraphWaveNet(nn.Module):
 
 
 class EmbeddedGraphWaveNet(EmbeddedBackbone):
-    """GraphWaveNet fed through the Gaussian-kernel embedding (Eq. 2; ``graph-wavenet+embed``).
+    """GraphWaveNet fed through the Gaussian-kernel embedding (Eq. 3; ``graph-wavenet+embed``).
 
     Takes a :class:`~predictors.graph_wavenet.config.GraphWaveNetEmbedConfig`; see
     :class:`predictors.embedding.EmbeddedBackbone`.

@@ -68,7 +68,7 @@ class STGCNConfig:
 
 @dataclass(frozen=True)
 class STGCNEmbedConfig(STGCNConfig):
-    """STGCN behind the Gaussian-kernel embedding (the paper's Eq. 2 plug-in, Sec. V-B).
+    """STGCN behind the Gaussian-kernel embedding (the paper's Eq. 3 plug-in, Sec. V-B).
 
     Attributes:
         embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.

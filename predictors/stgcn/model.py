@@ -385,7 +385,7 @@ class STGCN(nn.Module):
 
 
 class EmbeddedSTGCN(EmbeddedBackbone):
-    """STGCN fed through the Gaussian-kernel embedding (Eq. 2; ``stgcn+embed``).
+    """STGCN fed through the Gaussian-kernel embedding (Eq. 3; ``stgcn+embed``).
 
     Takes a :class:`~predictors.stgcn.config.STGCNEmbedConfig`; see
     :class:`predictors.embedding.EmbeddedBackbone`.

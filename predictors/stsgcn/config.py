@@ -116,7 +116,7 @@ class STSGCNConfig:
 
 @dataclass(frozen=True)
 class STSGCNEmbedConfig(STSGCNConfig):
-    """STSGCN behind the Gaussian-kernel embedding (the paper's Eq. 2 plug-in, Sec. V-B).
+    """STSGCN behind the Gaussian-kernel embedding (the paper's Eq. 3 plug-in, Sec. V-B).
 
     Attributes:
         embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.

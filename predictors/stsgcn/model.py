@@ -408,7 +408,7 @@ class STSGCN(nn.Module):
 
 
 class EmbeddedSTSGCN(EmbeddedBackbone):
-    """STSGCN fed through the Gaussian-kernel embedding (Eq. 2; ``stsgcn+embed``).
+    """STSGCN fed through the Gaussian-kernel embedding (Eq. 3; ``stsgcn+embed``).
 
     Takes a :class:`~predictors.stsgcn.config.STSGCNEmbedConfig`; see
     :class:`predictors.embedding.EmbeddedBackbone`.

@@ -1,14 +1,14 @@
 """The parts of TDTGCN (paper Sec. IV-A), each usable and testable on its own.
 
 * :func:`graph_structures`: the fixed matrices built from the data set's adjacency: forward /
-  backward transitions (Eq. 4), the hypergraph incidence ``H`` with edge distances (Eq. 5 and
+  backward transitions (Eq. 6), the hypergraph incidence ``H`` with edge distances (Eq. 7 and
   the dual transformation) and the relation types of the heterogeneous graph.
 * :class:`HeteroGCN`: the diffusion GCN over the relation types, with the feature reduction.
-* :class:`STBlock`: one 3-D spatio-temporal GCN block (G-TCN, Eq. 3-5 and the Hetero-GCN).
+* :class:`STBlock`: one 3-D spatio-temporal GCN block (G-TCN, Eq. 5-7 and the Hetero-GCN).
 * :class:`ReverseMapping`: the mixture decoder (reverse mapping) with its spread.
 
 The MSTSF block's FFT and DWT parts live in :mod:`predictors.tdtgcn.temporal`, the diffusion
-hypergraph convolution (Eq. 5) and the dual transformation in :mod:`predictors.tdtgcn.hypergraph`;
+hypergraph convolution (Eq. 7) and the dual transformation in :mod:`predictors.tdtgcn.hypergraph`;
 their names are re-exported here.
 
 Every tensor inside is laid out ``(batch, channels, nodes, frames)`` unless said otherwise.
@@ -73,8 +73,8 @@ class GraphStructures(NamedTuple):
     """The fixed graph matrices of TDTGCN (float32 numpy arrays).
 
     Attributes:
-        forward: ``P_f = A / rowsum(A)`` (Eq. 4). # (N, N)
-        backward: ``P_b = A^T / rowsum(A^T)`` (Eq. 4). # (N, N)
+        forward: ``P_f = A / rowsum(A)`` (Eq. 6). # (N, N)
+        backward: ``P_b = A^T / rowsum(A^T)`` (Eq. 6). # (N, N)
         incidence: ``H``, ``H[v, e] = 1`` when sector ``v`` is an end of hyperedge ``e``. # (N, E)
         edges: The hyperedges, unordered pairs ``(i, j)``, ``i < j``. # (E, 2) int64
         edge_distance: Distance feature of each hyperedge. # (E,)
@@ -190,7 +190,7 @@ class HeteroGCN(nn.Module):
 class STBlock(nn.Module):
     """One 3-D spatio-temporal GCN block (Sec. IV-A, Fig. "TDTGCN").
 
-    ``g = tanh(TCN_1(h)) * sigmoid(TCN_2(h))`` (G-TCN, Eq. 3, dilation ``d``, shortening the
+    ``g = tanh(TCN_1(h)) * sigmoid(TCN_2(h))`` (G-TCN, Eq. 5, dilation ``d``, shortening the
     sequence by ``(kernel - 1) d``); ``z = D-GCN(g) + DH-GCN(g) + Hetero-GCN(g)`` (those
     switched on; a 1x1 convolution when none is); the output is ``o = BatchNorm(z + h)``
     (residual, cropped to the new length) and the skip ``1x1(o)``. (Graph WaveNet takes its

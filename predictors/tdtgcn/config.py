@@ -37,23 +37,23 @@ class TDTGCNConfig:
         dilation_cycle: G-TCN dilations, repeated over the blocks (``(1, 2)``: 1, 2, 1, 2).
         kernel_size: G-TCN kernel length (>= 2).
         diffusion_order: ``K``: diffusion steps ``i = 1..K`` after the ``i = 0`` term, in the
-            D-GCN (Eq. 4), the DH-GCN (Eq. 5, powers of ``Psi_adp``) and the Hetero-GCN.
+            D-GCN (Eq. 6), the DH-GCN (Eq. 7, powers of ``Psi_adp``) and the Hetero-GCN.
         node_embedding_dim: Size of the node embeddings of ``A_adp = softmax(relu(E1 E2^T))``.
         k_top: Dominant FFT frequencies kept by the MSTSF block (TimesNet).
         period_kernel: Kernel of the 2-D CNN over each period-reshaped series (odd).
         wavelet: A PyWavelets discrete wavelet name (``"db1"`` = Haar, ``"db2"``, ``"sym2"``...).
         dwt_levels: Decomposition levels; capped at ``pywt.dwt_max_level`` of the window.
-        embed_kernels: ``k`` centres of the Gaussian-kernel embedding (Eq. 2).
-        mixture_components: ``k`` components of the reverse-mapping mixture (Eq. 3).
+        embed_kernels: ``k`` centres of the Gaussian-kernel embedding (Eq. 3).
+        mixture_components: ``k`` components of the reverse-mapping mixture (Eq. 4).
         strong_quantile: Relation types: a link is "strong" when its symmetrised weight is at
             least this quantile of the positive weights, else "weak".
         dropout: Dropout probability after every graph convolution.
         use_fft: FFT period branch of the MSTSF block.
         use_dwt: DWT band branch of the MSTSF block.
         use_embedding: Gaussian-kernel embedding of the input (and its reconstruction loss).
-        use_reverse_mapping: Mixture decoder (Eq. 3) and its uncertainty; off: a linear head.
-        use_dgcn: Diffusion GCN (Eq. 4) in every block.
-        use_hypergraph: Diffusion hypergraph GCN with the dual transformation (Eq. 5).
+        use_reverse_mapping: Mixture decoder (Eq. 4) and its uncertainty; off: a linear head.
+        use_dgcn: Diffusion GCN (Eq. 6) in every block.
+        use_hypergraph: Diffusion hypergraph GCN with the dual transformation (Eq. 7).
         use_hetero: Heterogeneous GCN over the relation types plus the feature reduction.
         spread_trains_mean: The reverse mapping's spread keeps its gradient into the mixture,
             so the trainer's NLL term on it also trains the point forecast (the form before

@@ -1,7 +1,7 @@
-"""The hypergraph part of TDTGCN (paper Sec. IV-A, Eq. 5, after DDSTGCN's dual transformation).
+"""The hypergraph part of TDTGCN (paper Sec. IV-A, Eq. 7, after DDSTGCN's dual transformation).
 
 * :func:`incidence_pairs`: every ordered pair of ends of each hyperedge, built once from ``H``.
-* :class:`HypergraphConv`: the diffusion hypergraph convolution (Eq. 5).
+* :class:`HypergraphConv`: the diffusion hypergraph convolution (Eq. 7).
 * :class:`DualHypergraphGCN`: the dual transformation (nodes -> hyperedges -> nodes) around it.
 
 Both only ever apply ``(N, N)`` operators to the node features. The products over the
@@ -162,7 +162,7 @@ class GraphTensors(NamedTuple):
 
 
 class HypergraphConv(nn.Module):
-    """Diffusion hypergraph convolution, Eq. 5 of the paper.
+    """Diffusion hypergraph convolution, Eq. 7 of the paper.
 
     ``DH-GCN(X) = sum_{i=0..K} (Dv^-1/2 H Psi_adp^i De^-1/2 H^T Dv^-1/2) X Theta_h^i`` with
     ``Dv = diag(H 1)`` (node degrees), ``De = diag(H^T 1)`` (edge degrees, 2 for a pair; the
@@ -243,7 +243,7 @@ class DualHypergraphGCN(nn.Module):
     the mean of the ends), concatenated with the edge distance ``X_dist`` (the paper's ``⊕``)
     and mapped back to ``C`` channels by a 1x1 convolution. ``hypergraph -> G_H``: ``X_h =
     (W' ⊙ H) X_e`` (``W'`` initialised to ``1 / Dv``: the mean over a node's hyperedges), then
-    :class:`HypergraphConv` (Eq. 5) and dropout. (The paper's transposes are read so that the
+    :class:`HypergraphConv` (Eq. 7) and dropout. (The paper's transposes are read so that the
     shapes agree: node features are ``(N, C)``, edge features ``(E, C)``.)
 
     The 1x1 edge map ``edge_mlp(X_e ⊕ X_dist) = W_x X_e + w_d X_dist + b`` is linear, so
@@ -254,7 +254,7 @@ class DualHypergraphGCN(nn.Module):
     Args:
         channels: Channels in and out.
         incidence: ``H`` (numpy, for the sizes and the initial weights). # (N, E)
-        order: ``K`` of Eq. 5.
+        order: ``K`` of Eq. 7.
         dropout: Dropout probability on the output.
     """
 

@@ -5,17 +5,17 @@ Architecture::
 
     input (batch, frames, nodes, features), z-scored
       -> MSTSF block:
-           Gaussian-kernel embedding (Eq. 2): + X~ and the kernel activations as channels
+           Gaussian-kernel embedding (Eq. 3): + X~ and the kernel activations as channels
            start 1x1 conv -> h0 (channels)
            FFT top-k periods, 2-D CNN per period, amplitude-softmax fusion   (TimesNet)
            DWT bands (PyWavelets operators, differentiable), 1x1 mix
            1x1 fuse of [h0, FFT(h0), DWT(h0)]
       -> left zero-pad to the receptive field when the window is shorter
       -> 3-D ST-GCN block x 4 (dilations 1, 2, 1, 2), residual + batch norm:
-           G-TCN (Eq. 3) -> D-GCN (Eq. 4) + DH-GCN (Eq. 5, dual transformation) + Hetero-GCN
+           G-TCN (Eq. 5) -> D-GCN (Eq. 6) + DH-GCN (Eq. 7, dual transformation) + Hetero-GCN
            skip connection from every block
       -> ReLU(sum of skips) -> conv over the remaining frames -> ReLU: the latent X~ (D per node)
-      -> reverse mapping (mixture, Eq. 3 of the embedding section): mean and spread
+      -> reverse mapping (mixture, Eq. 4): mean and spread
       -> ModelOutput(mean (batch, horizon, nodes), std, aux_loss = embedding reconstruction)
 
 The fixed graph matrices come from the adjacency the model is given
@@ -202,7 +202,7 @@ class TDTGCN(nn.Module):
         )
 
     def adaptive_adjacency(self) -> torch.Tensor | None:
-        """``A_adp = softmax(relu(E1 E2^T))`` row-wise (Eq. 4) # (N, N), None without D-GCN."""
+        """``A_adp = softmax(relu(E1 E2^T))`` row-wise (Eq. 6) # (N, N), None without D-GCN."""
         if self.embedding_source is None or self.embedding_target is None:
             return None
         return torch.softmax(torch.relu(self.embedding_source @ self.embedding_target.T), dim=1)

@@ -1,4 +1,4 @@
-"""The Gaussian-kernel embedding (Eq. 2) and its plug-in for STGCN / Graph WaveNet."""
+"""The Gaussian-kernel embedding (Eq. 3) and its plug-in for STGCN / Graph WaveNet."""
 
 from __future__ import annotations
 
