@@ -57,11 +57,12 @@ def variants() -> dict[str, dict[str, Any]]:
     return out
 
 
-def variant_options(label: str) -> dict[str, Any]:
+def variant_options(label: str, policy: str = "hybrid-km") -> dict[str, Any]:
     """The options of a variant's cells: the paper's slots (``floor=none``) with the variant's
-    overrides, or none at all for :data:`DWELL_VARIANT` (the default, dwell-km's floor)."""
+    overrides; for :data:`DWELL_VARIANT` dwell-km's floor: hybrid-km's default (no option) and
+    oracle-km on the same floor (``floor=dwell``; its default is the slots)."""
     if label == DWELL_VARIANT:
-        return {}
+        return {} if policy == "hybrid-km" else {"floor": "dwell"}
     return {**variants()[label], "floor": "none"}
 
 
@@ -92,7 +93,7 @@ def plan_table6(
                         "policy": policy,
                         "horizon": ABLATION_HORIZON,
                         "variant": label,
-                        "options": variant_options(label),
+                        "options": variant_options(label, policy),
                     }
                     if policy == "hybrid-km":
                         cell.update(predictor=predictor, history_days=history_days)

@@ -558,7 +558,8 @@ def test_table5_and_6__plans_cover_every_load_policy_and_variant() -> None:
     # null-km and dwell-km once, then both policies per slot variant and the default.
     assert len(table6) == 2 + 2 * (len(variants()) + 1)
     default = [c for c in table6 if c.get("variant") == DWELL_VARIANT]
-    assert [c["options"] for c in default] == [{}, {}]  # hybrid-km as it ships: dwell floor
+    # hybrid-km as it ships (the dwell floor), and oracle-km on the same floor.
+    assert [c["options"] for c in default] == [{}, {"floor": "dwell"}]
     v0 = next(
         c for c in table6 if c.get("variant", "").startswith("v0 (") and c["policy"] == "oracle-km"
     )
