@@ -1,18 +1,18 @@
 """The sweep around an operating point of Hybrid-KM: one knob, its MPT gain and its MTR.
 
 ``python -m benchmarks.studies.operating_point --knob misguide_weight --values 1 3 6 12
-[--predictor historical-average] [--maps small middle large] [--seeds 10 11 12]
-[--load moderate] [--floor none] [--out results/operating-point]`` runs ``null-km`` and
+[--predictor historical-average] [--maps small middle large] [--seeds 10 11 12] [--load
+moderate] [--floor none] [--flow wave] [--out results/operating-point]`` runs ``null-km`` and
 ``hybrid-km`` (the predictor fitted on each scenario's past) at every value of one knob, on the
 same scenarios, and writes ``KNOB.md`` / ``KNOB.json``: per map and value, the mean MPT, its
 paired reduction against null-km and the MTR. With ``--floor none`` (the default) hybrid-km
 plans with the paper's slots and the knob is a :class:`~allocators.hybrid_config.HybridKMConfig`
 field; with ``--floor dwell`` it is hybrid-km as it ships (dwell-km's plan from the forecast),
 the knob a :class:`~warehouse_env.sim.dwell_plan.DwellConfig` field, and ``dwell-km`` runs on
-every scenario too, so the table adds the paired reduction against it. Cells go into a
-resumable results store (``OUT/results.jsonl``), like the tables'. A default is an operating
-point on the trade-off this table shows (misguided trips against pickup time), and the table is
-the reason written down.
+every scenario too, so the table adds the paired reduction against it. Cells go into a resumable
+results store (``OUT/results.jsonl``), like the tables'. A default is an operating point on the
+trade-off this table shows (misguided trips against pickup time), and the table is the reason
+written down.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from benchmarks.tables.formatting import Cell, markdown_table
 from benchmarks.tables.render import provenance_note, rows_of
 from benchmarks.tables.store import ResultsStore
 from benchmarks.tables.sweep import run_cells
+from warehouse_env.flow.common import FLOWS
 
 
 def plan(
@@ -36,17 +37,19 @@ def plan(
     load: str,
     predictor: str,
     floor: str = "none",
+    flow: str = "wave",
 ) -> list[dict[str, Any]]:
     """One null-km cell per scenario (and one dwell-km cell on the dwell floor), and one
-    hybrid-km cell per scenario and value."""
-    from benchmarks.tables.cells import simulate_cell
+    hybrid-km cell per scenario and value, on the task flow ``flow`` (a cell without a flow
+    field is a Poisson one: the sweeps stored before this option ran the legacy flow)."""
+    from benchmarks.tables.cells import flow_fields, simulate_cell
 
     if floor not in ("none", "dwell"):
         raise ValueError(f"floor must be 'none' or 'dwell'; got {floor!r}")
     cells = []
     for map_name in maps:
         for seed in seeds:
-            base = simulate_cell("operating-point", map_name, seed, load)
+            base = simulate_cell("operating-point", map_name, seed, load, **flow_fields(flow))
             cells.append({**base, "policy": "null-km"})
             if floor == "dwell":
                 cells.append({**base, "policy": "dwell-km"})
@@ -121,6 +124,13 @@ def main() -> None:
     parser.add_argument("--maps", nargs="+", default=["small", "middle", "large"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[10, 11, 12])
     parser.add_argument("--load", default="moderate")
+    parser.add_argument(
+        "--flow",
+        choices=FLOWS,
+        default="wave",
+        help="the task flow (default wave; poisson: the legacy flow of the stores made before "
+        "this option, which ran it without saying so)",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="results/operating-point")
     args = parser.parse_args()
@@ -137,13 +147,15 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()
-    cells = plan(args.knob, values, args.maps, args.seeds, args.load, args.predictor, args.floor)
+    cells = plan(
+        args.knob, values, args.maps, args.seeds, args.load, args.predictor, args.floor, args.flow
+    )
     report = run_cells(cells, store, out, workers=args.workers, desc=args.knob)
     rows = rows_of(store, cells)
     header, body, records = render(rows, args.knob, values, args.maps)
     title = (
         f"## hybrid-km ({args.predictor}, floor {args.floor}) against {args.knob} (load "
-        f"{args.load}, seeds {', '.join(map(str, args.seeds))})\n\n"
+        f"{args.load}, {args.flow} flow, seeds {', '.join(map(str, args.seeds))})\n\n"
     )
     note = (
         "\nMean ± 95 % interval over the scenarios; 'vs null-km' ('vs dwell-km') is the paired "

@@ -731,6 +731,9 @@ def test_operating_point__on_the_dwell_floor_runs_dwell_km_and_pairs_against_it(
     assert [c["policy"] for c in cells] == ["null-km", "dwell-km", "hybrid-km"]
     assert cells[2]["options"] == {"share_margin": 0.5}  # no floor key: the default, dwell
     assert cells[2]["train_loss"] == "mse"  # a learned predictor fits the mean, as it ships
+    assert {c["flow"] for c in cells} == {"wave"}  # the default flow, said in the key
+    legacy = plan("alpha", [0.1], ["small"], [10], "moderate", "zero", flow="poisson")
+    assert all("flow" not in c for c in legacy)  # the keys of the stores made before
     assert "train_loss" not in plan("alpha", [0.1], ["small"], [10], "moderate", "zero")[1]
     with pytest.raises(ValueError, match="floor must be"):
         plan("share_margin", [0.5], ["small"], [10], "moderate", "zero", floor="slots")
