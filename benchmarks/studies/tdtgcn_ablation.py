@@ -57,7 +57,17 @@ def main() -> None:
     parser.add_argument("--flow", choices=FLOWS, default="wave")
     parser.add_argument("--out", default="results/tdtgcn/ablation.json")
     parser.add_argument(
-        "--variants", nargs="+", metavar="NAME", help="a subset of the variants (default: all)"
+        "--variants",
+        nargs="*",
+        metavar="NAME",
+        help="a subset of the variants (default: all; none given: only the --reference models)",
+    )
+    parser.add_argument(
+        "--reference",
+        nargs="*",
+        default=[],
+        metavar="MODEL",
+        help="other learned predictors trained and scored the same way (e.g. graph-wavenet+embed)",
     )
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -65,7 +75,7 @@ def main() -> None:
     variants: dict[str, dict[str, bool]] = {"full": {}}
     variants.update({f"no {flag[4:]}": {flag: False} for flag in ABLATION_FLAGS})
     variants["former spread"] = {"spread_trains_mean": True}
-    if args.variants:
+    if args.variants is not None:
         unknown = sorted(set(args.variants) - set(variants))
         if unknown:
             raise SystemExit(f"--variants: unknown {unknown}; the variants are {list(variants)}")
@@ -80,8 +90,10 @@ def main() -> None:
         f"{'historical-average':22s} WMAPE h3/15 {ha[3]['wmape']:.3f} / {ha[15]['wmape']:.3f}",
         flush=True,
     )
-    for label, flags in variants.items():
-        model = predictors.make("tdtgcn", **flags)
+    runs = [(label, "tdtgcn", flags) for label, flags in variants.items()]
+    runs += [(name, name, {}) for name in args.reference]
+    for label, name, flags in runs:
+        model = predictors.make(name, **flags)
         assert isinstance(model, NeuralPredictor)
         config = dataclasses.replace(  # the registry's settings (e.g. no MC dropout), resized
             model.train_config,
