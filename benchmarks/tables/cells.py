@@ -35,7 +35,14 @@ import numpy as np
 from warehouse_env.flow.common import FlowName, check_flow
 from warehouse_env.sim.config import SimConfig
 
-__all__ = ["FLOW_FRAMES", "FLOW_SECTORS", "checkpoint_path", "execute", "flow_sample_path"]
+__all__ = [
+    "FLOW_FRAMES",
+    "FLOW_SECTORS",
+    "checkpoint_path",
+    "execute",
+    "flow_sample_path",
+    "stop_reason",
+]
 
 FLOW_SECTORS = 3  # busiest sectors kept for the predicted-against-true plot
 FLOW_FRAMES = 240  # forecast windows kept (evenly spread over the test part when subsampled)
@@ -206,15 +213,20 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
     )
     model = predictors.make(cell["predictor"])
     folder = out / "checkpoints" / "table2" / f"{_slug(cell['predictor'])}-{cell_digest(cell)}"
+    # The converged protocol's fields are in a cell only when set (plan_table2).
+    protocol: dict[str, Any] = {
+        name: cell[name] for name in ("patience", "time_budget_s") if name in cell
+    }
     config = TrainConfig(
         epochs=cell["epochs"],
         max_windows=cell["max_windows"],
         max_val_windows=cell["max_windows"],
-        seed=cell["seed"],
+        seed=cell.get("train_seed", cell["seed"]),
         device="cpu",  # the same numbers on every machine of a sweep (pool or Ray)
         checkpoint_dir=str(folder),
         progress=False,
         mc_samples=0,  # the table scores the mean forecast only
+        **protocol,
     )
     # An interrupted training run of this very cell continues from its last finished epoch.
     scored = fit_and_score(
@@ -234,6 +246,8 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         best_epoch=report.best_epoch,
         test_windows=len(frames),
         sectors=dataset.num_sectors,
+        stopped=stop_reason(report),
+        fit_seconds=scored.fit_seconds,
     )
     if len(frames):
         busiest = np.argsort(-y_true[:, 0].sum(axis=0), kind="stable")[:FLOW_SECTORS]
@@ -248,6 +262,18 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
             pred=y_pred[:n, PLOT_HORIZON - 1][:, busiest],
         )
     return metrics
+
+
+def stop_reason(report: Any) -> str:
+    """What ended a fit: ``"early stopping"``, ``"time budget"``, ``"epoch cap"`` (the
+    epochs ran out first) or ``"-"`` for a statistical predictor (no epochs)."""
+    if report.epochs == 0:
+        return "-"
+    if report.stopped_early:
+        return "early stopping"
+    if report.out_of_time:
+        return "time budget"
+    return "epoch cap"
 
 
 def _train(cell: dict[str, Any], out: Path) -> dict[str, Any]:

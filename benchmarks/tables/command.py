@@ -188,6 +188,33 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument(
         "--windows", type=int, help="override Table II's training windows per epoch"
     )
+    parser.add_argument(
+        "--patience",
+        type=int,
+        help="Table II's early-stopping patience in epochs (default: the trainer's 5); with a "
+        "high --epochs, training to convergence",
+    )
+    parser.add_argument(
+        "--train-seeds",
+        type=int,
+        nargs="+",
+        metavar="SEED",
+        help="train each learned Table II model once per seed on the same data set and give "
+        "the mean ± 95 %% interval (default: one run, seeded like the data set)",
+    )
+    parser.add_argument(
+        "--time-budget",
+        type=float,
+        metavar="SECONDS",
+        help="Table II: no model starts a new epoch after this many seconds of training "
+        "(the table says which runs it ended)",
+    )
+    parser.add_argument(
+        "--profiles",
+        nargs="+",
+        choices=PROFILES,
+        help="Table II's data sets (default: all three)",
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run_tables)
@@ -219,6 +246,10 @@ def _scale_of(args: argparse.Namespace) -> Scale:
         changes["maps"] = tuple(args.maps)
     if args.loads:
         changes["loads"] = tuple(args.loads)
+    if args.train_seeds:
+        changes["predict_train_seeds"] = tuple(args.train_seeds)
+    if args.profiles:
+        changes["profiles"] = tuple(args.profiles)
     for name, field_name in (
         ("scenarios", "scenarios"),
         ("runs", "runs"),
@@ -230,6 +261,8 @@ def _scale_of(args: argparse.Namespace) -> Scale:
         ("first_seed", "first_seed"),
         ("train_loss", "train_loss"),
         ("flow", "flow"),
+        ("patience", "predict_patience"),
+        ("time_budget", "predict_time_budget_s"),
     ):
         if getattr(args, name) is not None:
             changes[field_name] = getattr(args, name)
@@ -303,7 +336,7 @@ def run_tables(args: argparse.Namespace) -> int:
         if not args.no_plots:
             from benchmarks.tables.figures import plot_flow_samples
 
-            for profile in PROFILES:
+            for profile in scale.profiles:
                 cells = [c for c in cells2 if c["dataset"] == profile]
                 plot_flow_samples(out, cells, out / f"table2_flow_{profile}.png")
     if "3" in tables:

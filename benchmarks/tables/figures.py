@@ -58,6 +58,8 @@ def plot_flow_samples(out: Path, cells: Sequence[dict[str, Any]], path: Path) ->
     for cell in cells:
         file = flow_sample_path(out, cell)
         if file.exists():
+            if cell["predictor"] in samples:
+                continue  # a model's later training seeds: the first one is drawn
             with np.load(file) as data:
                 samples[cell["predictor"]] = {k: data[k] for k in data.files}
     if not samples:

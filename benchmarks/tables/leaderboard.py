@@ -203,6 +203,7 @@ def rank_predictors(
     """
     ranked: dict[str, list[dict[str, Any]]] = {}
     flows: dict[str, str] = {}
+    runs: dict[tuple[str, str], list[dict[str, Any]]] = {}  # a model's training seeds
     for row in rows:
         config = row["config"]
         if config.get("kind") != "predict":
@@ -210,20 +211,34 @@ def rank_predictors(
         budget = (
             f"{config['dataset']} ({cell_flow(config)} flow, {config['days']:g} "
             f"days, {config['epochs']} epoch{'' if config['epochs'] == 1 else 's'}, "
-            f"{config.get('max_windows') or 'all'} windows)"
+            f"{config.get('max_windows') or 'all'} windows"
+            + (f", patience {config['patience']}" if "patience" in config else "")
+            + ")"
         )
-        horizons = [k for k in row["metrics"] if k.startswith("h") and k[1:].isdigit()]
-        horizons.sort(key=lambda k: int(k[1:]))
-        per = {k: row["metrics"][k] for k in horizons}
         flows[budget] = cell_flow(config)
+        runs.setdefault((budget, config["predictor"]), []).append(row)
+    for (budget, predictor), members in runs.items():
+        horizons = sorted(
+            {k for r in members for k in r["metrics"] if k.startswith("h") and k[1:].isdigit()},
+            key=lambda k: int(k[1:]),
+        )
+        # The mean over the training seeds, metric by metric.
+        per = {
+            k: {
+                m: _mean([r["metrics"].get(k, {}).get(m) for r in members])
+                for m in ("mae", "rmse", "wmape")
+            }
+            for k in horizons
+        }
         ranked.setdefault(budget, []).append(
             {
-                "predictor": config["predictor"],
+                "predictor": predictor,
                 "wmape": _mean([p.get("wmape") for p in per.values()]),
                 "mae": _mean([p.get("mae") for p in per.values()]),
                 "per_horizon": per,
-                "num_parameters": row["metrics"].get("num_parameters", 0),
-                "reference": config["predictor"] in PRIVILEGED_PREDICTORS,
+                "num_parameters": members[0]["metrics"].get("num_parameters", 0),
+                "reference": predictor in PRIVILEGED_PREDICTORS,
+                "seeds": len(members),
             }
         )
     for entries in ranked.values():
@@ -259,7 +274,8 @@ def _policy_table(entries: Sequence[dict[str, Any]]) -> str:
 
 def _predictor_table(entries: Sequence[dict[str, Any]]) -> str:
     horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
-    header = ["Rank", "Predictor", "mean WMAPE", "mean MAE"]
+    seeds = any(e.get("seeds", 1) > 1 for e in entries)  # means over training seeds
+    header = ["Rank", "Predictor", *(["Seeds"] if seeds else []), "mean WMAPE", "mean MAE"]
     header += [f"{h.upper()} MAE" for h in horizons] + ["Parameters"]
     marks = mark_best([None if e["reference"] else e["wmape"] for e in entries])
     body = []
@@ -267,6 +283,7 @@ def _predictor_table(entries: Sequence[dict[str, Any]]) -> str:
         line: list[Cell | str] = [
             "ref" if e["reference"] else str(i + 1),
             e["predictor"],
+            *([str(e.get("seeds", 1))] if seeds else []),
             Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
             f"{e['mae']:.4f}",
         ]

@@ -71,6 +71,14 @@ class Scale:
         flow: The task flow of every scenario and synthetic data set: ``"wave"`` (the default)
             or ``"poisson"`` (the legacy flow; its cells keep the keys they had before the wave
             flow, so older results stores stay valid for it).
+        predict_patience: Table II's early-stopping patience in epochs (``None``: the
+            trainer's default, 5; a converged run sets ``predict_epochs`` high and this to 8).
+        predict_train_seeds: Table II's training seeds of each learned model, on the same data
+            set (empty: one run, seeded like the data set, as before); the table gives the
+            mean ± 95 % interval over them.
+        predict_time_budget_s: Wall seconds after which a Table II model starts no new epoch
+            (``None``: no bound); the table says which runs it ended.
+        profiles: Table II's data sets.
     """
 
     name: str
@@ -91,6 +99,10 @@ class Scale:
     first_seed: int = 0
     train_loss: str = "mse"
     flow: str = "wave"
+    predict_patience: int | None = None
+    predict_train_seeds: tuple[int, ...] = ()
+    predict_time_budget_s: float | None = None
+    profiles: tuple[str, ...] = PROFILES
 
     @property
     def seeds(self) -> range:
@@ -110,6 +122,23 @@ class Scale:
         for name in ("dataset_days", "history_days", "lifelong_days"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"Scale.{name} must be > 0, got {getattr(self, name)}")
+        if self.predict_patience is not None and self.predict_patience < 1:
+            raise ValueError(f"Scale.predict_patience must be >= 1, got {self.predict_patience}")
+        if any(s < 0 for s in self.predict_train_seeds) or len(
+            set(self.predict_train_seeds)
+        ) != len(self.predict_train_seeds):
+            raise ValueError(
+                "Scale.predict_train_seeds must be distinct seeds >= 0, got "
+                f"{self.predict_train_seeds}"
+            )
+        budget = self.predict_time_budget_s
+        if budget is not None and not 0 < budget < float("inf"):
+            raise ValueError(f"Scale.predict_time_budget_s must be > 0, got {budget}")
+        unknown = [p for p in self.profiles if p not in PROFILES]
+        if unknown or not self.profiles:
+            raise ValueError(
+                f"Scale.profiles must be some of {', '.join(PROFILES)}; got {self.profiles}"
+            )
 
 
 SCALES = {
@@ -167,23 +196,43 @@ def default_predictors(flow: str = "wave") -> list[str]:
 
 # ---------------------------------------------------------------------------------- planning
 def plan_table2(scale: Scale, predictors: Sequence[str], seed: int = 0) -> list[dict[str, Any]]:
-    """One ``predict`` cell per data set and predictor."""
-    return [
-        {
-            "table": "2",
-            "kind": "predict",
-            "dataset": profile,
-            "days": scale.dataset_days,
-            "seed": seed,
-            "predictor": name,
-            "epochs": scale.predict_epochs,
-            "max_windows": scale.predict_windows,
-            "max_eval_windows": scale.eval_windows,
-            "horizons": list(TABLE2_HORIZONS),
-        }
-        for profile in PROFILES
-        for name in predictors
-    ]
+    """One ``predict`` cell per data set and predictor, and per training seed of a learned
+    predictor when ``scale.predict_train_seeds`` is set (the data set's ``seed`` stays).
+
+    The protocol's fields (``patience``, ``train_seed``, ``time_budget_s``) enter a cell only
+    when set, so the cells of earlier stores keep their keys.
+    """
+    protocol: dict[str, Any] = {}
+    if scale.predict_patience is not None:
+        protocol["patience"] = scale.predict_patience
+    if scale.predict_time_budget_s is not None:
+        protocol["time_budget_s"] = scale.predict_time_budget_s
+    learned_of = {name: _is_learned(name) for name in predictors}
+    cells = []
+    for profile in scale.profiles:
+        for name in predictors:
+            learned = learned_of[name]
+            train_seeds: Sequence[int | None] = (
+                scale.predict_train_seeds if scale.predict_train_seeds and learned else (None,)
+            )
+            for train_seed in train_seeds:
+                cells.append(
+                    {
+                        "table": "2",
+                        "kind": "predict",
+                        "dataset": profile,
+                        "days": scale.dataset_days,
+                        "seed": seed,
+                        "predictor": name,
+                        "epochs": scale.predict_epochs,
+                        "max_windows": scale.predict_windows,
+                        "max_eval_windows": scale.eval_windows,
+                        "horizons": list(TABLE2_HORIZONS),
+                        **(protocol if learned else {}),
+                        **({} if train_seed is None else {"train_seed": train_seed}),
+                    }
+                )
+    return cells
 
 
 def _train_cell(

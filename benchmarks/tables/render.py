@@ -34,11 +34,14 @@ from benchmarks.tables.formatting import (
     plus_minus,
 )
 from benchmarks.tables.store import ResultsStore, cell_key
+from benchmarks.tables.table2 import (  # noqa: F401  (Table II's, re-exported)
+    PRIVILEGED_PREDICTORS,
+    PROFILES,
+    REFERENCE_PREDICTORS,
+    TABLE2_HORIZONS,
+    render_table2,
+)
 
-PROFILES = ("synthetic-tg", "synthetic-ja", "synthetic-bb")
-REFERENCE_PREDICTORS = ("flow-oracle", "historical-average", "seasonal-naive", "last-value")
-PRIVILEGED_PREDICTORS = ("flow-oracle",)  # reads the generator: a bound, never ranked
-TABLE2_HORIZONS = (3, 5, 10, 15)
 REFERENCE_POLICIES = ("greedy", "oracle-km", "clairvoyant-km")
 METRICS = (
     ("err", "ERR (%)", 100.0),
@@ -93,77 +96,6 @@ def policy_order(label: str) -> tuple[int, str]:
         if label.startswith(prefix):
             return (i, label)
     return (len(POLICY_ORDER), label)
-
-
-def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[Cell | str]]]:
-    """Table II as header and rows (marks per data set and column, references unmarked).
-
-    Per horizon: MAE, RMSE, WMAPE and the **skill** against historical-average, ``1 - WMAPE /
-    WMAPE_HA`` (above 0: better than the calendar average; the same for every model, so
-    comparable across data sets); then each model's **rank** in its data set by mean WMAPE over
-    the horizons (``flow-oracle``, privileged, is not ranked), and the paper's WMAPE at horizons
-    3 and 15 where it has the model (:mod:`benchmarks.tables.paper_table2`).
-    """
-    from benchmarks.tables.paper_table2 import paper_wmape
-
-    header = ["Data set", "Model"]
-    for h in TABLE2_HORIZONS:
-        header += [f"H{h} MAE", f"H{h} RMSE", f"H{h} WMAPE", f"H{h} skill"]
-    header += ["rank", "paper H3 WMAPE", "paper H15 WMAPE"]
-    body: list[list[Cell | str]] = []
-    for profile in PROFILES:
-        block = [r for r in rows if r["config"]["dataset"] == profile]
-        if not block:
-            continue
-        names = [r["config"]["predictor"] for r in block]
-        wmape = {
-            n: [r["metrics"].get(f"h{h}", {}).get("wmape") for h in TABLE2_HORIZONS]
-            for n, r in zip(names, block, strict=True)
-        }
-        base = wmape.get("historical-average")
-        values = []
-        for r, name in zip(block, names, strict=True):
-            row: list[float | None] = []
-            for k, h in enumerate(TABLE2_HORIZONS):
-                row += [r["metrics"].get(f"h{h}", {}).get(m) for m in _P_METRICS]
-                w, b = wmape[name][k], None if base is None else base[k]
-                row.append(None if w is None or not b else 1.0 - w / b)
-            values.append(row)
-        reference = [n in REFERENCE_PREDICTORS for n in names]
-        columns = list(zip(*values, strict=True))
-        skill_col = {4 * k + 3 for k in range(len(TABLE2_HORIZONS))}
-        marks_by_col = [
-            mark_best(
-                [
-                    None if ref or v is None else (-v if j in skill_col else v)
-                    for v, ref in zip(col, reference, strict=True)
-                ]
-            )
-            for j, col in enumerate(columns)
-        ]
-        mean_w = {
-            n: float(sum(w) / len(w)) if all(x is not None for x in w) else None
-            for n, w in wmape.items()
-        }
-        ranked = sorted(
-            (n for n in names if n not in PRIVILEGED_PREDICTORS and mean_w[n] is not None),
-            key=lambda n: mean_w[n],  # type: ignore[arg-type, return-value]
-        )
-        for i, name in enumerate(names):
-            cells: list[Cell | str] = [profile if i == 0 else "", name]
-            for j, v in enumerate(values[i]):
-                mark = "reference" if reference[i] else marks_by_col[j][i]
-                text = "-" if v is None else (f"{v:+.3f}" if j in skill_col else f"{v:.4f}")
-                cells.append(Cell(text, v, mark))
-            cells.append(str(ranked.index(name) + 1) if name in ranked else "-")
-            for h in (3, 15):
-                p = paper_wmape(profile, name, h)
-                cells.append("-" if p is None else f"{p:.4f}")
-            body.append(cells)
-    return header, body
-
-
-_P_METRICS = ("mae", "rmse", "wmape")
 
 
 def scenario_means(members: Sequence[dict[str, Any]], metric: str, factor: float) -> list[float]:
