@@ -114,6 +114,8 @@ class FitReport:
         fit_seconds: Wall time of the whole ``fit`` call.
         micro_batch_size: Windows per forward/backward pass (a training batch larger than it
             was split; see ``TrainConfig.activation_budget_mb``); 0 for statistical predictors.
+        train_seconds: Wall seconds of all training epochs, those run before a resume
+            included (what ``TrainConfig.time_budget_s`` bounds); 0 for statistical predictors.
     """
 
     name: str
@@ -128,6 +130,7 @@ class FitReport:
     resumed_from: int | None = None
     fit_seconds: float = 0.0
     micro_batch_size: int = 0
+    train_seconds: float = 0.0
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.best_epoch < 0 or self.best_epoch > self.epochs:

@@ -281,6 +281,7 @@ class NeuralPredictor(Predictor):
             resumed_from=result.resumed_from,
             fit_seconds=time.perf_counter() - start,
             micro_batch_size=result.micro_batch_size,
+            train_seconds=result.train_seconds,
         )
         self.last_report = report
         return report

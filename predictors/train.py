@@ -111,6 +111,7 @@ class TrainResult:
     out_of_time: bool = False
     best_state: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
     micro_batch_size: int = 0  # windows per forward/backward pass used
+    train_seconds: float = 0.0  # wall seconds of all epochs, those before a resume included
 
 
 def resolve_device(spec: str) -> torch.device:
@@ -295,6 +296,7 @@ def train_model(
     best_state = _clone_state(model)
     stopped = False
     resumed_from: int | None = None
+    spent_before = 0.0  # training seconds of the epochs run before a resume
     last_path = ckpt_dir / "last.pt" if ckpt_dir else None
     if resume and last_path is not None and last_path.exists():
         saved = read_checkpoint(last_path, kind="train-state")
@@ -317,6 +319,8 @@ def train_model(
         val_hist = [float(v) for v in saved["val_loss"]]
         best_state = {k: v.clone() for k, v in saved["best_state"].items()}
         stopped = bool(saved["stopped"])
+        # A last.pt written before this field existed counts as no time spent.
+        spent_before = float(saved.get("train_seconds", 0.0))
         generator.set_state(saved["rng"]["generator"])
         torch.set_rng_state(saved["rng"]["torch"])
         if device.type == "cuda" and saved["rng"].get("cuda") is not None:
@@ -329,10 +333,11 @@ def train_model(
     out_of_time = False
     with _deterministic():
         while epoch < config.epochs and not stopped:
+            # At least one epoch runs; a resumed run counts the time its earlier epochs took.
             if (
                 config.time_budget_s is not None
-                and seconds
-                and sum(seconds) >= config.time_budget_s
+                and (seconds or epoch > 0)
+                and spent_before + sum(seconds) >= config.time_budget_s
             ):
                 out_of_time = True
                 break
@@ -393,6 +398,7 @@ def train_model(
                         "val_loss": val_hist,
                         "best_state": best_state,
                         "stopped": stopped,
+                        "train_seconds": spent_before + sum(seconds),
                         "rng": {
                             "generator": generator.get_state(),
                             "torch": torch.get_rng_state(),
@@ -415,4 +421,5 @@ def train_model(
         out_of_time=out_of_time,
         best_state=best_state,
         micro_batch_size=micro,
+        train_seconds=spent_before + sum(seconds),
     )

@@ -247,7 +247,9 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         test_windows=len(frames),
         sectors=dataset.num_sectors,
         stopped=stop_reason(report),
-        fit_seconds=scored.fit_seconds,
+        fit_seconds=scored.fit_seconds,  # this call's, scoring included
+        train_seconds=report.train_seconds,  # every epoch's, those before a resume included
+        resumed_from=report.resumed_from,
     )
     if len(frames):
         busiest = np.argsort(-y_true[:, 0].sum(axis=0), kind="stable")[:FLOW_SECTORS]

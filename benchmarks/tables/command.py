@@ -190,7 +190,7 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--patience",
-        type=int,
+        type=_positive_int,
         help="Table II's early-stopping patience in epochs (default: the trainer's 5); with a "
         "high --epochs, training to convergence",
     )
@@ -204,7 +204,7 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--time-budget",
-        type=float,
+        type=_positive_seconds,
         metavar="SECONDS",
         help="Table II: no model starts a new epoch after this many seconds of training "
         "(the table says which runs it ended)",
@@ -213,11 +213,32 @@ def add_tables_parser(sub: Any) -> None:
         "--profiles",
         nargs="+",
         choices=PROFILES,
-        help="Table II's data sets (default: all three)",
+        metavar="PROFILE",
+        help=f"Table II's data sets, some of {', '.join(PROFILES)} (default: all three)",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run_tables)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return value
+
+
+def _positive_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
+    if not 0 < value < float("inf"):  # also refuses nan
+        raise argparse.ArgumentTypeError(f"must be finite seconds > 0, got {text!r}")
+    return value
 
 
 def map_choice(text: str) -> str:
@@ -332,7 +353,17 @@ def run_tables(args: argparse.Namespace) -> int:
         rows2 = rows_of(store, cells2)
         records2 = [{"config": r["config"], "metrics": r["metrics"]} for r in rows2]
         title2 = "Table II: task-flow prediction"
-        markdown.append(write_table(out, "table2", title2, render_table2(rows2), rows2, records2))
+        table2 = render_table2(rows2)
+        note2 = None
+        if "seeds" in table2[0]:
+            note2 = (
+                "Lower is better; best **bold**, second <u>underlined</u> per data set, "
+                "statistical reference rows in *italics*. A model trained on several seeds shows "
+                "the mean ± 95 % interval (Student t) over them; its skill and rank are those of "
+                "the mean. 'stopped by' says what ended the runs' training, 'min per fit' their "
+                "mean minutes of training.\n"
+            )
+        markdown.append(write_table(out, "table2", title2, table2, rows2, records2, note=note2))
         if not args.no_plots:
             from benchmarks.tables.figures import plot_flow_samples
 

@@ -203,7 +203,9 @@ def rank_predictors(
     """
     ranked: dict[str, list[dict[str, Any]]] = {}
     flows: dict[str, str] = {}
-    runs: dict[tuple[str, str], list[dict[str, Any]]] = {}  # a model's training seeds
+    # A model's runs per training seed (a cell without one trained with the data set's seed):
+    # the same training stored twice counts once.
+    runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
     for row in rows:
         config = row["config"]
         if config.get("kind") != "predict":
@@ -213,11 +215,14 @@ def rank_predictors(
             f"days, {config['epochs']} epoch{'' if config['epochs'] == 1 else 's'}, "
             f"{config.get('max_windows') or 'all'} windows"
             + (f", patience {config['patience']}" if "patience" in config else "")
+            + (f", time budget {config['time_budget_s']:g} s" if "time_budget_s" in config else "")
             + ")"
         )
         flows[budget] = cell_flow(config)
-        runs.setdefault((budget, config["predictor"]), []).append(row)
-    for (budget, predictor), members in runs.items():
+        train_seed = int(config.get("train_seed", config.get("seed", 0)))
+        runs.setdefault((budget, config["predictor"]), {})[train_seed] = row
+    for (budget, predictor), by_seed in runs.items():
+        members = list(by_seed.values())
         horizons = sorted(
             {k for r in members for k in r["metrics"] if k.startswith("h") and k[1:].isdigit()},
             key=lambda k: int(k[1:]),

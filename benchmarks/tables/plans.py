@@ -135,9 +135,10 @@ class Scale:
         if budget is not None and not 0 < budget < float("inf"):
             raise ValueError(f"Scale.predict_time_budget_s must be > 0, got {budget}")
         unknown = [p for p in self.profiles if p not in PROFILES]
-        if unknown or not self.profiles:
+        if unknown or not self.profiles or len(set(self.profiles)) != len(self.profiles):
             raise ValueError(
-                f"Scale.profiles must be some of {', '.join(PROFILES)}; got {self.profiles}"
+                f"Scale.profiles must be distinct names among {', '.join(PROFILES)}; got "
+                f"{self.profiles}"
             )
 
 
@@ -200,14 +201,20 @@ def plan_table2(scale: Scale, predictors: Sequence[str], seed: int = 0) -> list[
     predictor when ``scale.predict_train_seeds`` is set (the data set's ``seed`` stays).
 
     The protocol's fields (``patience``, ``train_seed``, ``time_budget_s``) enter a cell only
-    when set, so the cells of earlier stores keep their keys.
+    when set, so the cells of earlier stores keep their keys. They go to the predictors that
+    train (:class:`~predictors.neural.NeuralPredictor`, plug-ins built on it included); a
+    plug-in that fits some other way gets one cell without them.
     """
     protocol: dict[str, Any] = {}
     if scale.predict_patience is not None:
         protocol["patience"] = scale.predict_patience
     if scale.predict_time_budget_s is not None:
         protocol["time_budget_s"] = scale.predict_time_budget_s
-    learned_of = {name: _is_learned(name) for name in predictors}
+    with_protocol = bool(protocol or scale.predict_train_seeds)
+    # Only a run with the protocol builds the predictors to tell which train (a bad name then
+    # stops the plan; without it, it fails its own cell as before).
+    predictors = list(dict.fromkeys(predictors))  # a name given twice is one row
+    learned_of = {name: with_protocol and _is_learned(name) for name in predictors}
     cells = []
     for profile in scale.profiles:
         for name in predictors:

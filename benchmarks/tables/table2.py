@@ -34,19 +34,23 @@ def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """One entry per (data set, predictor), in the order of first appearance.
 
     Each entry has ``dataset``, ``predictor``, ``runs`` (the rows merged: one per training
-    seed), ``metrics`` (``h{h}`` -> metric -> ``(mean, 95 % half-width)`` over the runs that
-    have it) and ``fit``: the epochs reached (min, max), what stopped the runs (their distinct
-    reasons, sorted) and the mean wall seconds of a fit, or None where no run recorded them.
+    seed; a row given twice, same key, counts once), ``metrics`` (``h{h}`` -> metric ->
+    ``(mean, 95 % half-width, n)`` over the ``n`` runs that have it) and ``fit``: the epochs
+    reached (min, max), what stopped the runs (their distinct reasons, sorted) and the mean
+    training seconds of a fit (every epoch's, those before a resume included), or None where
+    not every run recorded them.
     """
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
     for row in rows:
         config = row["config"]
-        groups.setdefault((config["dataset"], config["predictor"]), []).append(row)
+        key = str(row.get("key") or sorted(config.items()))
+        groups.setdefault((config["dataset"], config["predictor"]), {}).setdefault(key, row)
     merged = []
-    for (dataset, predictor), runs in groups.items():
-        metrics: dict[str, dict[str, tuple[float, float]]] = {}
+    for (dataset, predictor), by_key in groups.items():
+        runs = list(by_key.values())
+        metrics: dict[str, dict[str, tuple[float, float, int]]] = {}
         for h in TABLE2_HORIZONS:
-            per: dict[str, tuple[float, float]] = {}
+            per: dict[str, tuple[float, float, int]] = {}
             for m in _P_METRICS:
                 values = [
                     float(v)
@@ -54,12 +58,15 @@ def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     if (v := r["metrics"].get(f"h{h}", {}).get(m)) is not None
                 ]
                 if values:
-                    per[m] = mean_ci(values)
+                    per[m] = (*mean_ci(values), len(values))
             metrics[f"h{h}"] = per
         fit = None
         if all("stopped" in r["metrics"] for r in runs):
             epochs = [int(r["metrics"].get("epochs_run", 0)) for r in runs]
-            seconds = [float(r["metrics"].get("fit_seconds", 0.0)) for r in runs]
+            seconds = [
+                float(r["metrics"].get("train_seconds", r["metrics"].get("fit_seconds", 0.0)))
+                for r in runs
+            ]
             fit = {
                 "epochs": (min(epochs), max(epochs)),
                 "stopped": sorted({str(r["metrics"]["stopped"]) for r in runs}),
@@ -77,12 +84,14 @@ def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return merged
 
 
-def _figure(stat: tuple[float, float] | None, runs: int, signed: bool = False) -> str:
+def _figure(stat: tuple[float, float, int] | None, runs: int) -> str:
+    """``mean ± half-width`` over the runs; a figure some runs lack is marked with how many
+    of the ``runs`` it averages."""
     if stat is None:
         return "-"
-    mean, half = stat
-    text = f"{mean:+.3f}" if signed else f"{mean:.4f}"
-    return f"{text} ± {half:.4f}" if runs > 1 else text
+    mean, half, n = stat
+    text = f"{mean:.4f} ± {half:.4f}" if n > 1 else f"{mean:.4f}"
+    return text if n == runs else f"{text} ({n} of {runs})"
 
 
 def _fit_cells(fit: dict[str, Any] | None) -> list[str]:
@@ -146,7 +155,7 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
                     text.append(_figure(per.get(m), runs))
                 w = per.get("wmape")
                 b = None if base is None else base[k]
-                skill = None if w is None or not b else 1.0 - w[0] / b[0]
+                skill = None if w is None or b is None or not b[0] else 1.0 - w[0] / b[0]
                 row.append(skill)
                 text.append("-" if skill is None else f"{skill:+.3f}")
             values.append(row)

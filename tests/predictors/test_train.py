@@ -129,6 +129,21 @@ def test_train__resume_ends_with_the_weights_of_an_uninterrupted_run(small_data,
     np.testing.assert_array_equal(full.predict(small_data).mean, resumed.predict(small_data).mean)
 
 
+def test_train__resume_counts_the_earlier_epochs_against_the_time_budget(
+    small_data, tmp_path
+) -> None:
+    first = predictors.make("tiny", epochs=2, checkpoint_dir=str(tmp_path), **FAST)
+    spent = first.fit(small_data).train_seconds
+    assert spent > 0 and torch.load(tmp_path / "last.pt")["train_seconds"] == spent
+    # The budget was spent before the interruption: the resumed run starts no epoch.
+    resumed = predictors.make(
+        "tiny", epochs=5, checkpoint_dir=str(tmp_path), time_budget_s=spent / 2, **FAST
+    )
+    report = resumed.fit(small_data, resume=True)
+    assert report.out_of_time and report.epochs == 2 and report.seconds_per_epoch == ()
+    assert report.train_seconds == spent
+
+
 def test_train__resume_accepts_a_checkpoint_from_before_the_memory_settings(
     small_data, tmp_path
 ) -> None:

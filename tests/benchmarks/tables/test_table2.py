@@ -3,20 +3,28 @@
 from __future__ import annotations
 
 import dataclasses
+import json
+from pathlib import Path
 
 import pytest
 
-from benchmarks.tables.cells import stop_reason
+from benchmarks.cli import main
+from benchmarks.tables.cells import flow_fields, stop_reason
 from benchmarks.tables.leaderboard import rank_predictors
 from benchmarks.tables.plans import SCALES, plan_table2
+from benchmarks.tables.store import cell_key
 from benchmarks.tables.table2 import merge_train_seeds, render_table2
 from predictors.base import FitReport
 
+ROOT = Path(__file__).resolve().parents[3]
 
-def _row(name: str, wmape: float, **metrics: object) -> dict:
+
+def _row(name: str, wmape: float, train_seed: int | None = None, **metrics: object) -> dict:
     per = {f"h{h}": {"mae": wmape, "rmse": wmape, "wmape": wmape} for h in (3, 5, 10, 15)}
     config = {"dataset": "synthetic-tg", "predictor": name, "kind": "predict", "days": 60.0}
-    config.update(epochs=200, max_windows=4000, patience=8)
+    config.update(epochs=200, max_windows=4000, patience=8, seed=0)
+    if train_seed is not None:
+        config["train_seed"] = train_seed
     return {"config": config, "metrics": {**per, **metrics}}
 
 
@@ -38,10 +46,16 @@ def test_plan_table2__train_seeds_and_patience_enter_the_learned_cells_only() ->
     assert {c["dataset"] for c in cells} == {"synthetic-bb"}
 
 
-def test_plan_table2__without_the_protocol_keeps_the_earlier_keys() -> None:
-    cells = plan_table2(SCALES["smoke"], ["stgcn"])
-    assert len(cells) == 3  # one per data set
-    assert not {"train_seed", "patience", "time_budget_s"} & set(cells[0])
+def test_plan_table2__without_the_protocol_keeps_the_keys_of_the_committed_store() -> None:
+    stored = {
+        json.loads(line)["key"]
+        for line in (ROOT / "docs" / "stores" / "table2-smoke" / "results.jsonl").open()
+    }
+    cells = plan_table2(SCALES["smoke"], ["historical-average", "stgcn", "stgcn"])
+    assert len(cells) == 6  # one per data set and model; a name given twice is one row
+    for cell in cells:
+        cell.update(flow_fields("wave"))  # as the tables command adds it
+        assert cell_key(cell) in stored
 
 
 @pytest.mark.parametrize(
@@ -53,6 +67,7 @@ def test_plan_table2__without_the_protocol_keeps_the_earlier_keys() -> None:
         ({"predict_time_budget_s": 0.0}, "predict_time_budget_s"),
         ({"profiles": ("synthetic-xx",)}, "profiles"),
         ({"profiles": ()}, "profiles"),
+        ({"profiles": ("synthetic-tg", "synthetic-tg")}, "profiles"),
     ],
 )
 def test_scale__rejects_a_bad_table2_protocol(change: dict, message: str) -> None:
@@ -72,8 +87,8 @@ def test_stop_reason__names_what_ended_the_fit() -> None:
 def test_render_table2__means_over_train_seeds_with_their_interval_and_the_fit() -> None:
     rows = [
         _row("historical-average", 0.5, epochs_run=0, stopped="-", fit_seconds=0.0),
-        _row("tdtgcn", 0.4, epochs_run=12, stopped="early stopping", fit_seconds=60.0),
-        _row("tdtgcn", 0.6, epochs_run=20, stopped="epoch cap", fit_seconds=180.0),
+        _row("tdtgcn", 0.4, 0, epochs_run=12, stopped="early stopping", train_seconds=60.0),
+        _row("tdtgcn", 0.6, 1, epochs_run=20, stopped="epoch cap", train_seconds=180.0),
     ]
     header, body = render_table2(rows)
     assert header[2] == "seeds" and header[-3:] == ["epochs", "stopped by", "min per fit"]
@@ -95,16 +110,105 @@ def test_render_table2__one_run_per_model_keeps_the_earlier_layout() -> None:
 
 
 def test_merge_train_seeds__keeps_the_order_of_first_appearance() -> None:
-    merged = merge_train_seeds([_row("b", 0.2), _row("a", 0.1), _row("b", 0.4)])
+    merged = merge_train_seeds([_row("b", 0.2, 0), _row("a", 0.1), _row("b", 0.4, 1)])
     assert [(e["predictor"], len(e["runs"])) for e in merged] == [("b", 2), ("a", 1)]
     assert merged[0]["metrics"]["h3"]["wmape"][0] == pytest.approx(0.3)
 
 
 def test_rank_predictors__averages_a_models_training_seeds_in_one_entry() -> None:
-    ranked = rank_predictors([_row("tdtgcn", 0.4), _row("tdtgcn", 0.6), _row("stgcn", 0.45)])
+    ranked = rank_predictors([_row("tdtgcn", 0.4, 0), _row("tdtgcn", 0.6, 1), _row("stgcn", 0.45)])
     (budget,) = ranked
     assert "patience 8" in budget
     entries = {e["predictor"]: e for e in ranked[budget]}
     assert entries["tdtgcn"]["seeds"] == 2
     assert entries["tdtgcn"]["wmape"] == pytest.approx(0.5)
     assert [e["predictor"] for e in ranked[budget]] == ["stgcn", "tdtgcn"]
+
+
+def test_render_table2__a_zero_calendar_wmape_gives_no_skill_instead_of_failing() -> None:
+    _, body = render_table2([_row("historical-average", 0.0), _row("tdtgcn", 0.4)])
+    assert {r[1]: r[5].text for r in body} == {"historical-average": "-", "tdtgcn": "-"}
+
+
+def test_render_table2__a_figure_some_seeds_lack_says_how_many_it_averages() -> None:
+    full, partial = _row("tdtgcn", 0.4, 0), _row("tdtgcn", 0.6, 1)
+    del partial["metrics"]["h3"]["mae"]
+    _, body = render_table2([_row("historical-average", 0.5), full, partial])
+    tdtgcn = {r[1]: r for r in body}["tdtgcn"]
+    assert tdtgcn[3].text == "0.4000 (1 of 2)"  # H3 MAE from the one run that has it
+    assert tdtgcn[5].text == "0.5000 ± 1.2706"  # H3 WMAPE from both
+
+
+def test_render_table2__marks_and_ranks_the_means_over_seeds() -> None:
+    rows = [
+        _row("historical-average", 0.8),
+        _row("stgcn", 0.3, 0),
+        _row("stgcn", 0.5, 1),  # mean 0.4
+        _row("tdtgcn", 0.35, 0),
+        _row("tdtgcn", 0.35, 1),  # mean 0.35: best
+    ]
+    _, body = render_table2(rows)
+    by_name = {r[1]: r for r in body}
+    assert by_name["tdtgcn"][5].mark == "best" and by_name["stgcn"][5].mark == "second"
+    assert by_name["tdtgcn"][6].text == "+0.562"  # 1 - 0.35 / 0.8
+    assert [by_name[n][-3] for n in ("tdtgcn", "stgcn", "historical-average")] == ["1", "2", "3"]
+
+
+def test_merge_train_seeds__a_row_stored_twice_counts_once() -> None:
+    row = _row("tdtgcn", 0.4)
+    row["key"] = "k"
+    (entry,) = merge_train_seeds([row, dict(row)])
+    assert len(entry["runs"]) == 1
+
+
+def test_rank_predictors__the_same_training_seed_in_two_stores_counts_once() -> None:
+    default = _row("tdtgcn", 0.4)  # a cell without train_seed: trained with the data's seed 0
+    seeded = [_row("tdtgcn", w, i) for i, w in enumerate((0.4, 0.5, 0.6))]
+    (entries,) = rank_predictors([default, *seeded]).values()
+    assert entries[0]["seeds"] == 3
+
+
+def test_tables__table2_flags_refuse_bad_values_with_the_flag_named(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    for argv in (["--patience", "0"], ["--time-budget", "nan"], ["--profiles", "synthetic-x"]):
+        with pytest.raises(SystemExit):
+            main(["tables", "--table", "2", *argv])
+        err = capsys.readouterr().err
+        assert f"argument {argv[0]}" in err
+
+
+def test_predict_cell__trains_with_the_cells_protocol_and_records_what_stopped_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import numpy as np
+
+    import benchmarks.predict
+    from benchmarks.predict import Scored
+    from benchmarks.tables.cells import execute
+
+    seen = {}
+
+    def fake_fit_and_score(model, dataset, config, horizons, **kwargs):
+        seen["config"] = config
+        report = FitReport("stgcn", epochs=11, best_epoch=3, stopped_early=True, train_seconds=42.0)
+        empty = np.zeros((0, 1, 1))
+        return Scored(report, 1.5, np.zeros(0, dtype=int), empty, empty, {3: {"wmape": 0.4}})
+
+    monkeypatch.setattr(benchmarks.predict, "fit_and_score", fake_fit_and_score)
+    cell = plan_table2(
+        dataclasses.replace(
+            SCALES["smoke"],
+            dataset_days=2.0,
+            predict_patience=8,
+            predict_train_seeds=(7,),
+            predict_time_budget_s=90.0,
+            profiles=("synthetic-bb",),
+        ),
+        ["stgcn"],
+    )[0]
+    metrics, _ = execute({**cell, **flow_fields("wave")}, tmp_path)
+    config = seen["config"]
+    assert (config.seed, config.patience, config.time_budget_s) == (7, 8, 90.0)
+    assert metrics["stopped"] == "early stopping" and metrics["epochs_run"] == 11
+    assert metrics["train_seconds"] == 42.0 and metrics["fit_seconds"] == 1.5
