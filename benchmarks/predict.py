@@ -31,13 +31,15 @@ Outputs:
   (predicted against true flow at the first horizon for the busiest sectors of the test part)
   and ``checkpoints/<model>/`` (``last.pt``, ``best.pt``) for the learned models.
 
-**Training budget**, the same for every learned model so that a default run is a like-for-like,
-trained comparison: Adam at the paper's learning rate (5e-4) and weight decay (1e-4), at most
-``--epochs`` 20, early stopping after ``--patience`` 5 epochs without a better validation loss
-(the best epoch's weights are kept), and at most ``--time-budget-s`` 600 s of training wall time
-per model (no epoch starts after it). A default run on ``synthetic-tg`` thus takes at most about
-10 minutes per learned model; the epochs each reached, and whether early stopping or the budget
-ended it, are printed and saved.
+**Training budget**, the same for every learned model and Table II's converged protocol, so
+that a default run gives a converged, like-for-like comparison: Adam at the paper's learning
+rate (5e-4) and weight decay (1e-4), 4,000 training and 4,000 validation windows an epoch
+(``--max-windows``, evenly spread), early stopping after ``--patience`` 8 epochs without a better
+validation loss (the best epoch's weights are kept), at most ``--epochs`` 200, and at most
+``--time-budget-s`` 1,800 s of training wall time per model (no epoch starts after it). On the
+6-sector ``synthetic-bb`` every model measured so far stopped early, within 6 minutes (36-68
+epochs); on the 24-sector ``synthetic-tg`` the larger models reach the budget. The epochs each
+model reached, and whether early stopping or the budget ended it, are printed and saved.
 
 Interrupted learned runs resume from ``checkpoints/<model>/last.pt`` with ``--resume``.
 
@@ -79,7 +81,10 @@ __all__ = [
     "with_embedded",
 ]
 
-DEFAULT_TIME_BUDGET_S = 600.0  # per learned model: a default run is a like-for-like comparison
+DEFAULT_TIME_BUDGET_S = 1800.0  # per learned model: a default run is a like-for-like comparison
+DEFAULT_EPOCHS = 200  # Table II's converged protocol: early stopping ends a run, not the cap
+DEFAULT_PATIENCE = 8
+DEFAULT_MAX_WINDOWS = 4000
 DEFAULT_MODELS = ("zero", "last-value", "historical-average", "seasonal-naive", "stgcn")
 
 
@@ -170,12 +175,20 @@ def add_predict_parser(subparsers: Any) -> None:
         help="horizon frames to report (default 3,5,10,15; at most 15); the models forecast "
         "max(H) frames, and the series must hold at least 10 * (12 + max(H)) frames",
     )
-    p.add_argument("--epochs", type=int, default=20, metavar="E", help="max epochs (default 20)")
+    p.add_argument(
+        "--epochs",
+        type=int,
+        default=DEFAULT_EPOCHS,
+        metavar="E",
+        help=f"max epochs (default {DEFAULT_EPOCHS}: early stopping ends a run first)",
+    )
     p.add_argument(
         "--max-windows",
         type=int,
+        default=DEFAULT_MAX_WINDOWS,
         metavar="N",
-        help="cap training (and validation) windows, evenly spread (small CPU runs)",
+        help="training (and validation) windows an epoch, evenly spread (default "
+        f"{DEFAULT_MAX_WINDOWS}, Table II's converged protocol; 0: every window)",
     )
     p.add_argument("--max-eval-windows", type=int, metavar="N", help="cap the scored test windows")
     p.add_argument(
@@ -199,15 +212,21 @@ def add_predict_parser(subparsers: Any) -> None:
         "steps once per batch (measured per model; default %(default)g, which splits only "
         "on hundreds of sectors; 'none': never split)",
     )
-    p.add_argument("--patience", type=int, default=5, help="early-stopping patience (epochs)")
+    p.add_argument(
+        "--patience",
+        type=int,
+        default=DEFAULT_PATIENCE,
+        help=f"early-stopping patience in epochs (default {DEFAULT_PATIENCE})",
+    )
     p.add_argument(
         "--time-budget-s",
         type=_seconds,
         default=DEFAULT_TIME_BUDGET_S,
         metavar="SECONDS",
         help="wall seconds of training per learned model: no epoch starts after it, so every "
-        f"model gets the same time (default {DEFAULT_TIME_BUDGET_S:g}: with --epochs 20 and "
-        "--patience 5, each model trains until it stops improving, 20 epochs or 10 minutes)",
+        f"model gets the same time (default {DEFAULT_TIME_BUDGET_S:g}: with --epochs "
+        f"{DEFAULT_EPOCHS} and --patience {DEFAULT_PATIENCE}, each model trains until it stops "
+        "improving or 30 minutes have passed)",
     )
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda[:N]")
     p.add_argument("--threads", type=int, metavar="T", help="torch CPU threads (default: torch's)")
@@ -374,8 +393,8 @@ def run_predict(args: argparse.Namespace) -> int:
             activation_budget_mb=args.activation_budget_mb,
             patience=args.patience,
             time_budget_s=args.time_budget_s,
-            max_windows=args.max_windows,
-            max_val_windows=args.max_windows,
+            max_windows=args.max_windows or None,  # 0: every window
+            max_val_windows=args.max_windows or None,
             seed=args.seed,
             device=args.device,
             checkpoint_dir=str(out / "checkpoints" / name),

@@ -13,7 +13,8 @@ Reproducibility: ``torch.manual_seed(seed)`` before the model is built, a seeded
 while training (restored afterwards), so two runs on CPU with the same seed give the same weights.
 
 Checkpoints (when ``checkpoint_dir`` is set): ``last.pt`` after every epoch (weights, optimizer,
-epoch, best validation loss and weights, early-stopping counter, loss history, RNG states and the
+epoch, best validation loss and weights, early-stopping counter, loss history, training seconds
+(which a resumed run counts against ``time_budget_s``), RNG states and the
 run's identity: predictor name, config, scaler, data-set signature and a hash of the counts) and
 ``best.pt``, a predictor checkpoint loadable with ``predictors.load``. ``resume=True`` continues
 from ``last.pt`` and ends with the same weights as an uninterrupted run; a ``last.pt`` of another

@@ -235,3 +235,9 @@ def test_predict_cli__interval_s_states_the_frame_length(tmp_path, capsys) -> No
     with pytest.raises(SystemExit):
         parser.parse_args(["predict", "--dataset", bare, "--interval-s", "0"])
     assert "expected a positive number of seconds, got '0'" in capsys.readouterr().err
+
+
+def test_predict_cli__defaults_follow_table2s_converged_protocol() -> None:
+    default = _parser().parse_args(["predict", "--dataset", "synthetic-bb"])
+    assert (default.epochs, default.patience, default.max_windows) == (200, 8, 4000)
+    assert default.time_budget_s == 1800.0
