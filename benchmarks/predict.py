@@ -37,7 +37,7 @@ rate (5e-4) and weight decay (1e-4), 4,000 training and 4,000 validation windows
 (``--max-windows``, evenly spread), early stopping after ``--patience`` 8 epochs without a better
 validation loss (the best epoch's weights are kept), at most ``--epochs`` 200, and at most
 ``--time-budget-s`` 1,800 s of training wall time per model (no epoch starts after it). On the
-6-sector ``synthetic-bb`` every model measured so far stopped early, within 13 minutes (36-82
+6-sector ``synthetic-bb`` every model measured so far stopped early, within 26 minutes (21-104
 epochs); on the 24-sector ``synthetic-tg`` the larger models would need more (estimated from
 their seconds per epoch). The epochs each
 model reached, and whether early stopping or the budget ended it, are printed and saved.
