@@ -64,6 +64,7 @@ from typing import Any
 import numpy as np
 
 import predictors
+from benchmarks.cli_args import positive_seconds
 from benchmarks.plots import plot_forecast
 from benchmarks.tables.store import package_version
 from predictors.base import FitReport, forecast_split
@@ -99,16 +100,6 @@ def _int_list(text: str) -> tuple[int, ...]:
     if not values or min(values) < 1:
         raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
     return values
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return value
 
 
 def _budget_mb(text: str) -> float | None:
@@ -154,7 +145,7 @@ def add_predict_parser(subparsers: Any) -> None:
     )
     p.add_argument(
         "--interval-s",
-        type=_seconds,
+        type=positive_seconds,
         metavar="SECONDS",
         help="the frame length of the data set file: CSV timestamps off its grid are an error "
         "naming the row; an .npz without interval_s needs it (default: the file's own, a CSV's "
@@ -221,7 +212,7 @@ def add_predict_parser(subparsers: Any) -> None:
     )
     p.add_argument(
         "--time-budget-s",
-        type=_seconds,
+        type=positive_seconds,
         default=DEFAULT_TIME_BUDGET_S,
         metavar="SECONDS",
         help="wall seconds of training per learned model: no epoch starts after it, so every "

@@ -45,7 +45,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cli_args import add_traffic_arg
+from benchmarks.cli_args import add_traffic_arg, positive_int, positive_seconds
 from benchmarks.tables.ablation import plan_table6, render_table6
 from benchmarks.tables.cells import flow_fields, map_fields, prepare_maps, traffic_fields
 from benchmarks.tables.headroom import plot_table5, render_table5
@@ -190,7 +190,7 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--patience",
-        type=_positive_int,
+        type=positive_int,
         help="Table II's early-stopping patience in epochs (default: the trainer's 5); with a "
         "high --epochs, training to convergence",
     )
@@ -204,7 +204,7 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument(
         "--time-budget",
-        type=_positive_seconds,
+        type=positive_seconds,
         metavar="SECONDS",
         help="Table II: no model starts a new epoch after this many seconds of training "
         "(the table says which runs it ended)",
@@ -219,26 +219,6 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
     parser.set_defaults(func=run_tables)
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
-    return value
-
-
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {text!r}") from None
-    if not 0 < value < float("inf"):  # also refuses nan
-        raise argparse.ArgumentTypeError(f"must be finite seconds > 0, got {text!r}")
-    return value
 
 
 def map_choice(text: str) -> str:
