@@ -145,6 +145,18 @@ class FitReport:
         """Mean wall time per epoch of this call (0 when none ran)."""
         return float(np.mean(self.seconds_per_epoch)) if self.seconds_per_epoch else 0.0
 
+    @property
+    def stop_reason(self) -> str:
+        """What ended the fit: ``"early stopping"``, ``"time budget"``, ``"epoch cap"`` (the
+        epochs ran out first) or ``"-"`` for a statistical predictor (no epochs)."""
+        if self.epochs == 0:
+            return "-"
+        if self.stopped_early:
+            return "early stopping"
+        if self.out_of_time:
+            return "time budget"
+        return "epoch cap"
+
 
 def write_checkpoint(path: PathLike, payload: dict[str, Any]) -> None:
     """Write ``payload`` with ``torch.save`` atomically (temporary file, then rename)."""

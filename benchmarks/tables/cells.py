@@ -41,7 +41,6 @@ __all__ = [
     "checkpoint_path",
     "execute",
     "flow_sample_path",
-    "stop_reason",
 ]
 
 FLOW_SECTORS = 3  # busiest sectors kept for the predicted-against-true plot
@@ -246,7 +245,7 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         best_epoch=report.best_epoch,
         test_windows=len(frames),
         sectors=dataset.num_sectors,
-        stopped=stop_reason(report),
+        stopped=report.stop_reason,
         fit_seconds=scored.fit_seconds,  # this call's, scoring included
         train_seconds=report.train_seconds,  # every epoch's, those before a resume included
         resumed_from=report.resumed_from,
@@ -264,18 +263,6 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
             pred=y_pred[:n, PLOT_HORIZON - 1][:, busiest],
         )
     return metrics
-
-
-def stop_reason(report: Any) -> str:
-    """What ended a fit: ``"early stopping"``, ``"time budget"``, ``"epoch cap"`` (the
-    epochs ran out first) or ``"-"`` for a statistical predictor (no epochs)."""
-    if report.epochs == 0:
-        return "-"
-    if report.stopped_early:
-        return "early stopping"
-    if report.out_of_time:
-        return "time budget"
-    return "epoch cap"
 
 
 def _train(cell: dict[str, Any], out: Path) -> dict[str, Any]:

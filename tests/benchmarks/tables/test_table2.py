@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from benchmarks.cli import main
-from benchmarks.tables.cells import flow_fields, stop_reason
+from benchmarks.tables.cells import flow_fields
 from benchmarks.tables.leaderboard import rank_predictors
 from benchmarks.tables.plans import SCALES, plan_table2
 from benchmarks.tables.store import cell_key
@@ -75,13 +75,13 @@ def test_scale__rejects_a_bad_table2_protocol(change: dict, message: str) -> Non
         dataclasses.replace(SCALES["smoke"], **change)
 
 
-def test_stop_reason__names_what_ended_the_fit() -> None:
-    assert stop_reason(FitReport("m", epochs=12, best_epoch=4, stopped_early=True)) == (
+def test_fit_report__stop_reason_names_what_ended_the_fit() -> None:
+    assert FitReport("m", epochs=12, best_epoch=4, stopped_early=True).stop_reason == (
         "early stopping"
     )
-    assert stop_reason(FitReport("m", epochs=3, best_epoch=3, out_of_time=True)) == "time budget"
-    assert stop_reason(FitReport("m", epochs=200, best_epoch=190)) == "epoch cap"
-    assert stop_reason(FitReport("historical-average")) == "-"
+    assert FitReport("m", epochs=3, best_epoch=3, out_of_time=True).stop_reason == "time budget"
+    assert FitReport("m", epochs=200, best_epoch=190).stop_reason == "epoch cap"
+    assert FitReport("historical-average").stop_reason == "-"
 
 
 def test_render_table2__means_over_train_seeds_with_their_interval_and_the_fit() -> None:
