@@ -33,7 +33,7 @@ from warehouse_env.sim.dwell_plan import (
     calendar_expected,
     calendar_table,
     dwell_quotas,
-    dwell_shares,
+    dwell_quotas_and_shares,
     margin_targets,
     share_margin_targets,
 )
@@ -142,9 +142,12 @@ class DwellKMAllocator:
             self._frame = frame
             constant = self.config.rule == "constant"  # needs no rate
             expected = np.zeros(self.quota.size) if constant else self.expected(view, frame)
-            self.quota = dwell_quotas(expected, self.config, self._num_robots)
             if self.config.share_margin is not None:
-                self.share = dwell_shares(expected, self.config, self._num_robots)
+                self.quota, self.share = dwell_quotas_and_shares(
+                    expected, self.config, self._num_robots
+                )
+            else:
+                self.quota = dwell_quotas(expected, self.config, self._num_robots)
         real = self.matcher(view)
         target = self.quota
         cap = self._homes.shape[1]

@@ -143,7 +143,13 @@ def capped_shares(weights: np.ndarray, total: int, cap: int) -> np.ndarray:
     Raises:
         ValueError: Negative or non-finite weights.
     """
-    share = share_values(weights, total, cap)
+    return round_shares(share_values(weights, total, cap), total, cap)
+
+
+def round_shares(share: np.ndarray, total: int, cap: int) -> np.ndarray:
+    """The whole robots of :func:`capped_shares` from its unrounded ``share`` (of
+    :func:`share_values`): the floor of each, then one more for the largest remainders (ties to
+    the lower index) until ``total`` (at most ``cap`` a sector) is reached. # (λ,) int64"""
     lam = share.size
     total = min(int(total), lam * cap)
     if total <= 0 or lam == 0:
@@ -224,8 +230,7 @@ def dwell_quotas(expected: np.ndarray, config: DwellConfig, num_robots: int) -> 
     total = held_total(config, lam, num_robots)
     if config.rule == "poisson":
         return poisson_quotas(m, total, cap)
-    weights = np.sqrt(np.maximum(m, 0.0)) if config.rule == "sqrt" else m
-    return capped_shares(weights, total, cap)
+    return round_shares(dwell_shares(m, config, num_robots), total, cap)
 
 
 def dwell_shares(expected: np.ndarray, config: DwellConfig, num_robots: int) -> np.ndarray:
@@ -240,6 +245,16 @@ def dwell_shares(expected: np.ndarray, config: DwellConfig, num_robots: int) -> 
     m = np.asarray(expected, dtype=np.float64)
     weights = np.sqrt(np.maximum(m, 0.0)) if config.rule == "sqrt" else m
     return share_values(weights, held_total(config, m.size, num_robots), config.max_per_sector)
+
+
+def dwell_quotas_and_shares(
+    expected: np.ndarray, config: DwellConfig, num_robots: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`dwell_quotas` and the unrounded shares it rounds, computed once
+    (``proportional`` and ``sqrt``; what ``DwellConfig.share_margin`` needs). # (λ,) each"""
+    share = dwell_shares(expected, config, num_robots)
+    total = held_total(config, share.size, num_robots)
+    return round_shares(share, total, config.max_per_sector), share
 
 
 def share_margin_targets(

@@ -13,6 +13,7 @@ from warehouse_env.sim.dwell_plan import (
     calendar_table,
     capped_shares,
     dwell_quotas,
+    dwell_quotas_and_shares,
     dwell_shares,
     frame_time,
     held_total,
@@ -126,6 +127,16 @@ def test_share_values__are_the_unrounded_shares_capped_shares_rounds() -> None:
     )
     with pytest.raises(ValueError, match="has no share"):
         dwell_shares(np.array([1.0]), DwellConfig(rule="poisson"), 10)
+
+
+def test_dwell_quotas_and_shares__round_the_shares_once_as_dwell_quotas_does() -> None:
+    # sqrt rule, 4 robots held: shares 4/(1+√3) = 1.46 and 2.54 -> floors 1, 2, the larger
+    # remainder (.54) takes the fourth robot: 1, 3.
+    config = DwellConfig(rule="sqrt", fleet_share=0.4, share_margin=0.5)
+    quota, share = dwell_quotas_and_shares(np.array([1.0, 3.0]), config, 10)
+    np.testing.assert_array_equal(quota, [1, 3])
+    np.testing.assert_array_equal(quota, dwell_quotas(np.array([1.0, 3.0]), config, 10))
+    np.testing.assert_array_equal(share, dwell_shares(np.array([1.0, 3.0]), config, 10))
 
 
 def test_share_margin_targets__keep_held_robots_up_to_share_plus_margin() -> None:
