@@ -74,6 +74,7 @@ class Assignment:
         k = robot.shape[0] if robot.ndim == 1 else -1
         if np.asarray(self.sector).size == 0 and k > 0:  # left out: no sector given
             object.__setattr__(self, "sector", np.full(k, -1, dtype=np.int64))
+        values = {}
         for name in ("robot", "kind", "target", "hold_until_s", "sector"):
             value = np.asarray(getattr(self, name))
             if value.ndim != 1 or value.shape[0] != k:
@@ -81,15 +82,17 @@ class Assignment:
                     f"Assignment.{name} must be 1-D with one entry per robot ({k}); got shape "
                     f"{value.shape}"
                 )
-            if name != "hold_until_s" and value.size and not np.issubdtype(value.dtype, np.integer):
+            # dtype kinds "i", "u": signed and unsigned integers (not bool)
+            if name != "hold_until_s" and value.size and value.dtype.kind not in "iu":
                 raise AssignmentError(
                     f"Assignment.{name} must hold integers; got dtype {value.dtype}"
                 )
-        object.__setattr__(self, "robot", robot.astype(np.int64))
-        object.__setattr__(self, "kind", np.asarray(self.kind).astype(np.int8))
-        object.__setattr__(self, "target", np.asarray(self.target).astype(np.int64))
-        object.__setattr__(self, "hold_until_s", np.asarray(self.hold_until_s, dtype=np.float64))
-        object.__setattr__(self, "sector", np.asarray(self.sector).astype(np.int64))
+            values[name] = value
+        object.__setattr__(self, "robot", values["robot"].astype(np.int64))
+        object.__setattr__(self, "kind", values["kind"].astype(np.int8))
+        object.__setattr__(self, "target", values["target"].astype(np.int64))
+        object.__setattr__(self, "hold_until_s", np.asarray(values["hold_until_s"], np.float64))
+        object.__setattr__(self, "sector", values["sector"].astype(np.int64))
 
     def __len__(self) -> int:
         return int(self.robot.shape[0])

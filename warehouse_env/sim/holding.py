@@ -20,13 +20,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from warehouse_env.sim.allocation import AllocationView, Assignment
+from warehouse_env.sim.allocation import AllocationView, AssignKind, Assignment
 from warehouse_env.sim.matching import BIG
 from warehouse_env.types import RobotState
 
 __all__ = ["fill_held_targets", "held_per_sector"]
 
 IDLE, PREPOSITIONING = int(RobotState.IDLE), int(RobotState.PREPOSITIONING)
+NODE, RELEASE = int(AssignKind.NODE), int(AssignKind.RELEASE)
 
 
 def fill_held_targets(
@@ -60,50 +61,46 @@ def fill_held_targets(
     h = homes.shape[1]
     target_node = view.robot_target_node
     # Rank of each held robot's node among its sector's homes (h: not a home).
-    rank = np.full(num_robots, h, dtype=np.int64)  # (R,)
-    hits = homes[sector[held_ids]] == target_node[held_ids][:, None]  # (held, H)
-    rank[held_ids] = np.where(hits.any(axis=1), hits.argmax(axis=1), h)
-    slot_node: list[int] = []
-    slot_sector: list[int] = []
-    excess: list[int] = []
     held_sector = sector[held_ids]
-    for s in range(homes.shape[0]):
-        mine = held_ids[held_sector == s]
-        want = int(target[s])
-        if mine.size > want:  # the robots at the last homes go first
-            order = np.lexsort((mine, rank[mine]))
-            excess.extend(mine[order][want:].tolist())
-        elif mine.size < want:
-            occupied = set(rank[mine].tolist())
-            free = [j for j in range(h) if j not in occupied]
-            for j in free[: want - mine.size]:
-                slot_node.append(int(homes[s, j]))
-                slot_sector.append(s)
+    hits = homes[held_sector] == target_node[held_ids][:, None]  # (held, H)
+    held_rank = np.where(hits.any(axis=1), hits.argmax(axis=1), h)  # (held,)
+    # Over target: the robots at the last homes go first. Held robots by sector, then rank,
+    # then id; each sector keeps its first `target` of them.
+    order = np.lexsort((held_ids, held_rank, held_sector))
+    by_sector = held_sector[order]
+    place = np.arange(order.size) - np.searchsorted(by_sector, by_sector)  # (held,) within it
+    excess = held_ids[order][place >= target[by_sector]]
+    # Under target: the sector's first free homes, as many as it is short.
+    occupied = np.zeros((homes.shape[0], h + 1), dtype=bool)  # (λ, H + 1); column H: no home
+    occupied[held_sector, held_rank] = True
+    free = ~occupied[:, :h]
+    short = np.maximum(0, target - count)  # (λ,)
+    take = free & (np.cumsum(free, axis=1) <= short[:, None])  # (λ, H)
+    slot_sector, slot_j = np.nonzero(take)  # sector by sector, homes best first
+    slot_node = homes[slot_sector, slot_j]
     idle = np.flatnonzero((state == IDLE) & ~taken)
-    pool = np.concatenate([idle, np.asarray(excess, dtype=np.int64)])
+    pool = np.concatenate([idle, excess])
     sent_r = np.zeros(0, dtype=np.int64)
     sent_k = np.zeros(0, dtype=np.int64)
-    if pool.size and slot_node:
+    if pool.size and slot_node.size:
         node, ready = view.robot_positions(pool)
-        cost = view.warehouse.distances.matrix(node, np.asarray(slot_node))
+        cost = view.warehouse.distances.matrix(node, slot_node)
         cost += np.maximum(0.0, ready - view.now_s)[:, None] * view.speed_mps
         cost = np.where(np.isfinite(cost), cost, BIG)
         rows, cols = linear_sum_assignment(cost)
         ok = cost[rows, cols] < BIG / 2
         sent_r, sent_k = pool[rows[ok]], cols[ok]
-    released = np.setdiff1d(np.asarray(excess, dtype=np.int64), sent_r)
+    released = np.setdiff1d(excess, sent_r) if excess.size else excess
     if sent_r.size == 0 and released.size == 0:
         return Assignment.empty()
-    return Assignment.concat(
-        [
-            Assignment.nodes(
-                sent_r,
-                np.asarray(slot_node, dtype=np.int64)[sent_k],
-                np.inf,
-                np.asarray(slot_sector, dtype=np.int64)[sent_k],
-            ),
-            Assignment.releases(released),
-        ]
+    # Node entries (held until told otherwise), then releases: one Assignment, built once.
+    n_sent, n_released = sent_r.size, released.size
+    return Assignment(
+        np.concatenate([sent_r, released]),
+        np.repeat(np.array([NODE, RELEASE], dtype=np.int8), [n_sent, n_released]),
+        np.concatenate([slot_node[sent_k], np.full(n_released, -1)]),
+        np.full(n_sent + n_released, np.inf),
+        np.concatenate([slot_sector[sent_k], np.full(n_released, -1)]),
     )
 
 

@@ -130,7 +130,10 @@ def real_task_costs(
     if robots.size >= np.count_nonzero(view.robot_state != LOADED):
         real = np.arange(held_by.size)  # every holder (fetching, not loaded) is a candidate
     else:
-        real = np.flatnonzero((held_by < 0) | np.isin(held_by, robots))
+        candidate = np.zeros(view.robot_state.size, dtype=bool)
+        candidate[robots] = True
+        # held_by = -1 reads the last robot's flag, but is taken anyway.
+        real = np.flatnonzero((held_by < 0) | candidate[held_by])
     real_tasks = view.open_tasks[real]
     real_sector = view.open_sector[real]
     n_real = real.size

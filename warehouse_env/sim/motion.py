@@ -70,6 +70,13 @@ class FreeFlowMotion:
         self.fleet = fleet
         self.cursor_node = start.copy()  # (R,) see moving_positions
         self.cursor_m = np.zeros(start.size)  # (R,) leg distance at the cursor node
+        # moving_positions' answers at time _memo_t (a decision step asks for the same robots
+        # up to three times: the matcher, the holding, the stops); a leg started since is stale.
+        self._memo_t = np.nan
+        self._memo_valid = np.zeros(start.size, dtype=bool)  # (R,)
+        self._memo_node = np.zeros(start.size, dtype=np.int64)  # (R,)
+        self._memo_ready = np.zeros(start.size)  # (R,)
+        self._memo_driven = np.zeros(start.size)  # (R,)
 
     def leg_time(self, distance_m: Any) -> Any:
         """Seconds to drive ``distance_m`` (a number or an array)."""
@@ -101,6 +108,7 @@ class FreeFlowMotion:
         ``robot_node``)."""
         self.cursor_node[robots] = self.fleet.robot_node[robots]
         self.cursor_m[robots] = 0.0
+        self._memo_valid[robots] = False
 
     def moving_positions(
         self, robots: np.ndarray, t: float
@@ -115,6 +123,22 @@ class FreeFlowMotion:
         Returns:
             node, the time it is there, and the distance driven on the leg up to it. # (k,) each
         """
+        if t != self._memo_t:
+            self._memo_t = t
+            self._memo_valid[:] = False
+        valid = self._memo_valid[robots]
+        if not valid.all():
+            todo = robots[~valid]
+            node, ready, driven = self._walk(todo, t)
+            self._memo_node[todo] = node
+            self._memo_ready[todo] = ready
+            self._memo_driven[todo] = driven
+            self._memo_valid[todo] = True
+        return self._memo_node[robots], self._memo_ready[robots], self._memo_driven[robots]
+
+    def _walk(self, robots: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`moving_positions` without the memo: moves the cursors of ``robots`` (distinct)
+        up to ``t``."""
         fleet = self.fleet
         depart = fleet.robot_ready_s[robots]
         leg = fleet.robot_leg_m[robots]

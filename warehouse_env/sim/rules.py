@@ -91,6 +91,88 @@ def check_assignment(
     Raises:
         AssignmentError: Naming the first entry that breaks a rule.
     """
+    keeps = keeps_rules(
+        a,
+        warehouse=warehouse,
+        num_tasks=len(task_set),
+        published=published,
+        task_picked=task_picked,
+        robot_state=robot_state,
+    )
+    if not keeps:  # find the first offending entry, and say what it breaks
+        explain_violation(
+            a,
+            warehouse=warehouse,
+            task_set=task_set,
+            now_s=now_s,
+            published=published,
+            task_picked=task_picked,
+            task_picked_by=task_picked_by,
+            robot_state=robot_state,
+            robot_task=robot_task,
+        )
+
+
+def keeps_rules(
+    a: Assignment,
+    *,
+    warehouse: Warehouse,
+    num_tasks: int,
+    published: int,
+    task_picked: np.ndarray,
+    robot_state: np.ndarray,
+) -> bool:
+    """Whether ``a`` keeps every rule :func:`explain_violation` checks, in a few whole-array
+    tests (the decision step's hot path: an assignment is almost always valid)."""
+    robot, kind, target = a.robot, a.kind, a.target
+    if robot.size == 0:
+        return True
+    if robot.min() < 0 or robot.max() >= robot_state.size or np.bincount(robot).max() > 1:
+        return False
+    if kind.min() < KIND_TASK or kind.max() > KIND_NODE or (robot_state[robot] == LOADED).any():
+        return False
+    is_task = kind == KIND_TASK
+    if is_task.any():
+        tasks = target[is_task]
+        # published <= num_tasks: ids below it exist and are published
+        if tasks.min() < 0 or tasks.max() >= min(published, num_tasks):
+            return False
+        if tasks.size > 1:
+            ordered = np.sort(tasks)
+            if (ordered[1:] == ordered[:-1]).any():
+                return False
+        if task_picked[tasks].any():
+            return False
+    is_sector, is_node = kind == KIND_SECTOR, kind == KIND_NODE
+    lam = warehouse.sectors.num_sectors
+    if is_sector.any():
+        sectors = target[is_sector]
+        if sectors.min() < 0 or sectors.max() >= lam:
+            return False
+    if is_node.any():
+        nodes, tags = target[is_node], a.sector[is_node]
+        if nodes.min() < 0 or nodes.max() >= warehouse.roadmap.num_nodes:
+            return False
+        if not warehouse.roadmap.core_mask[nodes].all() or tags.min() < -1 or tags.max() >= lam:
+            return False
+    pre = is_sector | is_node
+    return not (pre.any() and np.isnan(a.hold_until_s[pre]).any())
+
+
+def explain_violation(
+    a: Assignment,
+    *,
+    warehouse: Warehouse,
+    task_set: TaskSet,
+    now_s: float,
+    published: int,
+    task_picked: np.ndarray,
+    task_picked_by: np.ndarray,
+    robot_state: np.ndarray,
+    robot_task: np.ndarray,
+) -> None:
+    """Raises :class:`AssignmentError` naming the first entry of ``a`` that breaks a rule (the
+    arguments of :func:`check_assignment`); returns when none does."""
     r_count = int(robot_state.size)
     bad = np.flatnonzero((a.robot < 0) | (a.robot >= r_count))
     if bad.size:

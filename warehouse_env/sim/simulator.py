@@ -190,7 +190,11 @@ class Simulator(SimulatorState):
         # Robots losing their task to another robot, and not re-assigned here, stop.
         is_task = kind == KIND_TASK
         holders = self.task_robot[target[is_task]]
-        losers = holders[(holders >= 0) & (holders != robot[is_task]) & ~np.isin(holders, robot)]
+        losers = holders[(holders >= 0) & (holders != robot[is_task])]
+        if losers.size:  # not re-assigned here (a mask: np.isin is slow on a few entries)
+            assigned = np.zeros(self.robot_state.size, dtype=bool)
+            assigned[robot] = True
+            losers = losers[~assigned[losers]]
         self._stop_many(np.concatenate([losers, robot]), t)
         self._pending.resolve(losers[self._pending.count[losers] > 0], misled=True)
         # Pending pre-positioning legs end misguided unless the robot stays with that sector (or
@@ -350,8 +354,9 @@ class Simulator(SimulatorState):
         self._step_tasks = (lo, hi)
         pre = self.robot_state == PREPOSITIONING
         if hi > lo and pre.any():
-            targets = self.robot_target_node[pre]
-            watched = lo + np.flatnonzero(np.isin(self.tasks.pickup[lo:hi], targets))
+            is_target = np.zeros(self.warehouse.roadmap.num_nodes, dtype=bool)
+            is_target[self.robot_target_node[pre]] = True
+            watched = lo + np.flatnonzero(is_target[self.tasks.pickup[lo:hi]])
             for task in watched.tolist():
                 publish = float(self.tasks.publish_s[task])
                 self._run_events(publish)
