@@ -175,6 +175,8 @@ class DistanceTable:
                 f"nodes must lie in 0..{self.roadmap.num_nodes - 1}; got {nodes[0]}..{nodes[-1]}"
             )
         new = nodes[self.row_of[nodes] < 0]
+        if new.size == 0:  # all table targets already (the usual case): nothing to compute
+            return
         self._extra_nodes.update(int(n) for n in new.tolist())
         self._ensure_extra(new)
 
