@@ -4,6 +4,9 @@
 picks uniformly among its valid candidates (from ``action_mask``) every step; episodes are reset
 when they end. Reported: median steps/s over ``--repeats`` timed runs after a warm-up, for one
 env in this process and for an ``AsyncVectorEnv`` of ``--vector`` envs (steps counted per env).
+A single env's rate is also given per CPU second of this process (``*_cpu``): on a shared
+machine the wall-clock rate falls with the other jobs, the CPU rate much less, and it is what
+a quiet machine would show for this single-threaded loop.
 
 ``python -m benchmarks.perf.env --residual [--presets small] [--steps 600]`` times the residual
 env ``PreScheduleSectors`` instead, on each floor (null, dwell) and reward (wait,
@@ -31,20 +34,21 @@ def valid_random_action(mask: np.ndarray, rng: np.random.Generator) -> np.ndarra
     return np.argmax(weights, axis=-1).astype(np.int64)
 
 
-def time_single(env_id: str, steps: int, seed: int) -> float:
+def time_single(env_id: str, steps: int, seed: int) -> tuple[float, float]:
+    """Steps per wall second and per CPU second of one env with random valid actions."""
     env = gym.make(env_id)
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
     for _ in range(50):  # warm-up
         obs, *_ = env.step(valid_random_action(obs["action_mask"], rng))
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         obs, _, term, trunc, _ = env.step(valid_random_action(obs["action_mask"], rng))
         if term or trunc:
             obs, _ = env.reset()
-    elapsed = time.perf_counter() - start
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
     env.close()
-    return steps / elapsed
+    return steps / elapsed, steps / cpu
 
 
 def time_vector(env_id: str, steps: int, seed: int, n: int) -> float:
@@ -61,9 +65,9 @@ def time_vector(env_id: str, steps: int, seed: int, n: int) -> float:
     return n * steps / elapsed
 
 
-def time_residual(preset: str, frames: int, seed: int, **settings: Any) -> float:
-    """Frames per second of ``PreScheduleSectors-{preset}`` with random actions, resets (and
-    their cost) included, after a warm-up of 20 frames."""
+def time_residual(preset: str, frames: int, seed: int, **settings: Any) -> tuple[float, float]:
+    """Frames per wall second and per CPU second of ``PreScheduleSectors-{preset}`` with random
+    actions, resets (and their cost) included, after a warm-up of 20 frames."""
     env = gym.make(f"warehouse_env/PreScheduleSectors-{preset}-v0", **settings)
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
@@ -76,11 +80,11 @@ def time_residual(preset: str, frames: int, seed: int, **settings: Any) -> float
                 env.reset()
 
     play(20)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     play(frames)
-    elapsed = time.perf_counter() - start
+    elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu
     env.close()
-    return frames / elapsed
+    return frames / elapsed, frames / cpu
 
 
 RESIDUAL_VARIANTS = (
@@ -103,7 +107,14 @@ def main() -> None:
         for name in args.presets:
             for variant in RESIDUAL_VARIANTS:
                 runs = [time_residual(name, args.steps, s, **variant) for s in range(args.repeats)]
-                rows.append({"preset": name, **variant, "frames_per_s": statistics.median(runs)})
+                rows.append(
+                    {
+                        "preset": name,
+                        **variant,
+                        "frames_per_s": statistics.median(wall for wall, _ in runs),
+                        "frames_per_s_cpu": statistics.median(cpu for _, cpu in runs),
+                    }
+                )
                 print(json.dumps(rows[-1]), flush=True)
         return
     for name in args.presets:
@@ -116,7 +127,8 @@ def main() -> None:
         rows.append(
             {
                 "preset": name,
-                "single_steps_per_s": statistics.median(single),
+                "single_steps_per_s": statistics.median(wall for wall, _ in single),
+                "single_steps_per_s_cpu": statistics.median(cpu for _, cpu in single),
                 f"vector{args.vector}_steps_per_s": statistics.median(vector),
             }
         )
