@@ -10,7 +10,8 @@ calibrated window, :mod:`warehouse_env.sim.mapscenario`, unless a window is give
   planned from the scenario's past: the best control without foresight), ``hybrid-km`` (a
   predictor fitted on the scenario's past, or a checkpoint), ``oracle-km`` (the true future
   counts per sector) and ``clairvoyant-km`` (the true future tasks, node by node, ``horizon``
-  frames ahead). Anchor nodes
+  frames ahead). ``hybrid-km`` with ``predictor="flow-oracle"`` forecasts from the scenario's
+  wave flow itself (privileged: the ceiling of a forecast). Anchor nodes
   come from the past tasks' pickups (``Scenario.history_pickups``), never from the episode;
 * ``ppo:MODEL.zip``: a trained PPO agent played through the environment; likewise
   ``residual-ppo:MODEL.zip`` and ``maskable-ppo:MODEL.zip`` (:mod:`benchmarks.rl.agents`).
@@ -34,6 +35,7 @@ from benchmarks.labels import agent_name, policy_label
 from benchmarks.studies.load_calibration import map_load_scenario
 from warehouse_env.flow.common import FlowName
 from warehouse_env.flow.waves import WaveFlowModel
+from warehouse_env.sim.flow_forecast import FlowOracleForecaster
 from warehouse_env.sim.mapscenario import MAP_FILE_ROBOTS, MAP_FILE_TASKS
 from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.sim.simulator import SimConfig
@@ -44,6 +46,10 @@ PRESCHEDULING = ("null-km", "dwell-km", "hybrid-km", "oracle-km", "clairvoyant-k
 DEFAULT_PREDICTOR = "graph-wavenet"
 """hybrid-km's predictor when none is named: the learned model recommended for pre-scheduling
 (trained with MSE on the scenario's past; docs/dwell.md says why)."""
+FLOW_ORACLE = "flow-oracle"
+"""hybrid-km's privileged predictor in the simulator: the scenario's own flow oracle
+(:mod:`warehouse_env.sim.flow_forecast`), the best mean forecast any predictor could give: a
+bound, like oracle-km."""
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
 
 
@@ -304,12 +310,20 @@ def prescheduling_policy(
 
     start = time.perf_counter()
     past = scenario.history(history_days)
-    model, source = fitted_predictor(predictor, past, horizon, train_epochs, progress, train_loss)
     keep = int(options.get("past_frames", HybridKMConfig().past_frames))
-    past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
-    forecaster = PrecomputedForecaster(
-        model, past.extended(episode_counts(scenario)), first_frame=past.num_frames
-    )
+    forecaster: Any
+    if predictor == FLOW_ORACLE:  # privileged: the scenario's generator, nothing to fit
+        past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
+        forecaster = FlowOracleForecaster(scenario, horizon)
+        source = "privileged: the scenario's wave flow (warehouse_env.sim.flow_forecast)"
+    else:
+        model, source = fitted_predictor(
+            predictor, past, horizon, train_epochs, progress, train_loss
+        )
+        past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
+        forecaster = PrecomputedForecaster(
+            model, past.extended(episode_counts(scenario)), first_frame=past.num_frames
+        )
     allocator = allocators.make(
         "hybrid-km",
         forecaster=forecaster,
@@ -322,8 +336,9 @@ def prescheduling_policy(
         predictor=predictor,
         predictor_source=source,
         predictor_setup_s=time.perf_counter() - start,
-        forecaster=forecaster,
     )
+    if isinstance(forecaster, PrecomputedForecaster):  # its lookup counts are recorded
+        info["forecaster"] = forecaster
     return allocator, info
 
 

@@ -23,3 +23,19 @@ def test_fitted_predictor__defaults_to_a_mean_consistent_loss() -> None:
     statistical, source = fitted_predictor("historical-average", past, 10)
     assert statistical.name == "historical-average"
     assert source == "fitted on 0.5 days of the scenario's past"  # no loss to speak of
+
+
+def test_run_policy__hybrid_km_with_the_flow_oracle_is_a_named_privileged_bound() -> None:
+    """``--predictor flow-oracle`` needs no fitting: hybrid-km forecasts from the scenario's
+    wave flow, its record names the predictor and says it is privileged, and the same seed
+    gives the same episode."""
+    from benchmarks.runs import run_policy
+
+    kwargs = {"tasks": 200, "window_h": 0.25, "horizon": 10}
+    first = run_policy("small", "hybrid-km", 4, predictor="flow-oracle", **kwargs)
+    again = run_policy("small", "hybrid-km", 4, predictor="flow-oracle", **kwargs)
+    assert first["predictor"] == "flow-oracle"
+    assert first["predictor_source"].startswith("privileged")
+    assert first["tasks_delivered"] == 200
+    assert first["mpt_min"] == again["mpt_min"] and first["mtr"] == again["mtr"]
+    assert first["prepositioning_share"] > 0  # the forecast moved robots
