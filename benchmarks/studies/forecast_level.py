@@ -3,7 +3,8 @@
 ``python -m benchmarks.studies.forecast_level [--maps small middle large] [--seeds 10 11]
 [--load moderate] [--predictors historical-average CHECKPOINT.pt ...] [--horizon 10]
 [--stride 4] [--json OUT]`` builds each preset scenario, fits each predictor named on 7 days of
-the scenario's past (a ``.pt`` path is loaded instead, as ``hybrid-km`` would use it), and
+the scenario's past (a ``.pt`` path is loaded instead, as ``hybrid-km`` would use it;
+``flow-oracle`` reads the scenario's wave flow, the privileged bound), and
 forecasts every ``stride``-th frame of the episode, while tasks are being published, from the
 frames before it. Per map, seed and
 predictor it prints the mean true and predicted task count per sector over the next ``horizon``
@@ -78,12 +79,12 @@ def measure(
     map_name: str, seed: int, load: str, predictor: str, horizon: int, stride: int
 ) -> dict[str, Any]:
     """One predictor on one scenario's episode: :func:`level_stats` plus what was measured."""
-    from benchmarks.runs import episode_counts, fitted_predictor
+    from benchmarks.runs import FLOW_ORACLE, episode_counts, fitted_predictor
+    from warehouse_env.sim.flow_forecast import FlowOracleForecaster
     from warehouse_env.sim.scenario import preset_scenario
 
     scenario = preset_scenario(map_name, seed=seed, load=load)
     past = scenario.history(HISTORY_DAYS)
-    model, _ = fitted_predictor(predictor, past, horizon)  # as hybrid-km would get it
     episode = episode_counts(scenario)  # (frames, sectors), with hours of tail after the tasks
     # Windows inside the publishing span only: the tail after the last task would dilute the
     # truth and make every forecast look too high.
@@ -93,7 +94,12 @@ def measure(
     frames = past.num_frames + np.arange(0, max(0, span - horizon + 1), stride)
     if not len(frames):
         raise ValueError(f"{map_name} seed {seed}: the episode is shorter than {horizon} frames")
-    mean, _ = model.forecasts_at(whole, frames)  # (F, sectors, model horizon)
+    if predictor == FLOW_ORACLE:  # privileged: the scenario's own wave flow
+        oracle = FlowOracleForecaster(scenario, horizon)
+        mean = np.stack([oracle.predict(whole.slice_frames(0, int(f))).mean for f in frames])
+    else:
+        model, _ = fitted_predictor(predictor, past, horizon)  # as hybrid-km would get it
+        mean, _ = model.forecasts_at(whole, frames)  # (F, sectors, model horizon)
     predicted = mean[..., :horizon].sum(axis=-1)
     truth = horizon_sums(whole.counts, frames, horizon)
     return {

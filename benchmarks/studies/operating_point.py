@@ -2,8 +2,9 @@
 
 ``python -m benchmarks.studies.operating_point --knob misguide_weight --values 1 3 6 12
 [--predictor historical-average] [--maps small middle large] [--seeds 10 11 12] [--load
-moderate] [--floor none] [--flow wave] [--out results/operating-point]`` runs ``null-km`` and
-``hybrid-km`` (the predictor fitted on each scenario's past) at every value of one knob, on the
+moderate] [--floor none] [--flow wave] [--epochs 1] [--out results/operating-point]`` runs
+``null-km`` and ``hybrid-km`` (the predictor fitted on each scenario's past for ``--epochs``;
+``flow-oracle``: the scenario's own wave flow, a bound) at every value of one knob, on the
 same scenarios, and writes ``KNOB.md`` / ``KNOB.json``: per map and value, the mean MPT, its
 paired reduction against null-km and the MTR. With ``--floor none`` (the default) hybrid-km
 plans with the paper's slots and the knob is a :class:`~allocators.hybrid_config.HybridKMConfig`
@@ -22,6 +23,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli_args import positive_int
 from benchmarks.tables.formatting import Cell, markdown_table
 from benchmarks.tables.render import provenance_note, rows_of
 from benchmarks.tables.store import ResultsStore
@@ -38,10 +40,13 @@ def plan(
     predictor: str,
     floor: str = "none",
     flow: str = "wave",
+    epochs: int = 1,
 ) -> list[dict[str, Any]]:
     """One null-km cell per scenario (and one dwell-km cell on the dwell floor), and one
     hybrid-km cell per scenario and value, on the task flow ``flow`` (a cell without a flow
-    field is a Poisson one: the sweeps stored before this option ran the legacy flow)."""
+    field is a Poisson one: the sweeps stored before this option ran the legacy flow). A learned
+    predictor is fitted in place for ``epochs`` epochs (a cell says ``train_epochs`` only when
+    it is not 1, the budget of every sweep stored before the option)."""
     from benchmarks.tables.cells import flow_fields, simulate_cell
 
     if floor not in ("none", "dwell"):
@@ -65,6 +70,7 @@ def plan(
                         "options": {knob: value, **({"floor": "none"} if floor == "none" else {})},
                         # on the dwell floor a learned predictor fits the mean, as it ships
                         **({"train_loss": "mse"} if floor == "dwell" else {}),
+                        **({"train_epochs": epochs} if epochs != 1 else {}),
                     }
                 )
     return cells
@@ -131,6 +137,12 @@ def main() -> None:
         help="the task flow (default wave; poisson: the legacy flow of the stores made before "
         "this option, which ran it without saying so)",
     )
+    parser.add_argument(
+        "--epochs",
+        type=positive_int,
+        default=1,
+        help="epochs a learned predictor is fitted for on each scenario's past (default 1)",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="results/operating-point")
     args = parser.parse_args()
@@ -148,13 +160,23 @@ def main() -> None:
     store = ResultsStore(out / "results.jsonl")
     store.load()
     cells = plan(
-        args.knob, values, args.maps, args.seeds, args.load, args.predictor, args.floor, args.flow
+        args.knob,
+        values,
+        args.maps,
+        args.seeds,
+        args.load,
+        args.predictor,
+        args.floor,
+        args.flow,
+        args.epochs,
     )
     report = run_cells(cells, store, out, workers=args.workers, desc=args.knob)
     rows = rows_of(store, cells)
     header, body, records = render(rows, args.knob, values, args.maps)
     title = (
-        f"## hybrid-km ({args.predictor}, floor {args.floor}) against {args.knob} (load "
+        f"## hybrid-km ({args.predictor}"
+        + (f", {args.epochs} epochs" if args.epochs != 1 else "")
+        + f", floor {args.floor}) against {args.knob} (load "
         f"{args.load}, {args.flow} flow, seeds {', '.join(map(str, args.seeds))})\n\n"
     )
     note = (

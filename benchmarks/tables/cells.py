@@ -324,7 +324,7 @@ def _simulate(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         predictor=source,
         horizon=cell.get("horizon", 10),
         history_days=cell.get("history_days", 7.0),
-        train_epochs=1,
+        train_epochs=cell.get("train_epochs", 1),
         # A cell that fits its predictor in place: MAE unless it says (the keys stored before
         # the loss was a setting were MAE fits).
         train_loss=cell.get("train_loss", "mae"),

@@ -48,3 +48,18 @@ def test_main__zero_forecast_has_level_zero_and_ha_a_positive_level(
     ha = by_name["historical-average"]
     assert ha["true_mean"] > 0 and ha["level"] > 0 and ha["windows"] > 0
     assert "| small | 0 | historical-average |" in capsys.readouterr().out
+
+
+def test_main__the_flow_oracle_forecasts_the_sums_closer_than_the_calendar(
+    tmp_path: Path,
+) -> None:
+    """``flow-oracle`` (the scenario's own wave flow) is measured like a predictor, and it is
+    the bound: its level is about right and its WMAPE below historical-average's."""
+    out = tmp_path / "level.json"
+    argv = ["--maps", "small", "--seeds", "0", "--predictors", "flow-oracle",
+            "historical-average", "--stride", "20", "--json", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    by_name = {r["predictor"]: r for r in json.loads(out.read_text())}
+    oracle = by_name["flow-oracle"]
+    assert 0.9 < oracle["level"] < 1.1
+    assert oracle["wmape"] < 0.5 * by_name["historical-average"]["wmape"]

@@ -749,3 +749,14 @@ def test_operating_point__on_the_dwell_floor_runs_dwell_km_and_pairs_against_it(
     # 1 - 0.7 / 1.0 = 30 % against null-km, 1 - 0.7 / 0.8 = 12.5 % against dwell-km.
     assert [c.text for c in body[0][1:]] == ["0.70", "30.0", "12.5", "2.00"]
     assert records[0]["small"]["vs_dwell_pct"][0] == pytest.approx(12.5)
+
+
+def test_operating_point__epochs_other_than_one_are_said_in_the_hybrid_cells_only() -> None:
+    from benchmarks.studies.operating_point import plan
+
+    longer = plan("fleet_share", [0.4], ["small"], [0], "moderate", "zero", floor="dwell", epochs=8)
+    assert [c.get("train_epochs") for c in longer] == [None, None, 8]
+    # one epoch, the budget of every sweep stored before the option: the keys stay as they were
+    default = plan("fleet_share", [0.4], ["small"], [0], "moderate", "zero", floor="dwell")
+    assert all("train_epochs" not in c for c in default)
+    assert longer[0] == default[0] and longer[1] == default[1]  # the controls are shared
