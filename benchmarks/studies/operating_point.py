@@ -9,8 +9,8 @@ same scenarios, and writes ``KNOB.md`` / ``KNOB.json``: per map and value, the m
 paired reduction against null-km and the MTR. With ``--floor none`` (the default) hybrid-km
 plans with the paper's slots and the knob is a :class:`~allocators.hybrid_config.HybridKMConfig`
 field; with ``--floor dwell`` it is hybrid-km as it ships (dwell-km's plan from the forecast),
-the knob a :class:`~warehouse_env.sim.dwell_plan.DwellConfig` field, and ``dwell-km`` runs on
-every scenario too, so the table adds the paired reduction against it. Cells go into a resumable
+the knob a :class:`~warehouse_env.sim.dwell_plan.DwellConfig` field. ``dwell-km`` runs on
+every scenario too, whatever the floor, so the table adds the paired reduction against it. Cells go into a resumable
 results store (``OUT/results.jsonl``), like the tables'. A default is an operating point on the
 trade-off this table shows (misguided trips against pickup time), and the table is the reason
 written down.
@@ -41,12 +41,19 @@ def plan(
     floor: str = "none",
     flow: str = "wave",
     epochs: int = 1,
+    train_loss: str | None = None,
 ) -> list[dict[str, Any]]:
-    """One null-km cell per scenario (and one dwell-km cell on the dwell floor), and one
-    hybrid-km cell per scenario and value, on the task flow ``flow`` (a cell without a flow
-    field is a Poisson one: the sweeps stored before this option ran the legacy flow). A learned
-    predictor is fitted in place for ``epochs`` epochs (a cell says ``train_epochs`` only when
-    it is not 1, the budget of every sweep stored before the option)."""
+    """One null-km and one dwell-km cell per scenario (the controls: a gain of foresight is
+    what hybrid-km adds over dwell-km, whatever its floor), and one
+        hybrid-km cell per scenario and value, on the task flow ``flow`` (a cell without a flow
+        field is a Poisson one: the sweeps stored before this option ran the legacy flow). A learned
+        predictor is fitted in place for ``epochs`` epochs (a cell says ``train_epochs`` only when
+        it is not 1, the budget of every sweep stored before the option), with ``train_loss``: by
+    default MSE on the dwell floor (as it ships) and MAE with the slots (the cells stored before
+    the option say no loss, and were MAE fits)."""
+    if train_loss not in (None, "mae", "mse"):
+        raise ValueError(f"train_loss must be 'mae' or 'mse'; got {train_loss!r}")
+    loss = train_loss or ("mse" if floor == "dwell" else "mae")
     from benchmarks.tables.cells import flow_fields, simulate_cell
 
     if floor not in ("none", "dwell"):
@@ -56,8 +63,7 @@ def plan(
         for seed in seeds:
             base = simulate_cell("operating-point", map_name, seed, load, **flow_fields(flow))
             cells.append({**base, "policy": "null-km"})
-            if floor == "dwell":
-                cells.append({**base, "policy": "dwell-km"})
+            cells.append({**base, "policy": "dwell-km"})  # the control without foresight
             for value in values:
                 cells.append(
                     {
@@ -69,7 +75,7 @@ def plan(
                         # floor none: the slot formulation; no key: the default, dwell-km's floor
                         "options": {knob: value, **({"floor": "none"} if floor == "none" else {})},
                         # on the dwell floor a learned predictor fits the mean, as it ships
-                        **({"train_loss": "mse"} if floor == "dwell" else {}),
+                        **({"train_loss": loss} if floor == "dwell" or loss != "mae" else {}),
                         **({"train_epochs": epochs} if epochs != 1 else {}),
                     }
                 )
@@ -143,6 +149,12 @@ def main() -> None:
         default=1,
         help="epochs a learned predictor is fitted for on each scenario's past (default 1)",
     )
+    parser.add_argument(
+        "--train-loss",
+        choices=("mae", "mse"),
+        default=None,
+        help="a learned predictor's loss (default: mse on the dwell floor, mae with the slots)",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="results/operating-point")
     args = parser.parse_args()
@@ -169,6 +181,7 @@ def main() -> None:
         args.floor,
         args.flow,
         args.epochs,
+        args.train_loss,
     )
     report = run_cells(cells, store, out, workers=args.workers, desc=args.knob)
     rows = rows_of(store, cells)

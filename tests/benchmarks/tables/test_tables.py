@@ -614,7 +614,7 @@ def test_operating_point__plans_and_renders_a_knob_sweep_by_hand() -> None:
     from benchmarks.studies.operating_point import plan, render
 
     cells = plan("misguide_weight", [1.0, 6.0], ["small"], [10, 11], "moderate", "zero")
-    assert len(cells) == 2 * (1 + 2)
+    assert len(cells) == 2 * (2 + 2)  # null-km, dwell-km and the two values per scenario
     assert {c["options"]["misguide_weight"] for c in cells if c["policy"] == "hybrid-km"} == {
         1.0,
         6.0,
@@ -734,7 +734,7 @@ def test_operating_point__on_the_dwell_floor_runs_dwell_km_and_pairs_against_it(
     assert {c["flow"] for c in cells} == {"wave"}  # the default flow, said in the key
     legacy = plan("alpha", [0.1], ["small"], [10], "moderate", "zero", flow="poisson")
     assert all("flow" not in c for c in legacy)  # the keys of the stores made before
-    assert "train_loss" not in plan("alpha", [0.1], ["small"], [10], "moderate", "zero")[1]
+    assert "train_loss" not in plan("alpha", [0.1], ["small"], [10], "moderate", "zero")[2]
     with pytest.raises(ValueError, match="floor must be"):
         plan("share_margin", [0.5], ["small"], [10], "moderate", "zero", floor="slots")
     rows = [
@@ -760,3 +760,16 @@ def test_operating_point__epochs_other_than_one_are_said_in_the_hybrid_cells_onl
     default = plan("fleet_share", [0.4], ["small"], [0], "moderate", "zero", floor="dwell")
     assert all("train_epochs" not in c for c in default)
     assert longer[0] == default[0] and longer[1] == default[1]  # the controls are shared
+
+
+def test_operating_point__train_loss_defaults_to_how_each_floor_ships() -> None:
+    from benchmarks.studies.operating_point import plan
+
+    slots = plan("alpha", [0.1], ["small"], [0], "moderate", "zero")
+    assert "train_loss" not in slots[2]  # MAE, as stored before the option
+    slots_mse = plan("alpha", [0.1], ["small"], [0], "moderate", "zero", train_loss="mse")
+    assert slots_mse[2]["train_loss"] == "mse"
+    floor = plan("fleet_share", [0.4], ["small"], [0], "moderate", "zero", floor="dwell")
+    assert floor[2]["train_loss"] == "mse"
+    with pytest.raises(ValueError, match="train_loss must be"):
+        plan("alpha", [0.1], ["small"], [0], "moderate", "zero", train_loss="huber")
