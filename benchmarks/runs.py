@@ -48,7 +48,7 @@ DEFAULT_PREDICTOR = "graph-wavenet"
 (trained with MSE on the scenario's past; docs/dwell.md says why)."""
 FLOW_ORACLE = "flow-oracle"
 """hybrid-km's privileged predictor in the simulator: the scenario's own flow oracle
-(:mod:`warehouse_env.sim.flow_forecast`), the best mean forecast any predictor could give: a
+(:mod:`warehouse_env.sim.flow_forecast`), the most a forecast can know: a
 bound, like oracle-km."""
 EPISODE_TAIL_S = 4 * 3600.0  # frames after the last publish that the batched forecast covers
 

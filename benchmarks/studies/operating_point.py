@@ -3,17 +3,17 @@
 ``python -m benchmarks.studies.operating_point --knob misguide_weight --values 1 3 6 12
 [--predictor historical-average] [--maps small middle large] [--seeds 10 11 12] [--load
 moderate] [--floor none] [--flow wave] [--epochs 1] [--out results/operating-point]`` runs
-``null-km`` and ``hybrid-km`` (the predictor fitted on each scenario's past for ``--epochs``;
-``flow-oracle``: the scenario's own wave flow, a bound) at every value of one knob, on the
-same scenarios, and writes ``KNOB.md`` / ``KNOB.json``: per map and value, the mean MPT, its
-paired reduction against null-km and the MTR. With ``--floor none`` (the default) hybrid-km
-plans with the paper's slots and the knob is a :class:`~allocators.hybrid_config.HybridKMConfig`
-field; with ``--floor dwell`` it is hybrid-km as it ships (dwell-km's plan from the forecast),
-the knob a :class:`~warehouse_env.sim.dwell_plan.DwellConfig` field. ``dwell-km`` runs on
-every scenario too, whatever the floor, so the table adds the paired reduction against it. Cells go into a resumable
-results store (``OUT/results.jsonl``), like the tables'. A default is an operating point on the
-trade-off this table shows (misguided trips against pickup time), and the table is the reason
-written down.
+``null-km``, ``dwell-km`` and ``hybrid-km`` (the predictor fitted on each scenario's past for
+``--epochs``; ``flow-oracle``: the scenario's own wave flow, a bound) at every value of one
+knob, on the same scenarios, and writes ``KNOB.md`` / ``KNOB.json``: per map and value, the
+mean MPT, its paired reduction against null-km and dwell-km, and the MTR. With ``--floor
+none`` (the default) hybrid-km plans with the paper's slots and the knob is a
+:class:`~allocators.hybrid_config.HybridKMConfig` field; with ``--floor dwell`` it is hybrid-km
+as it ships (dwell-km's plan from the forecast), the knob a
+:class:`~warehouse_env.sim.dwell_plan.DwellConfig` field. ``dwell-km`` runs on every scenario
+whatever the floor. Cells go into a resumable results store (``OUT/results.jsonl``), like the
+tables'. A default is an operating point on the trade-off this table shows (misguided trips
+against pickup time), and the table is the reason written down.
 """
 
 from __future__ import annotations
@@ -43,14 +43,17 @@ def plan(
     epochs: int = 1,
     train_loss: str | None = None,
 ) -> list[dict[str, Any]]:
-    """One null-km and one dwell-km cell per scenario (the controls: a gain of foresight is
-    what hybrid-km adds over dwell-km, whatever its floor), and one
-        hybrid-km cell per scenario and value, on the task flow ``flow`` (a cell without a flow
-        field is a Poisson one: the sweeps stored before this option ran the legacy flow). A learned
-        predictor is fitted in place for ``epochs`` epochs (a cell says ``train_epochs`` only when
-        it is not 1, the budget of every sweep stored before the option), with ``train_loss``: by
-    default MSE on the dwell floor (as it ships) and MAE with the slots (the cells stored before
-    the option say no loss, and were MAE fits)."""
+    """The cells of the sweep.
+
+    One null-km and one dwell-km cell per scenario (the controls: a gain of foresight is what
+    hybrid-km adds over dwell-km, whatever its floor), and one hybrid-km cell per scenario and
+    value, on the task flow ``flow`` (a cell without a flow field is a Poisson one: the sweeps
+    stored before this option ran the legacy flow). A learned predictor is fitted in place for
+    ``epochs`` epochs (a cell says ``train_epochs`` only when it is not 1, the budget of every
+    sweep stored before the option), with ``train_loss``: by default MSE on the dwell floor (as
+    it ships) and MAE with the slots (the cells stored before the option say no loss, and were
+    MAE fits).
+    """
     if train_loss not in (None, "mae", "mse"):
         raise ValueError(f"train_loss must be 'mae' or 'mse'; got {train_loss!r}")
     loss = train_loss or ("mse" if floor == "dwell" else "mae")

@@ -1,4 +1,4 @@
-"""The flow oracle of a scenario: the best *mean* forecast any predictor could give it.
+"""The flow oracle of a scenario: the most a forecast of its task flow can know.
 
 ``oracle-km`` knows the episode's realised counts, which no forecaster can: its gain over
 ``dwell-km`` mixes what is predictable with the luck of each Poisson draw. The flow oracle of a
@@ -58,8 +58,10 @@ class FlowOracleForecaster:
         """The model frame the forecast starts at: the one after ``history``'s last.
 
         Raises:
-            ValueError: A history on another frame length, or whose start is not a whole
-                number of frames after the flow's calendar start (not this scenario's).
+            ValueError: A history on another frame length, whose start is not a whole number
+                of frames after the flow's calendar start, or that ends before the episode
+                starts (an episode-only history, without the scenario's past, dates from the
+                calendar's start): not this scenario's.
         """
         frame_s = self.scenario.config.frame_s
         if abs(history.interval_s - frame_s) > 1e-9:
@@ -76,11 +78,19 @@ class FlowOracleForecaster:
                 "calendar start, not a whole number of frames on or after it: it is not this "
                 "scenario's past (give hybrid-km the scenario's history as its past)"
             )
-        return round(first) + history.num_frames
+        origin = round(first) + history.num_frames
+        start = self.scenario.config.start_frame
+        if origin < start:
+            raise ValueError(
+                f"flow-oracle: history {history.name!r} ends at model frame {origin}, before the "
+                f"episode's first frame {start}: it is not this scenario's past followed by the "
+                "episode (give hybrid-km the scenario's history as its past)"
+            )
+        return origin
 
     def predict(self, history: TaskFlowDataset) -> Forecast:
         """The flow oracle's expectation over the next ``horizon`` frames, thinned to the
-        episode's ``flow_keep``. # mean, std: (λ, horizon)"""
+        episode's ``flow_keep``; ``mean`` and ``std`` of shape (λ, horizon)."""
         origin = self.origin(history)
         if origin not in self._cache:
             origins = origin + np.arange(self._block)

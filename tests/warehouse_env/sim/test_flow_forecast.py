@@ -78,6 +78,11 @@ def test_flow_oracle_forecaster__refuses_a_poisson_scenario_and_a_foreign_histor
     )
     with pytest.raises(ValueError, match="not this scenario's past"):
         FlowOracleForecaster(scenario, 3).predict(foreign)
+    # The episode's frames alone date from the calendar's start: a forecast made there would
+    # be of Monday 00:00, not of the episode.
+    episode_only = TaskFlowDataset(name="episode", counts=np.zeros((5, 6)), interval_s=30.0)
+    with pytest.raises(ValueError, match="before the episode's first frame"):
+        FlowOracleForecaster(scenario, 3).predict(episode_only)
     other_frames = TaskFlowDataset(name="x", counts=np.zeros((5, 6)), interval_s=60.0)
     with pytest.raises(ValueError, match=r"60\.0 s"):
         FlowOracleForecaster(scenario, 3).predict(other_frames)
