@@ -39,3 +39,19 @@ def test_run_policy__hybrid_km_with_the_flow_oracle_is_a_named_privileged_bound(
     assert first["tasks_delivered"] == 200
     assert first["mpt_min"] == again["mpt_min"] and first["mtr"] == again["mtr"]
     assert first["prepositioning_share"] > 0  # the forecast moved robots
+    # The wiring is hybrid-km built by hand with the scenario's flow oracle as its forecaster.
+    import allocators
+    from warehouse_env.sim.flow_forecast import FlowOracleForecaster
+    from warehouse_env.sim.scenario import preset_scenario
+
+    scenario = preset_scenario("small", seed=4, tasks=200, arrival_window_s=900.0)
+    past = scenario.history(7.0)
+    by_hand = allocators.make(
+        "hybrid-km",
+        forecaster=FlowOracleForecaster(scenario, 10),
+        past=past.slice_frames(max(0, past.num_frames - 3000), past.num_frames),
+        horizon_frames=10,
+        pickup_counts=scenario.history_pickups(7.0),
+    )
+    metrics = scenario.simulator().run(by_hand).metrics
+    assert metrics.mpt_min == first["mpt_min"] and metrics.mtr == first["mtr"]
