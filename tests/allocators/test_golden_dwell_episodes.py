@@ -13,16 +13,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from benchmarks.runs import prescheduling_policy
+from tests.golden import exact_hex, trace_sha256
 from warehouse_env.sim.scenario import preset_scenario
 from warehouse_env.sim.simulator import SimConfig
 
@@ -47,14 +45,6 @@ CASES: tuple[tuple[str, str, int, str, str | None, dict[str, Any], str], ...] = 
 )
 
 
-def _hex(value: Any) -> Any:
-    if isinstance(value, list | tuple):
-        return [_hex(v) for v in value]
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else float(value).hex()
-    return value
-
-
 def fingerprint(
     preset: str, seed: int, policy: str, predictor: str | None, options: dict, traffic: str
 ) -> dict[str, Any]:
@@ -64,19 +54,11 @@ def fingerprint(
         policy, scenario, predictor, 10, 7.0, 1, False, dict(options)
     )
     result = scenario.simulator(SimConfig(traffic=traffic)).run(allocator)
-    digest = hashlib.sha256()
-    for field in dataclasses.fields(result.trace):
-        value = getattr(result.trace, field.name)
-        digest.update(field.name.encode())
-        digest.update(
-            np.ascontiguousarray(value).tobytes()
-            if isinstance(value, np.ndarray)
-            else repr(value).encode()
-        )
     metrics = {
-        f.name: _hex(getattr(result.metrics, f.name)) for f in dataclasses.fields(result.metrics)
+        f.name: exact_hex(getattr(result.metrics, f.name))
+        for f in dataclasses.fields(result.metrics)
     }
-    return {"steps": result.steps, "metrics": metrics, "trace_sha256": digest.hexdigest()}
+    return {"steps": result.steps, "metrics": metrics, "trace_sha256": trace_sha256(result.trace)}
 
 
 @pytest.mark.parametrize(

@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import json
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -24,6 +22,7 @@ import numpy as np
 import pytest
 
 import allocators
+from tests.golden import exact_hex, trace_sha256
 from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario, preset_scenario
 from warehouse_env.world.warehouse import Warehouse
 
@@ -70,36 +69,18 @@ def _policy(name: str, scenario: Scenario) -> Any:
     return allocators.make(name)
 
 
-def _hex(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return [_hex(v) for v in value]
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else float(value).hex()
-    return value
-
-
 def fingerprint(scenario: Scenario, policy: str) -> dict[str, Any]:
     """Steps, every metric (exact) and a hash of the whole trace of one episode."""
     result = scenario.simulator().run(_policy(policy, scenario))
-    digest = hashlib.sha256()
     assert not np.asarray(result.trace.seg_blocked_s).any() and result.trace.stuck_events == 0
     assert all(getattr(result.metrics, name) == 0 for name in TRAFFIC_METRICS)
-    for field in dataclasses.fields(result.trace):
-        if field.name in TRAFFIC_TRACE_FIELDS:
-            continue
-        value = getattr(result.trace, field.name)
-        digest.update(field.name.encode())
-        digest.update(
-            np.ascontiguousarray(value).tobytes()
-            if isinstance(value, np.ndarray)
-            else repr(value).encode()
-        )
     metrics = {
-        f.name: _hex(getattr(result.metrics, f.name))
+        f.name: exact_hex(getattr(result.metrics, f.name))
         for f in dataclasses.fields(result.metrics)
         if f.name not in TRAFFIC_METRICS
     }
-    return {"steps": result.steps, "metrics": metrics, "trace_sha256": digest.hexdigest()}
+    trace = trace_sha256(result.trace, skip=TRAFFIC_TRACE_FIELDS)
+    return {"steps": result.steps, "metrics": metrics, "trace_sha256": trace}
 
 
 def record(cache: Path) -> dict[str, dict[str, Any]]:

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import warehouse_env  # noqa: F401  (registers the ids)
+from tests.golden import exact_hex
 
 GOLDEN = Path(__file__).with_name("env_golden.json")
 SMALL = {"tasks": 300, "arrival_window_s": 900.0}
@@ -55,13 +56,6 @@ def _action(env: gym.Env, obs: dict[str, np.ndarray], rng: np.random.Generator) 
     return rng.integers(0, env.action_space.nvec)  # type: ignore[attr-defined]
 
 
-def _hex(value: Any) -> Any:
-    """A metric exactly: floats as ``float.hex``, lists element by element."""
-    if isinstance(value, list | tuple):
-        return [_hex(v) for v in value]
-    return float(value).hex() if isinstance(value, float) else value
-
-
 def _update(digest: Any, obs: dict[str, np.ndarray]) -> None:
     for key in obs:
         digest.update(key.encode())
@@ -82,7 +76,7 @@ def fingerprint(env_id: str, kwargs: dict[str, Any], steps: int) -> dict[str, An
         _update(digest, obs)
         digest.update(float(reward).hex().encode() + bytes([term, trunc]))
         if term or trunc:
-            metrics = {k: _hex(v) for k, v in sorted(info["metrics"].items())}
+            metrics = {k: exact_hex(v) for k, v in sorted(info["metrics"].items())}
             break
     env.close()
     return {"steps": played, "sha256": digest.hexdigest(), "metrics": metrics}
