@@ -309,18 +309,17 @@ def prescheduling_policy(
     from predictors.precomputed import PrecomputedForecaster
 
     start = time.perf_counter()
-    past = scenario.history(history_days)
+    history = scenario.history(history_days)  # a learned predictor is fitted on all of it
     keep = int(options.get("past_frames", HybridKMConfig().past_frames))
+    past = history.slice_frames(max(0, history.num_frames - keep), history.num_frames)
     forecaster: Any
     if predictor == FLOW_ORACLE:  # privileged: the scenario's generator, nothing to fit
-        past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
         forecaster = FlowOracleForecaster(scenario, horizon)
         source = "privileged: the scenario's wave flow (warehouse_env.sim.flow_forecast)"
     else:
         model, source = fitted_predictor(
-            predictor, past, horizon, train_epochs, progress, train_loss
+            predictor, history, horizon, train_epochs, progress, train_loss
         )
-        past = past.slice_frames(max(0, past.num_frames - keep), past.num_frames)
         forecaster = PrecomputedForecaster(
             model, past.extended(episode_counts(scenario)), first_frame=past.num_frames
         )

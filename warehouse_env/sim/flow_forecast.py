@@ -26,6 +26,8 @@ from warehouse_env.types import Forecast
 
 __all__ = ["FlowOracleForecaster"]
 
+ORIGINS_PER_CALL = 256  # forecasts made per oracle call and cached (its cost is per call)
+
 
 class FlowOracleForecaster:
     """``predict(history) -> Forecast`` from the scenario's wave flow (module docstring).
@@ -52,7 +54,6 @@ class FlowOracleForecaster:
         self.scenario = scenario
         self.horizon = int(h)
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._block = 256  # origins computed at once (the oracle's cost is per call)
 
     def origin(self, history: TaskFlowDataset) -> int:
         """The model frame the forecast starts at: the one after ``history``'s last.
@@ -93,7 +94,7 @@ class FlowOracleForecaster:
         episode's ``flow_keep``; ``mean`` and ``std`` of shape (λ, horizon)."""
         origin = self.origin(history)
         if origin not in self._cache:
-            origins = origin + np.arange(self._block)
+            origins = origin + np.arange(ORIGINS_PER_CALL)
             flow: WaveFlowModel = self.scenario.flow  # type: ignore[assignment]
             mean, std = flow.oracle_forecast(origins, self.horizon, self.scenario.flow_scale)
             keep = self.scenario.flow_keep
