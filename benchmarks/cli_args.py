@@ -20,7 +20,13 @@ from warehouse_env.sim.config import TRAFFIC_MODELS
 from warehouse_env.world.layouts import DEFAULT_LOAD, LOADS, PRESETS
 from warehouse_env.world.warehouse import Warehouse
 
+# The losses a learned predictor fitted by a command can train with: those of
+# predictors.train_config.POINT_LOSSES (a test keeps them equal), named here so that a command's
+# parser does not import torch.
+TRAIN_LOSSES = ("mae", "mse", "poisson")
+
 __all__ = [
+    "TRAIN_LOSSES",
     "add_flow_arg",
     "add_load_arg",
     "add_map_args",

@@ -64,7 +64,7 @@ from typing import Any
 import numpy as np
 
 import predictors
-from benchmarks.cli_args import positive_seconds
+from benchmarks.cli_args import TRAIN_LOSSES, positive_seconds
 from benchmarks.plots import plot_forecast
 from benchmarks.tables.store import package_version
 from predictors.base import FitReport, forecast_split
@@ -194,6 +194,14 @@ def add_predict_parser(subparsers: Any) -> None:
         help="task flow of a synthetic profile: wave (default) or poisson (legacy)",
     )
     p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument(
+        "--loss",
+        choices=TRAIN_LOSSES,
+        default="mae",
+        help="point loss of the learned models (default mae, the paper's, which forecasts the "
+        "median; mse or poisson forecast the mean, what a decision acts on; poisson weighs "
+        "errors by the count's own noise, for sparse or zero-heavy counts)",
+    )
     p.add_argument(
         "--activation-budget-mb",
         type=_budget_mb,
@@ -357,6 +365,7 @@ def run_predict(args: argparse.Namespace) -> int:
         "flow": args.flow,
         "seed": args.seed,
         "epochs": args.epochs,
+        "loss": args.loss,
         "max_windows": args.max_windows,
         "max_eval_windows": args.max_eval_windows,
         "models": list(models),
@@ -382,6 +391,7 @@ def run_predict(args: argparse.Namespace) -> int:
         config = TrainConfig(
             epochs=args.epochs,
             batch_size=args.batch_size,
+            loss=args.loss,
             activation_budget_mb=args.activation_budget_mb,
             patience=args.patience,
             time_budget_s=args.time_budget_s,

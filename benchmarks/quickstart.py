@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cli_args import add_load_arg, add_traffic_arg, progress_wanted
+from benchmarks.cli_args import TRAIN_LOSSES, add_load_arg, add_traffic_arg, progress_wanted
 from benchmarks.runs import DEFAULT_PREDICTOR, run_policy, training_options
 from warehouse_env.sim.config import SimConfig
 from warehouse_env.sim.scenario import preset_scenario
@@ -293,9 +293,10 @@ def add_quickstart_parser(sub: Any) -> None:
     )
     quick.add_argument(
         "--train-loss",
-        choices=("mse", "mae"),
+        choices=TRAIN_LOSSES,
         default="mse",
-        help="loss of a learned predictor (default mse: a mean, which pre-scheduling acts on)",
+        help="loss of a learned predictor (default mse: a mean, which pre-scheduling acts on; "
+        "poisson: the Poisson NLL of the counts, a mean too; mae: the median)",
     )
     quick.add_argument(
         "--history-days", type=float, default=7.0, help="days of past task flow to train on"

@@ -7,6 +7,7 @@ from typing import Any
 
 import allocators
 from benchmarks.cli_args import (
+    TRAIN_LOSSES,
     add_flow_arg,
     add_load_arg,
     add_map_args,
@@ -81,10 +82,11 @@ def add_simulate_parser(sub: Any) -> None:
     )
     simulate.add_argument(
         "--train-loss",
-        choices=("mse", "mae"),
+        choices=TRAIN_LOSSES,
         default="mse",
         help="loss of a learned predictor fitted here (default mse: its forecast is a mean, "
-        "which pre-scheduling acts on; mae, the paper's, forecasts the median)",
+        "which pre-scheduling acts on; poisson: the Poisson NLL of the counts, a mean too; mae, "
+        "the paper's, forecasts the median)",
     )
     simulate.add_argument("--decision-interval-s", type=float, default=5.0)
     simulate.add_argument(

@@ -52,6 +52,7 @@ from tqdm import tqdm
 from predictors.base import FORMAT_VERSION, read_checkpoint, write_checkpoint
 from predictors.data import PreparedData
 from predictors.loaders import make_loader
+from predictors.losses import PointLoss, make_point_loss
 from predictors.micro_batch import choose_micro_batch, micro_batch_sizes, saved_bytes_per_window
 from predictors.train_config import RESUMABLE_FIELDS, TrainConfig
 
@@ -136,8 +137,9 @@ def _deterministic() -> Iterator[None]:
         torch.use_deterministic_algorithms(before, warn_only=warn_only)
 
 
-def _loss_fn(kind: str) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
-    return nn.functional.l1_loss if kind == "mae" else nn.functional.mse_loss
+def _loss_fn(kind: str, data: PreparedData) -> PointLoss:
+    scaler = data.scaler
+    return make_point_loss(kind, scaler.mean[:, 0], scaler.std[:, 0])
 
 
 def _clone_state(model: nn.Module) -> dict[str, torch.Tensor]:
@@ -155,7 +157,7 @@ def _evaluate_loss(
     """Mean loss on ``part``'s windows; passes of 256 windows, or ``micro`` when the training
     batch had to be split (an eval pass saves nothing, but its largest tensors still grow
     with the windows)."""
-    loss_fn = _loss_fn(config.loss)
+    loss_fn = _loss_fn(config.loss, data)
     model.eval()
     total, count = 0.0, 0
     eval_batch = max(config.batch_size, 256) if micro >= config.batch_size else micro
@@ -163,7 +165,7 @@ def _evaluate_loss(
     with torch.no_grad():
         for x, y in loader:
             out = as_output(model(x.to(device))).mean
-            total += float(loss_fn(out, y.to(device), reduction="sum").item())  # type: ignore[call-arg]
+            total += float(loss_fn(out, y.to(device), reduction="sum").item())
             count += y.numel()
     return total / max(count, 1)
 
@@ -202,7 +204,7 @@ def _backward(
     y: torch.Tensor,
     batch: int,
     config: TrainConfig,
-    loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    loss_fn: PointLoss,
     label: str,
     epoch: int,
 ) -> float:
@@ -288,7 +290,7 @@ def train_model(
     loader = make_loader(
         data.windows("train"), config.batch_size, shuffle=True, generator=generator
     )
-    loss_fn = _loss_fn(config.loss)
+    loss_fn = _loss_fn(config.loss, data)
     micro = micro_batch_for(model, data, config)
 
     epoch, bad_epochs, best_epoch, best_val = 0, 0, 0, math.inf

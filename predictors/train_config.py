@@ -10,7 +10,10 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
-__all__ = ["RESUMABLE_FIELDS", "TrainConfig"]
+__all__ = ["POINT_LOSSES", "RESUMABLE_FIELDS", "TrainConfig"]
+
+# The point losses (predictors.losses): the paper's MAE, and two that fit the mean.
+POINT_LOSSES = ("mae", "mse", "poisson")
 
 # Fields that may differ between an interrupted run and its resumption (see predictors.train).
 # The memory settings are among them: a run saved before they existed resumes, and a resumed
@@ -58,7 +61,8 @@ class TrainConfig:
         device: ``"auto"`` (CUDA when available, else CPU), ``"cpu"``, ``"cuda"``, ``"cuda:1"``.
         checkpoint_dir: Where ``last.pt`` / ``best.pt`` go (``None``: nothing written).
         mc_samples: MC-dropout samples for the forecast's uncertainty (0: none).
-        loss: ``"mae"`` (L1) or ``"mse"``, on the scaled counts.
+        loss: ``"mae"`` (L1) or ``"mse"`` on the scaled counts, or ``"poisson"`` (the
+            Poisson NLL of the counts); :mod:`predictors.losses`.
         aux_weight: Weight of a model's ``aux_loss`` (e.g. TDTGCN's embedding reconstruction).
         std_weight: Weight of the Gaussian NLL that trains a model's ``std`` (0: not trained).
         progress: Show a progress bar (``None``: only when stderr is a terminal).
@@ -121,8 +125,10 @@ class TrainConfig:
             w = getattr(self, label)
             if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 <= w < math.inf:
                 raise ValueError(f"TrainConfig.{label} must be a number >= 0, got {w!r}")
-        if self.loss not in ("mae", "mse"):
-            raise ValueError(f"TrainConfig.loss must be 'mae' or 'mse', got {self.loss!r}")
+        if self.loss not in POINT_LOSSES:
+            raise ValueError(
+                f"TrainConfig.loss must be one of {', '.join(POINT_LOSSES)}, got {self.loss!r}"
+            )
         if not isinstance(self.device, str) or not self.device.startswith(_DEVICE_PREFIXES):
             raise ValueError(
                 f"TrainConfig.device must be 'auto', 'cpu' or 'cuda[:N]', got {self.device!r}"

@@ -2,9 +2,10 @@
 
 ``python -m benchmarks.studies.forecast_level [--maps small middle large] [--seeds 10 11]
 [--load moderate] [--predictors historical-average CHECKPOINT.pt ...] [--horizon 10]
-[--stride 4] [--json OUT]`` builds each preset scenario, fits each predictor named on 7 days of
-the scenario's past (a ``.pt`` path is loaded instead, as ``hybrid-km`` would use it;
-``flow-oracle`` reads the scenario's wave flow, the privileged bound), and
+[--stride 4] [--train-loss mse] [--json OUT]`` builds each preset scenario, fits each
+predictor named on 7 days of the scenario's past (a ``.pt`` path is loaded instead, as
+``hybrid-km`` would use it; ``flow-oracle`` reads the scenario's wave flow, the privileged
+bound), and
 forecasts every ``stride``-th frame of the episode, while tasks are being published, from the
 frames before it. Per map, seed and
 predictor it prints the mean true and predicted task count per sector over the next ``horizon``
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks.cli_args import TRAIN_LOSSES
 from predictors.metrics import wmape
 
 HISTORY_DAYS = 7.0
@@ -76,9 +78,16 @@ def level_stats(truth: np.ndarray, predicted: np.ndarray) -> dict[str, float]:
 
 
 def measure(
-    map_name: str, seed: int, load: str, predictor: str, horizon: int, stride: int
+    map_name: str,
+    seed: int,
+    load: str,
+    predictor: str,
+    horizon: int,
+    stride: int,
+    train_loss: str = "mse",
 ) -> dict[str, Any]:
-    """One predictor on one scenario's episode: :func:`level_stats` plus what was measured."""
+    """One predictor on one scenario's episode: :func:`level_stats` plus what was measured
+    (a learned predictor is fitted with ``train_loss``)."""
     from benchmarks.runs import FLOW_ORACLE, episode_counts, fitted_predictor
     from warehouse_env.sim.flow_forecast import FlowOracleForecaster
     from warehouse_env.sim.scenario import preset_scenario
@@ -98,7 +107,8 @@ def measure(
         oracle = FlowOracleForecaster(scenario, horizon)
         mean = np.stack([oracle.predict(whole.slice_frames(0, int(f))).mean for f in frames])
     else:
-        model, _ = fitted_predictor(predictor, past, horizon)  # as hybrid-km would get it
+        # as hybrid-km would get it
+        model, _ = fitted_predictor(predictor, past, horizon, train_loss=train_loss)
         mean, _ = model.forecasts_at(whole, frames)  # (F, sectors, model horizon)
     predicted = mean[..., :horizon].sum(axis=-1)
     truth = horizon_sums(whole.counts, frames, horizon)
@@ -107,6 +117,7 @@ def measure(
         "seed": seed,
         "load": load,
         "predictor": predictor,
+        **({"train_loss": train_loss} if train_loss != "mse" else {}),
         "horizon": horizon,
         "windows": len(frames),
         **level_stats(truth, predicted),
@@ -126,6 +137,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--horizon", type=int, default=10, help="frames summed (default 10)")
     parser.add_argument("--stride", type=int, default=4, help="forecast every N-th frame")
+    parser.add_argument(
+        "--train-loss",
+        choices=TRAIN_LOSSES,
+        default="mse",
+        help="loss a learned predictor is fitted with (default mse, as hybrid-km fits it)",
+    )
     parser.add_argument("--json", help="also write the rows to this file")
     args = parser.parse_args(argv)
     if args.horizon < 1 or args.stride < 1:
@@ -136,7 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     for map_name in args.maps:
         for seed in args.seeds:
             for name in args.predictors:
-                row = measure(map_name, seed, args.load, name, args.horizon, args.stride)
+                row = measure(
+                    map_name, seed, args.load, name, args.horizon, args.stride, args.train_loss
+                )
                 rows.append(row)
                 print(
                     f"| {map_name} | {seed} | {name} | {row['true_mean']:.3f} | "

@@ -23,7 +23,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cli_args import positive_int
+from benchmarks.cli_args import TRAIN_LOSSES, positive_int
 from benchmarks.tables.formatting import Cell, markdown_table
 from benchmarks.tables.render import provenance_note, rows_of
 from benchmarks.tables.store import ResultsStore
@@ -54,8 +54,8 @@ def plan(
     it ships) and MAE with the slots (the cells stored before the option say no loss, and were
     MAE fits).
     """
-    if train_loss not in (None, "mae", "mse"):
-        raise ValueError(f"train_loss must be 'mae' or 'mse'; got {train_loss!r}")
+    if train_loss is not None and train_loss not in TRAIN_LOSSES:
+        raise ValueError(f"train_loss must be one of {', '.join(TRAIN_LOSSES)}; got {train_loss!r}")
     loss = train_loss or ("mse" if floor == "dwell" else "mae")
     from benchmarks.tables.cells import flow_fields, simulate_cell
 
@@ -154,7 +154,7 @@ def main() -> None:
     )
     parser.add_argument(
         "--train-loss",
-        choices=("mae", "mse"),
+        choices=TRAIN_LOSSES,
         default=None,
         help="a learned predictor's loss (default: mse on the dwell floor, mae with the slots)",
     )

@@ -45,7 +45,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cli_args import add_traffic_arg, positive_int, positive_seconds
+from benchmarks.cli_args import TRAIN_LOSSES, add_traffic_arg, positive_int, positive_seconds
 from benchmarks.tables.ablation import plan_table6, render_table6
 from benchmarks.tables.cells import flow_fields, map_fields, prepare_maps, traffic_fields
 from benchmarks.tables.headroom import plot_table5, render_table5
@@ -170,10 +170,10 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument("--horizons", type=int, nargs="+", help="Table III horizons, frames")
     parser.add_argument(
         "--train-loss",
-        choices=("mae", "mse"),
+        choices=TRAIN_LOSSES,
         help="loss of the hybrid-km predictor trained on each scenario's past (default mse: the "
-        "mean, which pre-scheduling acts on; mae, the paper's, fits the median; Table II keeps "
-        "mae)",
+        "mean, which pre-scheduling acts on; poisson, the Poisson NLL of the counts, a mean too; "
+        "mae, the paper's, fits the median; Table II keeps mae)",
     )
     parser.add_argument(
         "--flow",

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli_args import TRAIN_LOSSES
 from benchmarks.labels import agent_name, policy_label
 from benchmarks.tables.ablation import plan_table6
 from benchmarks.tables.cells import checkpoint_path, flow_fields
@@ -114,8 +115,11 @@ class Scale:
                 raise ValueError(f"Scale.{name} must be >= 1, got {getattr(self, name)}")
         for load in (self.load, *self.loads):
             check_load(load)
-        if self.train_loss not in ("mae", "mse"):
-            raise ValueError(f"Scale.train_loss must be 'mae' or 'mse', got {self.train_loss!r}")
+        if self.train_loss not in TRAIN_LOSSES:
+            raise ValueError(
+                f"Scale.train_loss must be one of {', '.join(TRAIN_LOSSES)}, got "
+                f"{self.train_loss!r}"
+            )
         check_flow(self.flow)
         if self.first_seed < 0:
             raise ValueError(f"Scale.first_seed must be >= 0, got {self.first_seed}")

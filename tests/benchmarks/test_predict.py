@@ -241,3 +241,19 @@ def test_predict_cli__defaults_follow_table2s_converged_protocol() -> None:
     default = _parser().parse_args(["predict", "--dataset", "synthetic-bb"])
     assert (default.epochs, default.patience, default.max_windows) == (200, 8, 4000)
     assert default.time_budget_s == 1800.0
+    assert default.loss == "mae"  # Table II keeps the paper's loss
+
+
+def test_predict_cli__loss_trains_the_learned_models_and_is_saved(tmp_path) -> None:
+    args = _parser().parse_args(
+        [
+            "predict", "--dataset", "synthetic-bb", "--days", "1", "--models", "stgcn",
+            "--epochs", "1", "--max-windows", "32", "--max-eval-windows", "50",
+            "--loss", "poisson", "--out", str(tmp_path),
+        ]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["settings"]["loss"] == "poisson"
+    checkpoint = torch.load(tmp_path / "checkpoints" / "stgcn" / "best.pt", weights_only=False)
+    assert checkpoint["config"]["loss"] == "poisson"

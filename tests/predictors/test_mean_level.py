@@ -52,3 +52,8 @@ def test_mae_predictor__forecasts_below_the_mean_of_sparse_counts(flow) -> None:
     counts = np.asarray(flow.counts)
     assert np.median(counts) < counts.mean()  # sparse: the median is below the mean
     assert _level(flow, "mae") < _level(flow, "mse")  # measured 0.87 against 0.98
+
+
+@pytest.mark.slow
+def test_poisson_predictor__mean_level_on_held_out_flow_is_within_10_percent(flow) -> None:  # type: ignore[no-untyped-def]
+    assert abs(_level(flow, "poisson") - 1.0) <= 0.10

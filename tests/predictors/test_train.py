@@ -6,6 +6,7 @@ STGCN and Graph WaveNet, so the trainer is tested on its own.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -212,7 +213,7 @@ def test_train__tiny_model_overfits_a_tiny_batch(small_data) -> None:
 def test_train_config__bad_values_are_refused() -> None:
     with pytest.raises(ValueError, match=r"TrainConfig\.lr must be a number > 0"):
         TrainConfig(lr=0.0)
-    with pytest.raises(ValueError, match="loss must be 'mae' or 'mse'"):
+    with pytest.raises(ValueError, match="loss must be one of mae, mse, poisson"):
         TrainConfig(loss="huber")
     with pytest.raises(ValueError, match=r"TrainConfig\.epochs must be an integer > 0"):
         TrainConfig(epochs=0)
@@ -230,3 +231,15 @@ def test_train__time_budget_stops_before_the_next_epoch_and_says_so() -> None:
     assert report.epochs == 1 and report.out_of_time and not report.stopped_early
     with pytest.raises(ValueError, match=r"TrainConfig\.time_budget_s must be"):
         TrainConfig(time_budget_s=0.0)
+
+
+def test_train__poisson_loss_fits_reproducibly_and_reports_the_nll(small_data) -> None:
+    a = predictors.make("tiny", epochs=2, seed=3, loss="poisson", **FAST)
+    b = predictors.make("tiny", epochs=2, seed=3, loss="poisson", **FAST)
+    report = a.fit(small_data)
+    b.fit(small_data)
+    # The validation loss is a Poisson NLL of counts: finite and above 0 (each term is
+    # rate - y ln rate + ln y!, at least 0 for integer counts up to rounding).
+    assert all(math.isfinite(v) and v > 0 for v in report.val_loss)
+    np.testing.assert_array_equal(a.predict(small_data).mean, b.predict(small_data).mean)
+    assert (a.predict(small_data).mean >= 0).all()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -63,3 +64,26 @@ def test_main__the_flow_oracle_forecasts_the_sums_closer_than_the_calendar(
     oracle = by_name["flow-oracle"]
     assert 0.9 < oracle["level"] < 1.1
     assert oracle["wmape"] < 0.5 * by_name["historical-average"]["wmape"]
+
+
+def test_main__train_loss_reaches_the_fit_and_the_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import benchmarks.runs
+    import predictors
+
+    losses: list[str] = []
+
+    def fake_fit(predictor: str, past: Any, horizon: int, **kwargs: str) -> tuple[object, str]:
+        losses.append(kwargs["train_loss"])
+        model = predictors.make("zero")
+        model.fit(past)
+        return model, "fake"
+
+    monkeypatch.setattr(benchmarks.runs, "fitted_predictor", fake_fit)
+    out = tmp_path / "level.json"
+    argv = ["--maps", "small", "--seeds", "0", "--predictors", "zero", "--stride", "200",
+            "--train-loss", "poisson", "--json", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert losses == ["poisson"]
+    assert json.loads(out.read_text())[0]["train_loss"] == "poisson"
