@@ -1,9 +1,10 @@
 """Task-flow predictors behind one interface (DESIGN 5).
 
 ``predictors.make(name, **config)`` builds one of :func:`available` (the statistical baselines
-``zero``, ``last-value``, ``historical-average``, ``seasonal-naive`` and the learned ``stgcn``,
-``graph-wavenet``); every predictor has ``fit(dataset, config)``, ``predict(history) ->
-Forecast``, ``save(path)`` and ``load(path)``; ``predictors.load(path)`` reads any checkpoint.
+``zero``, ``last-value``, ``moving-average``, ``historical-average``, ``seasonal-naive`` and the
+learned ``stgcn``, ``graph-wavenet``); every predictor has ``fit(dataset, config)``,
+``predict(history) -> Forecast``, ``save(path)`` and ``load(path)``; ``predictors.load(path)``
+reads any checkpoint.
 
 The ``Forecast`` they return lives in ``warehouse_env.types`` so that ``allocators`` never needs
 to import this package. Modules: :mod:`predictors.data` (loading, split, windows),

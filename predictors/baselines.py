@@ -3,6 +3,9 @@
 * ``zero``: always 0 tasks. On sparse counts it scores a deceptively low MAE (most sector-frames
   hold no task) but its WMAPE is exactly 1; always report WMAPE too.
 * ``last-value``: the counts of the latest frame, repeated over the horizon.
+* ``moving-average``: the mean count of the latest ``frames`` frames (12, the learned models'
+  input), repeated over the horizon: the recent rate, the reference of what a learned model
+  adds beyond it (``last-value`` is its one-frame case).
 * ``historical-average``: the mean count of the training part per sector and calendar bin. A
   bin with no training frame falls back to the same time of day over all days, then to the
   sector's mean.
@@ -261,6 +264,40 @@ class LastValue(StatisticalPredictor):
     def _means(self, dataset: TaskFlowDataset, frames: np.ndarray) -> np.ndarray:
         last = dataset.counts[frames - 1].astype(np.float64)  # (W, N)
         return np.repeat(last[:, None, :], self.horizon, axis=1)
+
+
+class MovingAverage(StatisticalPredictor):
+    """The mean count of the latest ``frames`` complete frames, repeated over the horizon.
+
+    Args:
+        horizon: Frames forecast.
+        frames: Frames averaged (``>= 1``; 12 by default, the learned models' input length).
+    """
+
+    name = "moving-average"
+
+    def __init__(self, horizon: int = HORIZON, frames: int = INPUT_FRAMES) -> None:
+        super().__init__(horizon)
+        if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
+            raise ValueError(f"moving-average: frames must be an integer >= 1, got {frames!r}")
+        self.input_frames = int(frames)
+
+    def describe(self) -> str:
+        """What it averages, e.g. ``"the mean of the latest 12 frames"``."""
+        return f"the mean of the latest {self.input_frames} frames"
+
+    def _means(self, dataset: TaskFlowDataset, frames: np.ndarray) -> np.ndarray:
+        k = self.input_frames
+        if frames.size == 0:
+            return np.zeros((0, self.horizon, dataset.num_sectors))
+        lo, hi = int(frames.min()) - k, int(frames.max())  # only the frames it reads
+        counts = np.asarray(dataset.counts[lo:hi], dtype=np.float64)
+        cumulative = np.vstack([np.zeros((1, counts.shape[1])), np.cumsum(counts, axis=0)])
+        mean = (cumulative[frames - lo] - cumulative[frames - k - lo]) / k  # (W, N)
+        return np.repeat(mean[:, None, :], self.horizon, axis=1)
+
+    def config_dict(self) -> dict[str, Any]:
+        return {"horizon": self.horizon, "frames": self.input_frames}
 
 
 class SeasonalNaive(StatisticalPredictor):

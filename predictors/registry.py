@@ -1,9 +1,9 @@
 """The predictor registry: ``make(name, **config)``, ``available()``, ``register``, ``load``.
 
-Built in: the statistical baselines ``zero``, ``last-value``, ``historical-average``,
-``seasonal-naive``, the privileged reference ``flow-oracle`` (the waves in progress of a
-synthetic data set's generator, :mod:`predictors.flow_oracle`), and the learned ``stgcn``,
-``graph-wavenet`` and ``tdtgcn`` (imported
+Built in: the statistical baselines ``zero``, ``last-value``, ``moving-average``,
+``historical-average``, ``seasonal-naive``, the privileged reference ``flow-oracle`` (the
+waves in progress of a synthetic data set's generator, :mod:`predictors.flow_oracle`), and the
+learned ``stgcn``, ``graph-wavenet`` and ``tdtgcn`` (imported
 lazily, on first ``make``, from ``predictors.stgcn`` / ``predictors.graph_wavenet`` /
 ``predictors.tdtgcn``), the paper's other Table II backbones ``ddstgcn``, ``stsgcn`` and
 ``d2stgnn`` (``predictors.ddstgcn`` / ``.stsgcn`` / ``.d2stgnn``, also lazy), plus a ``+embed``
@@ -188,6 +188,7 @@ EMBEDDED = {
 
 register("zero", _baseline("ZeroPredictor"))
 register("last-value", _baseline("LastValue"))
+register("moving-average", _baseline("MovingAverage"))
 register("historical-average", _baseline("HistoricalAverage"))
 register("seasonal-naive", _baseline("SeasonalNaive"))
 register("flow-oracle", _flow_oracle)

@@ -11,7 +11,7 @@ from warehouse_env.flow.formats import TaskFlowDataset
 
 FRAME_S = 600.0  # 10-minute frames: 144 per day, so a few days stay tiny
 DAY = 144
-BASELINES = ("zero", "last-value", "historical-average", "seasonal-naive")
+BASELINES = ("zero", "last-value", "moving-average", "historical-average", "seasonal-naive")
 
 
 def _daily(days: int = 4, sectors: int = 2) -> TaskFlowDataset:
@@ -39,6 +39,23 @@ def test_last_value__repeats_the_latest_frame() -> None:
     forecast = model.predict(history)
     assert forecast.mean.tolist() == [[3.0] * 15, [6.0] * 15]
     assert forecast.frame == 100 and forecast.frame_s == FRAME_S
+
+
+def test_moving_average__repeats_the_mean_of_the_latest_frames() -> None:
+    data = _daily()
+    model = predictors.make("moving-average", frames=4)
+    model.fit(data)
+    # frames 96..99 of the day hold 0, 1, 2, 3 (t % 6): mean 1.5 in sector 0, 3.0 in sector 1
+    forecast = model.predict(data.slice_frames(0, 100))
+    assert forecast.mean.tolist() == [[1.5] * 15, [3.0] * 15]
+    assert model.input_frames == 4 and model.describe() == "the mean of the latest 4 frames"
+    default = predictors.make("moving-average")
+    default.fit(data)  # 12 frames: two whole cycles of 0..5, mean 2.5 and 5.0
+    assert default.predict(data.slice_frames(0, 100)).mean[:, 0].tolist() == [2.5, 5.0]
+    batched = model.predict_at(data, [100, 103])  # the batched form reads the same frames
+    assert batched[:, 0, 0].tolist() == [1.5, 3.0]  # 103: frames 99..102 hold 3, 4, 5, 0
+    with pytest.raises(ValueError, match="frames must be an integer >= 1"):
+        predictors.make("moving-average", frames=0)
 
 
 def test_seasonal_naive__a_daily_series_is_forecast_exactly() -> None:

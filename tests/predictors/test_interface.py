@@ -58,7 +58,7 @@ def _make(name: str, **extra: object) -> predictors.Predictor:
 
 def test_registry__lists_every_builtin_and_refuses_unknown_names() -> None:
     names = set(predictors.available())
-    assert {"zero", "last-value", "historical-average", "seasonal-naive"} <= names
+    assert {"zero", "last-value", "moving-average", "historical-average", "seasonal-naive"} <= names
     assert {"stgcn", "graph-wavenet", "tdtgcn", "stgcn+embed", "graph-wavenet+embed"} <= names
     for backbone in ("ddstgcn", "stsgcn", "d2stgnn"):
         assert {backbone, f"{backbone}+embed"} <= names

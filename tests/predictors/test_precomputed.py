@@ -29,7 +29,16 @@ def fitted(name: str, data: TaskFlowDataset) -> predictors.Predictor:
 
 
 @pytest.mark.parametrize(
-    "name", ["historical-average", "last-value", "seasonal-naive", "zero", "stgcn", "tdtgcn"]
+    "name",
+    [
+        "historical-average",
+        "last-value",
+        "moving-average",
+        "seasonal-naive",
+        "zero",
+        "stgcn",
+        "tdtgcn",
+    ],
 )
 def test_forecasts_at__equals_predict_on_each_prefix(name: str, data: TaskFlowDataset) -> None:
     model = fitted(name, data)
