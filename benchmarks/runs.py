@@ -348,9 +348,11 @@ def fitted_predictor(
     train_epochs: int = 2,
     progress: bool = False,
     train_loss: str = "mse",
+    options: dict[str, Any] | None = None,
 ) -> tuple[Any, str]:
     """The predictor hybrid-km forecasts with: a checkpoint loaded, or a registered name fitted
     on ``past`` (a learned one for ``train_epochs`` with ``train_loss``); and where it came from.
+    ``options`` are more ``predictors.make`` keywords (e.g. ``input_frames``), for any predictor.
 
     Raises:
         ValueError: It forecasts fewer than ``horizon`` frames.
@@ -368,7 +370,9 @@ def fitted_predictor(
             "progress": progress,
             "loss": train_loss,
         }
-        model = predictors.make(predictor, **training_options(predictor, fit_options))
+        model = predictors.make(
+            predictor, **training_options(predictor, fit_options), **(options or {})
+        )
         model.fit(past)
         days = past.num_frames * past.interval_s / 86400.0
         source = f"fitted on {days:g} days of the scenario's past"

@@ -104,8 +104,9 @@ class FitReport:
         name: Predictor name.
         epochs: Epochs run in all (0 for statistical predictors), resumed ones included.
         best_epoch: Epoch (1-based) of the kept weights; 0 for statistical predictors.
-        train_loss: Mean training loss per epoch (scaled space).
-        val_loss: Validation loss per epoch (scaled space).
+        train_loss: Mean training loss per epoch (``TrainConfig.loss``: MAE or MSE of the
+            scaled counts, or the Poisson NLL of the counts).
+        val_loss: Validation loss per epoch, in the same terms.
         seconds_per_epoch: Wall time of each epoch run in this call.
         num_parameters: Trainable parameters (0 for statistical predictors).
         stopped_early: Whether early stopping ended training.

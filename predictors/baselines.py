@@ -3,8 +3,8 @@
 * ``zero``: always 0 tasks. On sparse counts it scores a deceptively low MAE (most sector-frames
   hold no task) but its WMAPE is exactly 1; always report WMAPE too.
 * ``last-value``: the counts of the latest frame, repeated over the horizon.
-* ``moving-average``: the mean count of the latest ``frames`` frames (12, the learned models'
-  input), repeated over the horizon: the recent rate, the reference of what a learned model
+* ``moving-average``: the mean count of the latest ``input_frames`` frames (12, the learned
+  models' input), repeated over the horizon: the recent rate, the reference of what a learned model
   adds beyond it (``last-value`` is its one-frame case).
 * ``historical-average``: the mean count of the training part per sector and calendar bin. A
   bin with no training frame falls back to the same time of day over all days, then to the
@@ -68,6 +68,7 @@ __all__ = [
     "CalendarBins",
     "HistoricalAverage",
     "LastValue",
+    "MovingAverage",
     "SeasonalNaive",
     "StatisticalPredictor",
     "ZeroPredictor",
@@ -267,20 +268,22 @@ class LastValue(StatisticalPredictor):
 
 
 class MovingAverage(StatisticalPredictor):
-    """The mean count of the latest ``frames`` complete frames, repeated over the horizon.
+    """The mean count of the latest ``input_frames`` complete frames, repeated over the horizon.
 
     Args:
         horizon: Frames forecast.
-        frames: Frames averaged (``>= 1``; 12 by default, the learned models' input length).
+        input_frames: Frames averaged (``>= 1``; 12 by default, the learned models' input
+            length, and named as theirs).
     """
 
     name = "moving-average"
 
-    def __init__(self, horizon: int = HORIZON, frames: int = INPUT_FRAMES) -> None:
+    def __init__(self, horizon: int = HORIZON, input_frames: int = INPUT_FRAMES) -> None:
         super().__init__(horizon)
-        if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
-            raise ValueError(f"moving-average: frames must be an integer >= 1, got {frames!r}")
-        self.input_frames = int(frames)
+        k = input_frames
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValueError(f"moving-average: input_frames must be an integer >= 1, got {k!r}")
+        self.input_frames = int(k)
 
     def describe(self) -> str:
         """What it averages, e.g. ``"the mean of the latest 12 frames"``."""
@@ -297,7 +300,7 @@ class MovingAverage(StatisticalPredictor):
         return np.repeat(mean[:, None, :], self.horizon, axis=1)
 
     def config_dict(self) -> dict[str, Any]:
-        return {"horizon": self.horizon, "frames": self.input_frames}
+        return {"horizon": self.horizon, "input_frames": self.input_frames}
 
 
 class SeasonalNaive(StatisticalPredictor):

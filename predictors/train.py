@@ -31,7 +31,7 @@ then ``loss(mean, y) + aux_weight * aux_loss + std_weight * NLL(y | mean.detach(
 NLL is the Gaussian negative log-likelihood; the mean is detached there so that the point
 forecast is trained by the chosen loss alone and the NLL term shapes only the spread. The
 reported training loss and the validation loss (early stopping) are ``loss(mean, y)`` alone, so
-they compare across models.
+they compare across models trained with the same loss (:mod:`predictors.losses`).
 """
 
 from __future__ import annotations

@@ -41,7 +41,7 @@ ENV_IDS = {
     "residual-ppo": "warehouse_env/PreScheduleSectors-v0",
     "maskable-ppo": "warehouse_env/PreSchedule-v0",
 }
-FORECASTS = ("none", "historical-average", "oracle")
+FORECASTS = ("none", "historical-average", "moving-average", "oracle")
 Observation = dict[str, np.ndarray]
 
 

@@ -2,10 +2,10 @@
 
 ``python -m benchmarks.studies.forecast_level [--maps small middle large] [--seeds 10 11]
 [--load moderate] [--predictors historical-average CHECKPOINT.pt ...] [--horizon 10]
-[--stride 4] [--train-loss mse] [--json OUT]`` builds each preset scenario, fits each
-predictor named on 7 days of the scenario's past (a ``.pt`` path is loaded instead, as
-``hybrid-km`` would use it; ``flow-oracle`` reads the scenario's wave flow, the privileged
-bound), and
+[--stride 4] [--train-loss mse] [--predictor-option KEY=VALUE] [--json OUT]`` builds each
+preset scenario, fits each predictor named on 7 days of the scenario's past (a ``.pt`` path is
+loaded instead, as ``hybrid-km`` would use it; ``flow-oracle`` reads the scenario's wave flow,
+the privileged bound), and
 forecasts every ``stride``-th frame of the episode, while tasks are being published, from the
 frames before it. Per map, seed and
 predictor it prints the mean true and predicted task count per sector over the next ``horizon``
@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from benchmarks.cli_args import TRAIN_LOSSES
+from benchmarks.simulate import parse_options
 from predictors.metrics import wmape
 
 HISTORY_DAYS = 7.0
@@ -85,9 +86,11 @@ def measure(
     horizon: int,
     stride: int,
     train_loss: str = "mse",
+    options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One predictor on one scenario's episode: :func:`level_stats` plus what was measured
-    (a learned predictor is fitted with ``train_loss``)."""
+    (a learned predictor is fitted with ``train_loss``; ``options`` are more
+    ``predictors.make`` keywords)."""
     from benchmarks.runs import FLOW_ORACLE, episode_counts, fitted_predictor
     from warehouse_env.sim.flow_forecast import FlowOracleForecaster
     from warehouse_env.sim.scenario import preset_scenario
@@ -108,7 +111,9 @@ def measure(
         mean = np.stack([oracle.predict(whole.slice_frames(0, int(f))).mean for f in frames])
     else:
         # as hybrid-km would get it
-        model, _ = fitted_predictor(predictor, past, horizon, train_loss=train_loss)
+        model, _ = fitted_predictor(
+            predictor, past, horizon, train_loss=train_loss, options=options
+        )
         mean, _ = model.forecasts_at(whole, frames)  # (F, sectors, model horizon)
     predicted = mean[..., :horizon].sum(axis=-1)
     truth = horizon_sums(whole.counts, frames, horizon)
@@ -118,6 +123,7 @@ def measure(
         "load": load,
         "predictor": predictor,
         **({"train_loss": train_loss} if train_loss != "mse" else {}),
+        **({"options": dict(options)} if options else {}),
         "horizon": horizon,
         "windows": len(frames),
         **level_stats(truth, predicted),
@@ -143,10 +149,21 @@ def main(argv: list[str] | None = None) -> int:
         default="mse",
         help="loss a learned predictor is fitted with (default mse, as hybrid-km fits it)",
     )
+    parser.add_argument(
+        "--predictor-option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a predictors.make keyword for every predictor named, repeatable: e.g. "
+        "input_frames=24 (the window of a learned model or of moving-average)",
+    )
     parser.add_argument("--json", help="also write the rows to this file")
     args = parser.parse_args(argv)
     if args.horizon < 1 or args.stride < 1:
         parser.error("--horizon and --stride must be at least 1")
+    try:
+        options = parse_options(args.predictor_option)
+    except ValueError as err:
+        parser.error(str(err).replace("--option", "--predictor-option"))
     rows = []
     print("| map | seed | predictor | true | predicted | level | WMAPE | correlation |")
     print("|:---|---:|:---|---:|---:|---:|---:|---:|")
@@ -154,7 +171,14 @@ def main(argv: list[str] | None = None) -> int:
         for seed in args.seeds:
             for name in args.predictors:
                 row = measure(
-                    map_name, seed, args.load, name, args.horizon, args.stride, args.train_loss
+                    map_name,
+                    seed,
+                    args.load,
+                    name,
+                    args.horizon,
+                    args.stride,
+                    args.train_loss,
+                    options,
                 )
                 rows.append(row)
                 print(

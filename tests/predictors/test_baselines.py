@@ -43,7 +43,7 @@ def test_last_value__repeats_the_latest_frame() -> None:
 
 def test_moving_average__repeats_the_mean_of_the_latest_frames() -> None:
     data = _daily()
-    model = predictors.make("moving-average", frames=4)
+    model = predictors.make("moving-average", input_frames=4)
     model.fit(data)
     # frames 96..99 of the day hold 0, 1, 2, 3 (t % 6): mean 1.5 in sector 0, 3.0 in sector 1
     forecast = model.predict(data.slice_frames(0, 100))
@@ -54,8 +54,33 @@ def test_moving_average__repeats_the_mean_of_the_latest_frames() -> None:
     assert default.predict(data.slice_frames(0, 100)).mean[:, 0].tolist() == [2.5, 5.0]
     batched = model.predict_at(data, [100, 103])  # the batched form reads the same frames
     assert batched[:, 0, 0].tolist() == [1.5, 3.0]  # 103: frames 99..102 hold 3, 4, 5, 0
-    with pytest.raises(ValueError, match="frames must be an integer >= 1"):
-        predictors.make("moving-average", frames=0)
+    with pytest.raises(ValueError, match="input_frames must be an integer >= 1"):
+        predictors.make("moving-average", input_frames=0)
+
+
+def test_moving_average__reads_unsorted_frames_and_the_first_possible_one() -> None:
+    data = _daily()
+    model = predictors.make("moving-average", input_frames=5)
+    model.fit(data)
+    frames = [103, 5, 50]  # unsorted; 5 is the first frame with 5 frames of history
+    batched = model.predict_at(data, frames)
+    for k, f in enumerate(frames):
+        expected = np.asarray(data.counts[f - 5 : f], dtype=np.float64).mean(axis=0)
+        np.testing.assert_allclose(batched[k], np.repeat(expected[None], 15, axis=0))
+    with pytest.raises(ValueError, match="needs 5"):
+        model.predict_at(data, [4])
+
+
+def test_moving_average__checkpoint_keeps_its_window(tmp_path) -> None:
+    data = _daily(days=3, sectors=3)
+    model = predictors.make("moving-average", input_frames=5)
+    model.fit(data)
+    model.save(tmp_path / "ma.pt")
+    loaded = predictors.load(tmp_path / "ma.pt")
+    assert loaded.input_frames == 5
+    np.testing.assert_array_equal(
+        loaded.predict_at(data, [100, 7]), model.predict_at(data, [100, 7])
+    )
 
 
 def test_seasonal_naive__a_daily_series_is_forecast_exactly() -> None:

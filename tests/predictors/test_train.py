@@ -6,7 +6,6 @@ STGCN and Graph WaveNet, so the trainer is tested on its own.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -233,13 +232,32 @@ def test_train__time_budget_stops_before_the_next_epoch_and_says_so() -> None:
         TrainConfig(time_budget_s=0.0)
 
 
-def test_train__poisson_loss_fits_reproducibly_and_reports_the_nll(small_data) -> None:
+def test_train__poisson_loss_fits_reproducibly_and_reports_the_nll(small_data, monkeypatch) -> None:
+    import predictors.train as train_module
+    from predictors.losses import make_point_loss
+
+    kinds: list[str] = []
+    real_loss_fn = train_module._loss_fn
+
+    def spy(kind, data):  # type: ignore[no-untyped-def]
+        kinds.append(kind)
+        return real_loss_fn(kind, data)
+
+    monkeypatch.setattr(train_module, "_loss_fn", spy)
     a = predictors.make("tiny", epochs=2, seed=3, loss="poisson", **FAST)
     b = predictors.make("tiny", epochs=2, seed=3, loss="poisson", **FAST)
     report = a.fit(small_data)
     b.fit(small_data)
-    # The validation loss is a Poisson NLL of counts: finite and above 0 (each term is
-    # rate - y ln rate + ln y!, at least 0 for integer counts up to rounding).
-    assert all(math.isfinite(v) and v > 0 for v in report.val_loss)
+    assert kinds and set(kinds) == {"poisson"}  # the trainer and its validation asked for it
     np.testing.assert_array_equal(a.predict(small_data).mean, b.predict(small_data).mean)
-    assert (a.predict(small_data).mean >= 0).all()
+    # The reported validation loss is the Poisson NLL of the validation windows' counts.
+    assert isinstance(a, NeuralPredictor) and a.model is not None and a.scaler is not None
+    data = prepare(small_data, max_windows=128, max_val_windows=128)
+    loss = make_point_loss("poisson", a.scaler.mean[:, 0], a.scaler.std[:, 0])
+    x, y = (torch.stack(t) for t in zip(*data.windows("val"), strict=True))
+    a.model.eval()
+    with torch.no_grad():
+        nll = float(loss(a.model(x), y))
+    assert report.val_loss[report.best_epoch - 1] == pytest.approx(nll, rel=1e-4)
+    mse = predictors.make("tiny", epochs=2, seed=3, loss="mse", **FAST).fit(small_data)
+    assert report.val_loss != mse.val_loss

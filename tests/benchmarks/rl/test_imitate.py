@@ -38,3 +38,25 @@ def test_collect__labels_every_frame_with_the_teachers_action() -> None:
     observations, labels = imitate.collect(env, [5], None, np.random.default_rng(0))
     assert len(labels) == len(observations["quota"]) > 0
     assert all(label.shape == (6,) and label.min() >= 0 and label.max() <= 4 for label in labels)
+
+
+def test_make_env__moving_average_forecast_is_the_recent_rate_of_the_episode() -> None:
+    from benchmarks.rl.agents import make_env
+
+    settings = {
+        "kind": "residual-ppo",
+        "env": {"tasks": 40, "arrival_window_s": 300.0, "floor": "dwell"},
+        "forecast": "moving-average",
+    }
+    env = make_env(settings)
+    obs, _ = env.reset(seed=5)
+    for _ in range(3):
+        obs, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.int64))
+    predictor = env.predictor  # type: ignore[attr-defined]
+    assert predictor._model.name == "moving-average" and predictor._model.input_frames == 12
+    history = env.history()  # type: ignore[attr-defined]  # what the forecast was made from
+    # (λ,) the mean of the latest 12 frames, in the observation's count units
+    expected = np.asarray(history.counts[-12:], dtype=np.float64).mean(axis=0) / env.scale  # type: ignore[attr-defined]
+    assert expected.sum() > 0  # the test reads a busy stretch, not zeros
+    np.testing.assert_allclose(obs["forecast_mean"][:, 0], expected, rtol=1e-6)
+    np.testing.assert_allclose(obs["forecast_mean"][:, -1], expected, rtol=1e-6)

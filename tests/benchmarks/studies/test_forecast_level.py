@@ -87,3 +87,18 @@ def test_main__train_loss_reaches_the_fit_and_the_row(
     assert main(argv) == 0
     assert losses == ["poisson"]
     assert json.loads(out.read_text())[0]["train_loss"] == "poisson"
+
+
+def test_main__predictor_option_reaches_the_predictor_and_the_row(tmp_path: Path) -> None:
+    out = tmp_path / "level.json"
+    argv = ["--maps", "small", "--seeds", "0", "--predictors", "moving-average", "--stride",
+            "200", "--predictor-option", "input_frames=1", "--json", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    one = json.loads(out.read_text())[0]
+    assert one["options"] == {"input_frames": 1}
+    argv = ["--maps", "small", "--seeds", "0", "--predictors", "last-value", "--stride", "200",
+            "--json", str(out)]  # fmt: skip
+    assert main(argv) == 0  # a 1-frame moving average is last-value
+    assert json.loads(out.read_text())[0]["wmape"] == one["wmape"]
+    with pytest.raises(SystemExit):
+        main(["--predictor-option", "input_frames"])

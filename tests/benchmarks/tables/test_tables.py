@@ -680,7 +680,7 @@ def test_plan_table3__train_loss_mse_enters_the_training_key_checkpoint_and_row_
     assert policy_label(plain) == "hybrid-km (tdtgcn)"
     null_keys = {cell_key(c) for c in sims if c["policy"] == "null-km"}
     assert null_keys == {cell_key(c) for c in sims_mae if c["policy"] == "null-km"}  # reused
-    with pytest.raises(ValueError, match="train_loss must be 'mae' or 'mse', got 'l2'"):
+    with pytest.raises(ValueError, match="train_loss must be one of mae, mse, poisson, got 'l2'"):
         dataclasses.replace(smoke, train_loss="l2")
 
 
