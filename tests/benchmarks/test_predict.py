@@ -53,16 +53,21 @@ def test_predict_cli__json_has_every_model_and_horizon(tmp_path, capsys) -> None
     assert (tmp_path / "checkpoints" / "stgcn" / "best.pt").is_file()
 
 
-def test_predict_cli__activation_budget_splits_batches_and_says_so(tmp_path, capsys) -> None:
+def _tiny_stgcn_run(tmp_path: Path, *extra: str) -> dict:
+    """``predict`` with one STGCN epoch on a day of synthetic-bb plus ``extra``; metrics.json."""
     args = _parser().parse_args(
         [
             "predict", "--dataset", "synthetic-bb", "--days", "1", "--models", "stgcn",
             "--epochs", "1", "--max-windows", "32", "--max-eval-windows", "50",
-            "--activation-budget-mb", "0.5", "--out", str(tmp_path),
+            *extra, "--out", str(tmp_path),
         ]
     )  # fmt: skip
     assert run_predict(args) == 0
-    saved = json.loads((tmp_path / "metrics.json").read_text())
+    return json.loads((tmp_path / "metrics.json").read_text())
+
+
+def test_predict_cli__activation_budget_splits_batches_and_says_so(tmp_path, capsys) -> None:
+    saved = _tiny_stgcn_run(tmp_path, "--activation-budget-mb", "0.5")
     micro = saved["models"]["stgcn"]["micro_batch_size"]
     assert 1 <= micro < 64
     captured = capsys.readouterr()
@@ -245,15 +250,7 @@ def test_predict_cli__defaults_follow_table2s_converged_protocol() -> None:
 
 
 def test_predict_cli__loss_trains_the_learned_models_and_is_saved(tmp_path) -> None:
-    args = _parser().parse_args(
-        [
-            "predict", "--dataset", "synthetic-bb", "--days", "1", "--models", "stgcn",
-            "--epochs", "1", "--max-windows", "32", "--max-eval-windows", "50",
-            "--loss", "poisson", "--out", str(tmp_path),
-        ]
-    )  # fmt: skip
-    assert run_predict(args) == 0
-    saved = json.loads((tmp_path / "metrics.json").read_text())
+    saved = _tiny_stgcn_run(tmp_path, "--loss", "poisson")
     assert saved["settings"]["loss"] == "poisson"
     checkpoint = torch.load(tmp_path / "checkpoints" / "stgcn" / "best.pt", weights_only=False)
     assert checkpoint["config"]["loss"] == "poisson"
