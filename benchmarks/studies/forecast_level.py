@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from benchmarks.cli_args import TRAIN_LOSSES
-from benchmarks.simulate import parse_options
 from predictors.metrics import wmape
 
 HISTORY_DAYS = 7.0
@@ -160,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.horizon < 1 or args.stride < 1:
         parser.error("--horizon and --stride must be at least 1")
+    from benchmarks.simulate import parse_options  # lazy, as the other studies import it
+
     try:
         options = parse_options(args.predictor_option)
     except ValueError as err:
