@@ -9,7 +9,8 @@ lazily, on first ``make``, from ``predictors.stgcn`` / ``predictors.graph_wavene
 ``d2stgnn`` (``predictors.ddstgcn`` / ``.stsgcn`` / ``.d2stgnn``, also lazy), plus a ``+embed``
 variant of every backbone (``stgcn+embed``, ``graph-wavenet+embed``, ``ddstgcn+embed``, ...): the
 backbone behind TDTGCN's Gaussian-kernel embedding (``predictors.embedding``; the paper's "for
-fairness").
+fairness"), and TDTGCN's ablation variants ``tdtgcn-no-fft``, ``tdtgcn-no-dwt``, ... (one
+component switched off each, :data:`TDTGCN_ABLATIONS`).
 
 ``load(path)`` reads a checkpoint, rebuilds the predictor with ``make(saved name, **saved
 config)`` and restores its fitted state; a checkpoint of a name not registered here (for example
@@ -24,7 +25,7 @@ from typing import Any
 
 from predictors.base import DatasetSignature, Predictor, read_checkpoint
 
-__all__ = ["EMBEDDED", "available", "load", "make", "register"]
+__all__ = ["EMBEDDED", "TDTGCN_ABLATIONS", "available", "load", "make", "register"]
 
 Factory = Callable[..., Predictor]
 _REGISTRY: dict[str, Factory] = {}
@@ -146,6 +147,10 @@ def _graph_wavenet_embed(**config: Any) -> Predictor:
 
 
 def _tdtgcn(**config: Any) -> Predictor:
+    return _tdtgcn_named("tdtgcn", **config)
+
+
+def _tdtgcn_named(name: str, **config: Any) -> Predictor:
     from predictors.neural import NeuralPredictor
     from predictors.tdtgcn import TDTGCN, TDTGCNConfig  # lazy
 
@@ -153,7 +158,35 @@ def _tdtgcn(**config: Any) -> Predictor:
     # pass, ~3x the forecast time) only when asked for with mc_samples=...
     if "train" not in config:
         config.setdefault("mc_samples", 0)
-    return NeuralPredictor.build("tdtgcn", TDTGCN, TDTGCNConfig, **config)
+    return NeuralPredictor.build(name, TDTGCN, TDTGCNConfig, **config)
+
+
+def _tdtgcn_without(name: str, flag: str) -> Factory:
+    """TDTGCN with one component switched off (``flag`` False), under its own name, so that an
+    ablation variant is a Table II row like any model (trained and stored by the same protocol)."""
+
+    def factory(**config: Any) -> Predictor:
+        if config.get(flag, False) is not False:
+            raise ValueError(f"{name} is TDTGCN with {flag}=False; got {flag}={config[flag]!r}")
+        return _tdtgcn_named(name, **{**config, flag: False})
+
+    return factory
+
+
+TDTGCN_ABLATIONS = {
+    f"tdtgcn-no-{flag[4:].replace('_', '-')}": flag
+    for flag in (
+        "use_fft",
+        "use_dwt",
+        "use_embedding",
+        "use_reverse_mapping",
+        "use_dgcn",
+        "use_hypergraph",
+        "use_hetero",
+    )
+}
+"""TDTGCN's ablation variants (``tdtgcn-no-fft``, ...) by the component switch each turns off
+(:data:`predictors.tdtgcn.config.ABLATION_FLAGS`, which a test keeps equal)."""
 
 
 def _lazy_neural(name: str, package: str, model: str, config: str) -> Factory:
@@ -197,6 +230,8 @@ register("graph-wavenet", _graph_wavenet)
 register("stgcn+embed", _stgcn_embed)
 register("graph-wavenet+embed", _graph_wavenet_embed)
 register("tdtgcn", _tdtgcn)
+for _name, _flag in TDTGCN_ABLATIONS.items():
+    register(_name, _tdtgcn_without(_name, _flag))
 for _name, (_package, _cls) in _MORE_BACKBONES.items():
     register(_name, _lazy_neural(_name, _package, _cls, f"{_cls}Config"))
     register(

@@ -113,6 +113,30 @@ def test_tdtgcn__ablation_flags_reach_the_model_through_make() -> None:
         predictors.make("tdtgcn", use_fourier=False)
 
 
+def test_tdtgcn_ablations__each_name_switches_off_its_one_component(tmp_path) -> None:
+    from predictors.registry import TDTGCN_ABLATIONS
+    from predictors.tdtgcn.config import ABLATION_FLAGS
+
+    assert sorted(TDTGCN_ABLATIONS.values()) == sorted(ABLATION_FLAGS)
+    assert "tdtgcn-no-fft" in TDTGCN_ABLATIONS and "tdtgcn-no-reverse-mapping" in TDTGCN_ABLATIONS
+    for name, flag in TDTGCN_ABLATIONS.items():
+        model = predictors.make(name, **SMALL["tdtgcn"])
+        assert isinstance(model, NeuralPredictor) and model.name == name
+        switches = {f: getattr(model.model_config, f) for f in ABLATION_FLAGS}
+        assert switches == {f: f != flag for f in ABLATION_FLAGS}, name
+    with pytest.raises(ValueError, match="tdtgcn-no-fft is TDTGCN with use_fft=False"):
+        predictors.make("tdtgcn-no-fft", use_fft=True)
+    # A fitted variant saves under its name and loads with its component still off.
+    data = _random(4, seed=2)
+    model = predictors.make("tdtgcn-no-dwt", epochs=1, **{**SMALL["tdtgcn"], **FAST})
+    model.fit(data)
+    model.save(tmp_path / "variant.pt")
+    loaded = predictors.load(tmp_path / "variant.pt")
+    assert isinstance(loaded, NeuralPredictor) and loaded.name == "tdtgcn-no-dwt"
+    assert loaded.model_config.use_dwt is False and loaded.model_config.use_fft is True
+    np.testing.assert_array_equal(loaded.predict(data).mean, model.predict(data).mean)
+
+
 def test_predict_cli__embed_adds_the_embedded_baselines(tmp_path, capsys) -> None:
     from benchmarks.predict import add_predict_parser, run_predict, with_embedded
 
