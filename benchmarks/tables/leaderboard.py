@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,9 +38,11 @@ from warehouse_env.world.layouts import DEFAULT_LOAD
 
 __all__ = [
     "DEFAULT_HORIZON",
+    "Disagreement",
     "PolicyGroup",
     "add_leaderboard_parser",
     "collect_rows",
+    "disagreements",
     "policy_groups",
     "rank_entries",
     "rank_policies",
@@ -136,7 +139,8 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         )
         label = policy_label(config, qualified=True)
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
-        by_policy.setdefault((*where, label), {})[pair] = row
+        runs_of = by_policy.setdefault((*where, label), {})
+        runs_of[pair] = _kept(runs_of.get(pair), row, label, pair)
         if _is_default_entry(config):
             defaults.add((*where, label))
     groups: dict[tuple[Any, ...], PolicyGroup] = {}
@@ -164,6 +168,74 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         if key in defaults:
             group.defaults.add(label)
     return [groups[k] for k in sorted(groups)]
+
+
+EPISODE_METRICS = ("mpt_min", "err", "err_pickup", "mtr")
+"""The metrics a leaderboard row shows: two cells of one label and (seed, run) must agree on
+them to be the same episode."""
+
+
+@dataclass(frozen=True)
+class Disagreement:
+    """Two stored cells of one entry and episode whose metrics differ (run at different commits,
+    say): the leaderboard keeps the one finished last and lists the pair.
+
+    Attributes:
+        label: The entry (policy label, qualified).
+        seed, run: The episode.
+        kept, dropped: ``(finished_at, git commit, MPT in minutes)`` of each cell.
+    """
+
+    label: str
+    seed: int
+    run: int
+    kept: tuple[str, str, float]
+    dropped: tuple[str, str, float]
+
+    def describe(self) -> str:
+        def cell(c: tuple[str, str, float]) -> str:
+            return f"MPT {c[2]:.4f} min (commit {c[1] or '?'}, finished {c[0] or '?'})"
+
+        return (
+            f"{self.label}, seed {self.seed} run {self.run}: kept {cell(self.kept)}, "
+            f"dropped {cell(self.dropped)}"
+        )
+
+
+def _kept(
+    old: dict[str, Any] | None, new: dict[str, Any], label: str, pair: tuple[int, int]
+) -> dict[str, Any]:
+    """The cell an entry keeps for one episode: the first, unless a later-finished one disagrees
+    on the metrics shown (:data:`EPISODE_METRICS`); a disagreement is recorded on the kept row
+    (``_disagreements``) so that the leaderboard says which cells it dropped."""
+    if old is None:
+        return new
+    shown = [(old["metrics"].get(m), new["metrics"].get(m)) for m in EPISODE_METRICS]
+    if all(a == b for a, b in shown):
+        return old
+    kept, dropped = sorted((old, new), key=lambda r: str(r.get("finished_at", "")))[::-1]
+
+    def stamp(row: dict[str, Any]) -> tuple[str, str, float]:
+        mpt = row["metrics"].get("mpt_min")
+        return (
+            str(row.get("finished_at", "")),
+            str(row.get("git_commit", ""))[:7],
+            float(mpt) if isinstance(mpt, int | float) else math.nan,
+        )
+
+    note = Disagreement(label, pair[0], pair[1], stamp(kept), stamp(dropped))
+    earlier = [*old.get("_disagreements", []), *new.get("_disagreements", [])]
+    return {**kept, "_disagreements": [*earlier, note]}
+
+
+def disagreements(groups: Sequence[PolicyGroup]) -> list[Disagreement]:
+    """Every pair of disagreeing cells the groups dropped one of (:func:`_kept`)."""
+    found: list[Disagreement] = []
+    for group in groups:
+        for runs in group.runs.values():
+            for row in runs.values():
+                found += row.get("_disagreements", [])
+    return found
 
 
 def rank_entries(group: PolicyGroup, labels: Sequence[str]) -> list[dict[str, Any]]:
@@ -370,6 +442,15 @@ def render_leaderboard(rows: Sequence[dict[str, Any]]) -> str:
             f"### {g.title}\n\n" + _policy_table(rank_entries(g, list(g.runs))) for g in legacy
         ]
         parts += _predictors_part(legacy_predictors)
+    conflicts = disagreements(groups)
+    if conflicts:
+        parts.append(
+            "## Disagreeing cells\n\n"
+            "These episodes are stored more than once under one entry with different metrics "
+            "(run at different commits, say); the tables above use the cell finished last. "
+            "Rerun the older store to make them agree.\n\n"
+            + "".join(f"- {c.describe()}\n" for c in conflicts)
+        )
     return "\n".join(parts)
 
 
@@ -399,6 +480,8 @@ def run_leaderboard(args: argparse.Namespace) -> int:
         )
     rows = collect_rows(results)
     text = render_leaderboard(rows)
+    for conflict in disagreements(policy_groups(rows)):
+        print(f"warning: cells disagree: {conflict.describe()}", file=sys.stderr)
     folder = results if results.is_dir() else results.parent
     out = Path(args.out) if args.out else folder / "LEADERBOARD.md"
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -34,6 +34,7 @@ from benchmarks.tables.formatting import fixed, markdown_table, mean_ci, plus_mi
 from benchmarks.tables.leaderboard import (
     DEFAULT_HORIZON,
     PolicyGroup,
+    disagreements,
     policy_groups,
     rank_entries,
     rank_predictors,
@@ -326,6 +327,13 @@ def render_report(
         "bound.\n"
     )
     parts += [_predictor_section(k, v) for k, v in predictors.items()] or ["No predictor runs.\n"]
+    conflicts = disagreements(groups)
+    if conflicts:
+        parts.append(
+            "## Disagreeing cells\n\nStored more than once under one entry with different "
+            "metrics; the page uses the cell finished last.\n\n"
+            + "".join(f"- {c.describe()}\n" for c in conflicts)
+        )
     return "\n".join(parts)
 
 

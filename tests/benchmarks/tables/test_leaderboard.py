@@ -80,3 +80,28 @@ def test_policy_groups__a_group_knows_its_map_load_flow_and_defaults() -> None:
         "oracle-km h=10",
     }
     assert not groups["small, heavy load, wave flow: scenarios 10-11 x runs 0"].is_default_setting
+
+
+def test_leaderboard__two_cells_of_one_episode_that_disagree_keep_the_later_and_say_so() -> None:
+    older = _sim("null-km", 1.0)
+    newer = _sim("null-km", 1.0, table="5")  # same label and episodes, another key
+    newer[0]["metrics"] = {**newer[0]["metrics"], "mpt_min": 1.5}  # seed 10 disagrees
+    older[0].update(finished_at="2026-01-01T00:00:00+00:00", git_commit="aaaaaaa111")
+    newer[0].update(finished_at="2026-02-01T00:00:00+00:00", git_commit="bbbbbbb222")
+    for rows in ([*older, *newer], [*newer, *older]):  # whichever store is read first
+        (group,) = policy_groups(rows)
+        assert group.runs["null-km"][(10, 0)]["metrics"]["mpt_min"] == 1.5
+        assert group.runs["null-km"][(11, 0)]["metrics"]["mpt_min"] == 1.0
+        text = render_leaderboard(rows)
+        listed = _section(text, "Disagreeing cells")
+        assert "null-km, seed 10 run 0: kept MPT 1.5000 min (commit bbbbbbb" in listed
+        assert "dropped MPT 1.0000 min (commit aaaaaaa" in listed
+        assert "seed 11" not in listed  # the agreeing episode is not a disagreement
+        assert "| null-km | 1.25 |" in text.replace("**", "")  # mean of 1.5 and 1.0
+
+
+def test_leaderboard__cells_that_agree_are_one_episode_without_a_note() -> None:
+    rows = [*_sim("null-km", 1.0), *_sim("null-km", 1.0, table="5")]
+    (group,) = policy_groups(rows)
+    assert len(group.runs["null-km"]) == 2
+    assert "Disagreeing cells" not in render_leaderboard(rows)
