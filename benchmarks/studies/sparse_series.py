@@ -8,11 +8,14 @@ shape. ``warehouse-bench predict --dataset FILE.npz`` then fits any model on it
 (``docs/predictors.md``, "Short, zero-heavy series"). It is an analogue, not the real data set,
 so that the number of days and the zero share can be varied one at a time.
 
-Each stop ``i`` has a level ``a_i`` (log-normal, so a few stops carry most boardings), a daily
-profile shared by all (no service from 1:00 to 5:00, a morning peak at 8:00 and an evening one at
-17:00), weekends at 60 % of weekdays, and over-dispersed counts: ``y ~ Poisson(a_i p(h) w(d) g)``
-with a gamma factor ``g`` of mean 1 and shape 2 per stop and hour. The overall level is set by
-bisection so that the expected share of zero counts is ``--zero-share``.
+Each stop ``i`` has a level ``a_i`` (log-normal with sigma :data:`LEVEL_SIGMA`, so a few stops
+carry most boardings), a daily profile shared by all (no service from 1:00 to 5:00, a morning
+peak at 8:00 and an evening one at 17:00), weekends at 60 % of weekdays, and Poisson counts
+``y ~ Poisson(c a_i p(h) w(d))``. The overall level ``c`` is set by bisection so that the
+expected share of zero counts is ``--zero-share``. The spread of the levels was chosen so that
+``historical-average`` scores about what it scored on the real data set (WMAPE 0.59 at horizon
+3): with sigma 1.2 most of the volume sits in stop-hours of 0 or 1 boarding, where even the true
+mean has a WMAPE above 1 (a zero forecast has 1), which the real data set's figures rule out.
 """
 
 from __future__ import annotations
@@ -25,8 +28,8 @@ import numpy as np
 from warehouse_env.flow.dataset import TaskFlowDataset
 from warehouse_env.flow.npz_format import save_npz
 
-GAMMA_SHAPE = 2.0
-"""Shape of the gamma factor: ``Var y = m + m^2 / 2`` for a mean ``m`` (over-dispersed)."""
+LEVEL_SIGMA = 2.4
+"""Sigma of the stops' log-normal levels (module docstring: why this value)."""
 
 
 def daily_profile() -> np.ndarray:
@@ -41,10 +44,8 @@ def daily_profile() -> np.ndarray:
 
 
 def expected_zero_share(mean: np.ndarray) -> float:
-    """The expected share of zeros of negative-binomial counts (gamma shape
-    :data:`GAMMA_SHAPE`) with these means: ``(1 + m / k)^-k`` averaged."""
-    k = GAMMA_SHAPE
-    return float(np.mean((1.0 + mean / k) ** -k))
+    """The expected share of zeros of Poisson counts with these means: ``exp(-m)`` averaged."""
+    return float(np.mean(np.exp(-mean)))
 
 
 def sparse_series(
@@ -66,7 +67,7 @@ def sparse_series(
         )
     frames = round(days * 24)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
-    level = rng.lognormal(0.0, 1.2, size=stops)  # (stops,)
+    level = rng.lognormal(0.0, LEVEL_SIGMA, size=stops)  # (stops,)
     hour = np.arange(frames) % 24
     weekend = (np.arange(frames) // 24) % 7 >= 5  # day 0 is a Monday
     shape = daily_profile()[hour] * np.where(weekend, 0.6, 1.0)  # (frames,)
@@ -79,8 +80,7 @@ def sparse_series(
         else:
             high = mid
     mean = np.sqrt(low * high) * unit
-    gamma = rng.gamma(GAMMA_SHAPE, 1.0 / GAMMA_SHAPE, size=mean.shape)
-    counts = rng.poisson(mean * gamma).astype(np.float32)  # (frames, stops)
+    counts = rng.poisson(mean).astype(np.float32)  # (frames, stops)
     name = f"bus-like-{stops}x{frames}-z{zero_share:g}-s{seed}"
     return TaskFlowDataset(
         name, counts, interval_s=3600.0, start_time=np.datetime64("2024-01-01T00:00:00")

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from benchmarks.studies.sparse_series import (
-    GAMMA_SHAPE,
     daily_profile,
     expected_zero_share,
     sparse_series,
@@ -14,10 +13,9 @@ from benchmarks.studies.sparse_series import (
 from warehouse_env.flow.npz_format import load_npz, save_npz
 
 
-def test_expected_zero_share__is_the_negative_binomial_zero_probability() -> None:
-    # k = 2: P(0) = (1 + m / 2)^-2; m = 2 gives 1/4, m = 0 gives 1.
-    assert GAMMA_SHAPE == 2.0
-    assert expected_zero_share(np.array([2.0, 0.0])) == pytest.approx((0.25 + 1.0) / 2)
+def test_expected_zero_share__is_the_poisson_zero_probability() -> None:
+    # P(0) = exp(-m): m = ln 4 gives 1/4, m = 0 gives 1.
+    assert expected_zero_share(np.array([np.log(4.0), 0.0])) == pytest.approx((0.25 + 1.0) / 2)
 
 
 def test_daily_profile__peaks_at_eight_and_has_no_night_service() -> None:
