@@ -43,6 +43,7 @@ __all__ = [
     "add_leaderboard_parser",
     "collect_rows",
     "disagreements",
+    "disagreements_section",
     "policy_groups",
     "rank_entries",
     "rank_policies",
@@ -236,6 +237,17 @@ def disagreements(groups: Sequence[PolicyGroup]) -> list[Disagreement]:
             for row in runs.values():
                 found += row.get("_disagreements", [])
     return found
+
+
+def disagreements_section(conflicts: Sequence[Disagreement]) -> str:
+    """The "Disagreeing cells" section of the leaderboard and the results page."""
+    return (
+        "## Disagreeing cells\n\n"
+        "These episodes are stored more than once under one entry with different metrics "
+        "(run at different commits, say); the tables above use the cell finished last. "
+        "Rerun the older store to make them agree.\n\n"
+        + "".join(f"- {c.describe()}\n" for c in conflicts)
+    )
 
 
 def rank_entries(group: PolicyGroup, labels: Sequence[str]) -> list[dict[str, Any]]:
@@ -444,13 +456,7 @@ def render_leaderboard(rows: Sequence[dict[str, Any]]) -> str:
         parts += _predictors_part(legacy_predictors)
     conflicts = disagreements(groups)
     if conflicts:
-        parts.append(
-            "## Disagreeing cells\n\n"
-            "These episodes are stored more than once under one entry with different metrics "
-            "(run at different commits, say); the tables above use the cell finished last. "
-            "Rerun the older store to make them agree.\n\n"
-            + "".join(f"- {c.describe()}\n" for c in conflicts)
-        )
+        parts.append(disagreements_section(conflicts))
     return "\n".join(parts)
 
 

@@ -35,6 +35,7 @@ from benchmarks.tables.leaderboard import (
     DEFAULT_HORIZON,
     PolicyGroup,
     disagreements,
+    disagreements_section,
     policy_groups,
     rank_entries,
     rank_predictors,
@@ -329,11 +330,7 @@ def render_report(
     parts += [_predictor_section(k, v) for k, v in predictors.items()] or ["No predictor runs.\n"]
     conflicts = disagreements(groups)
     if conflicts:
-        parts.append(
-            "## Disagreeing cells\n\nStored more than once under one entry with different "
-            "metrics; the page uses the cell finished last.\n\n"
-            + "".join(f"- {c.describe()}\n" for c in conflicts)
-        )
+        parts.append(disagreements_section(conflicts))
     return "\n".join(parts)
 
 
