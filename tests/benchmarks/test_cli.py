@@ -118,6 +118,36 @@ def test_cli__taskflow_writes_a_loadable_npz(
     data = load_npz(target)
     assert data.num_sectors == 6 and data.num_frames == 2880 == out["frames"]
     assert out["zero_share"] == pytest.approx(float(np.mean(data.counts == 0)))
+    assert out["adjacency_links"] is None  # the synthetic profiles carry no sector graph
+
+
+def test_cli__taskflow_preset_carries_the_layouts_sector_adjacency(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from warehouse_env.sim.scenario import lifelong_scenario
+    from warehouse_env.world.warehouse import Warehouse
+
+    target = tmp_path / "small.npz"
+    out = run_json(
+        capsys, "taskflow", "--preset", "small", "--days", "1", "--out", str(target), "--json"
+    )
+    data = load_npz(target)
+    adjacency = Warehouse.from_preset("small").sectors.adjacency
+    assert data.adjacency is not None
+    np.testing.assert_array_equal(data.adjacency, adjacency.astype(np.float32))
+    assert out["adjacency_links"] == int((adjacency > 0).sum()) > 0
+    assert out["source"] == "preset small" and data.num_frames == 2880 == out["frames"]
+    # The day before a lifelong episode starting on day 1, at the default (moderate) load.
+    scenario = lifelong_scenario("small", days=1.0, seed=0, start_day=1, load="moderate")
+    past = scenario.history(1.0)
+    np.testing.assert_array_equal(data.counts, past.counts)
+
+
+def test_cli__taskflow_preset_refuses_a_history_of_no_days(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    with pytest.raises(SystemExit, match="days > 0"):
+        main(["taskflow", "--preset", "small", "--days", "0", "--out", str(tmp_path / "x.npz")])
 
 
 def test_cli__bad_map_file_is_a_clear_error(
