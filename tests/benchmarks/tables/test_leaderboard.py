@@ -3,6 +3,12 @@ defaults; variants, other loads and the legacy flow in sections of their own."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import pytest
+
+from benchmarks.cli import main
 from benchmarks.tables.leaderboard import policy_groups, render_leaderboard
 from benchmarks.tables.store import cell_key
 
@@ -105,3 +111,20 @@ def test_leaderboard__cells_that_agree_are_one_episode_without_a_note() -> None:
     (group,) = policy_groups(rows)
     assert len(group.runs["null-km"]) == 2
     assert "Disagreeing cells" not in render_leaderboard(rows)
+
+
+def test_leaderboard_command__warns_on_stderr_of_each_disagreeing_cell(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    older = _sim("null-km", 1.0)
+    newer = _sim("null-km", 1.0, table="5")
+    newer[0]["metrics"] = {**newer[0]["metrics"], "mpt_min": 1.5}
+    older[0].update(finished_at="2026-01-01T00:00:00+00:00", git_commit="aaaaaaa111")
+    newer[0].update(finished_at="2026-02-01T00:00:00+00:00", git_commit="bbbbbbb222")
+    store = tmp_path / "results.jsonl"
+    store.write_text("".join(json.dumps(row) + "\n" for row in [*older, *newer]))
+    assert main(["leaderboard", "--results", str(tmp_path), "--out", str(tmp_path / "L.md")]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "disagree" in line]
+    assert len(warnings) == 1  # seed 11 agrees: no warning for it
+    assert "null-km, seed 10 run 0" in warnings[0] and "bbbbbbb" in warnings[0]
+    assert "Disagreeing cells" in (tmp_path / "L.md").read_text()
