@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +46,12 @@ def add_taskflow_parser(sub: Any) -> None:
     flow.add_argument("--seed", type=int, default=0)
     add_flow_arg(flow)
     add_load_arg(flow)
+    flow.add_argument(
+        "--no-adjacency",
+        action="store_true",
+        help="write the counts without the sector graph: the control of a study of what the "
+        "graph adds (a --profile has none anyway)",
+    )
     flow.add_argument("--out", required=True, metavar="FILE.npz")
     flow.add_argument("--json", action="store_true", help="print one JSON object")
     flow.set_defaults(func=cmd_taskflow)
@@ -86,6 +93,8 @@ def cmd_taskflow(args: argparse.Namespace) -> int:
             raise SystemExit(f"taskflow: {error}") from None
     else:
         dataset = generate_dataset(args.profile, days=args.days, seed=args.seed, flow=args.flow)
+    if args.no_adjacency:
+        dataset = replace(dataset, adjacency=None)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.suffix.lower() == ".csv":

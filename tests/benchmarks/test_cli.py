@@ -141,6 +141,11 @@ def test_cli__taskflow_preset_carries_the_layouts_sector_adjacency(
     scenario = lifelong_scenario("small", days=1.0, seed=0, start_day=1, load="moderate")
     past = scenario.history(1.0)
     np.testing.assert_array_equal(data.counts, past.counts)
+    control = tmp_path / "small-no-graph.npz"
+    out = run_json(capsys, "taskflow", "--preset", "small", "--days", "1", "--no-adjacency",
+                   "--out", str(control), "--json")  # fmt: skip
+    assert out["adjacency_links"] is None and load_npz(control).adjacency is None
+    np.testing.assert_array_equal(load_npz(control).counts, past.counts)
 
 
 def test_cli__taskflow_preset_refuses_a_history_of_no_days(
