@@ -72,10 +72,8 @@ def preset_history(
     """
     from warehouse_env.sim.scenario import lifelong_scenario
 
-    if not days > 0:
+    if not days > 0:  # before the start day is derived from it
         raise ValueError(f"a preset's history needs days > 0; got {days}")
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
     scenario = lifelong_scenario(
         preset, days=1.0, seed=seed, start_day=math.ceil(days), load=load, flow=flow
     )
@@ -104,7 +102,8 @@ def cmd_taskflow(args: argparse.Namespace) -> int:
     counts = dataset.counts
     adjacency = dataset.adjacency
     summary = {
-        "source": f"preset {args.preset}" if args.preset else f"profile {args.profile}",
+        "profile": args.profile,
+        "preset": args.preset,
         "flow": args.flow,
         "seed": args.seed,
         "days": args.days,

@@ -136,7 +136,8 @@ def test_cli__taskflow_preset_carries_the_layouts_sector_adjacency(
     assert data.adjacency is not None
     np.testing.assert_array_equal(data.adjacency, adjacency.astype(np.float32))
     assert out["adjacency_links"] == int((adjacency > 0).sum()) > 0
-    assert out["source"] == "preset small" and data.num_frames == 2880 == out["frames"]
+    assert (out["preset"], out["profile"]) == ("small", None)
+    assert data.num_frames == 2880 == out["frames"]
     # The day before a lifelong episode starting on day 1, at the default (moderate) load.
     scenario = lifelong_scenario("small", days=1.0, seed=0, start_day=1, load="moderate")
     past = scenario.history(1.0)
