@@ -142,6 +142,7 @@ def main(argv: list[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()
+    store.pin_provenance()  # the commit this run starts from, for every cell it adds
     cells = plan(settings, args.maps, args.seeds, args.load)
     report = run_cells(cells, store, out, workers=args.workers, desc="dwell-km settings")
     rows = rows_of(store, cells)

@@ -174,6 +174,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()
+    store.pin_provenance()  # the commit this run starts from, for every cell it adds
     cells = plan(
         args.knob,
         values,

@@ -279,6 +279,7 @@ def run_tables(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()
+    store.pin_provenance()  # the commit this run starts from, for every cell it adds
     if store.skipped_lines:
         print(
             f"{store.path}: ignored {len(store.skipped_lines)} unreadable line(s) "

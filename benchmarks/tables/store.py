@@ -188,6 +188,16 @@ class ResultsStore:
         assert self._rows is not None
         return self._rows.get(key)
 
+    def pin_provenance(self) -> dict[str, str]:
+        """Records the provenance now, for every row this store object appends later.
+
+        A sweep calls it when it starts: a cell that trains for an hour then records the commit
+        its process started from, not a HEAD that moved under it. Without it the provenance is
+        read at the first append.
+        """
+        self._provenance = provenance()
+        return dict(self._provenance)
+
     def append(
         self,
         table: str,
@@ -197,7 +207,8 @@ class ResultsStore:
         *,
         wall_s: float = 0.0,
     ) -> dict[str, Any]:
-        """Writes one finished cell at once (flushed and synced) and returns its row."""
+        """Writes one finished cell at once (flushed and synced) and returns its row, with the
+        provenance pinned by :meth:`pin_provenance` (or read now, on the first append)."""
         if self._rows is None:
             self.load()
         assert self._rows is not None

@@ -57,6 +57,23 @@ def test_store__appends_with_provenance_and_ignores_a_half_written_line(tmp_path
     assert final.get(cell_key({"map": "small", "seed": 5}))["metrics"] == {"err": 0.2}
 
 
+def test_store__pinned_provenance_is_the_one_every_later_row_records(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import benchmarks.tables.store as store_module
+
+    monkeypatch.setattr(store_module, "git_commit", lambda: "a" * 40)
+    store = ResultsStore(tmp_path / "r.jsonl")
+    assert store.pin_provenance()["git_commit"] == "a" * 40
+    monkeypatch.setattr(store_module, "git_commit", lambda: "b" * 40)  # HEAD moves mid-run
+    first = store.append("2", "predict", {"seed": 0}, {"err": 0.1})
+    second = store.append("2", "predict", {"seed": 1}, {"err": 0.2})
+    assert first["git_commit"] == second["git_commit"] == "a" * 40
+    # Unpinned, a store reads it at its first append.
+    late = ResultsStore(tmp_path / "other.jsonl").append("2", "predict", {"seed": 0}, {"e": 1})
+    assert late["git_commit"] == "b" * 40
+
+
 def test_store__garbage_and_foreign_lines_are_skipped_not_fatal(tmp_path: Path) -> None:
     path = tmp_path / "r.jsonl"
     path.write_text('not json\n{"no_key": 1}\n[1, 2]\n\n')
