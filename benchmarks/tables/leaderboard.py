@@ -31,6 +31,7 @@ from typing import Any
 
 from benchmarks.labels import policy_label
 from benchmarks.tables.cells import cell_flow
+from benchmarks.tables.disagreements import Disagreement, disagreements_section, kept_cell
 from benchmarks.tables.formatting import Cell, fixed, mark_best, markdown_table
 from benchmarks.tables.render import PRIVILEGED_PREDICTORS
 from benchmarks.tables.store import ResultsStore, find_stores
@@ -141,7 +142,7 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         label = policy_label(config, qualified=True)
         pair = (int(config.get("seed", 0)), int(config.get("run", 0)))
         runs_of = by_policy.setdefault((*where, label), {})
-        runs_of[pair] = _kept(runs_of.get(pair), row, label, pair)
+        runs_of[pair] = kept_cell(runs_of.get(pair), row, label, pair)
         if _is_default_entry(config):
             defaults.add((*where, label))
     groups: dict[tuple[Any, ...], PolicyGroup] = {}
@@ -171,83 +172,15 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
     return [groups[k] for k in sorted(groups)]
 
 
-EPISODE_METRICS = ("mpt_min", "err", "err_pickup", "mtr")
-"""The metrics a leaderboard row shows: two cells of one label and (seed, run) must agree on
-them to be the same episode."""
-
-
-@dataclass(frozen=True)
-class Disagreement:
-    """Two stored cells of one entry and episode whose metrics differ (run at different commits,
-    say): the leaderboard keeps the one finished last and lists the pair.
-
-    Attributes:
-        label: The entry (policy label, qualified).
-        seed, run: The episode.
-        kept, dropped: ``(finished_at, git commit, MPT in minutes)`` of each cell.
-    """
-
-    label: str
-    seed: int
-    run: int
-    kept: tuple[str, str, float]
-    dropped: tuple[str, str, float]
-
-    def describe(self) -> str:
-        def cell(c: tuple[str, str, float]) -> str:
-            return f"MPT {c[2]:.4f} min (commit {c[1] or '?'}, finished {c[0] or '?'})"
-
-        return (
-            f"{self.label}, seed {self.seed} run {self.run}: kept {cell(self.kept)}, "
-            f"dropped {cell(self.dropped)}"
-        )
-
-
-def _kept(
-    old: dict[str, Any] | None, new: dict[str, Any], label: str, pair: tuple[int, int]
-) -> dict[str, Any]:
-    """The cell an entry keeps for one episode: the first, unless a later-finished one disagrees
-    on the metrics shown (:data:`EPISODE_METRICS`); a disagreement is recorded on the kept row
-    (``_disagreements``) so that the leaderboard says which cells it dropped."""
-    if old is None:
-        return new
-    shown = [(old["metrics"].get(m), new["metrics"].get(m)) for m in EPISODE_METRICS]
-    if all(a == b for a, b in shown):
-        return old
-    kept, dropped = sorted((old, new), key=lambda r: str(r.get("finished_at", "")))[::-1]
-
-    def stamp(row: dict[str, Any]) -> tuple[str, str, float]:
-        mpt = row["metrics"].get("mpt_min")
-        return (
-            str(row.get("finished_at", "")),
-            str(row.get("git_commit", ""))[:7],
-            float(mpt) if isinstance(mpt, int | float) else math.nan,
-        )
-
-    note = Disagreement(label, pair[0], pair[1], stamp(kept), stamp(dropped))
-    earlier = [*old.get("_disagreements", []), *new.get("_disagreements", [])]
-    return {**kept, "_disagreements": [*earlier, note]}
-
-
 def disagreements(groups: Sequence[PolicyGroup]) -> list[Disagreement]:
-    """Every pair of disagreeing cells the groups dropped one of (:func:`_kept`)."""
+    """Every pair of disagreeing cells the groups dropped one of
+    (:func:`~benchmarks.tables.disagreements.kept_cell`)."""
     found: list[Disagreement] = []
     for group in groups:
         for runs in group.runs.values():
             for row in runs.values():
                 found += row.get("_disagreements", [])
     return found
-
-
-def disagreements_section(conflicts: Sequence[Disagreement]) -> str:
-    """The "Disagreeing cells" section of the leaderboard and the results page."""
-    return (
-        "## Disagreeing cells\n\n"
-        "These episodes are stored more than once under one entry with different metrics "
-        "(run at different commits, say); the tables above use the cell finished last. "
-        "Rerun the older store to make them agree.\n\n"
-        + "".join(f"- {c.describe()}\n" for c in conflicts)
-    )
 
 
 def rank_entries(group: PolicyGroup, labels: Sequence[str]) -> list[dict[str, Any]]:
@@ -395,11 +328,19 @@ def _predictors_part(predictors: dict[str, list[dict[str, Any]]]) -> list[str]:
     return [f"### {group}\n\n" + _predictor_table(e) for group, e in predictors.items()]
 
 
-def render_leaderboard(rows: Sequence[dict[str, Any]]) -> str:
+def render_leaderboard(
+    rows: Sequence[dict[str, Any]], groups: Sequence[PolicyGroup] | None = None
+) -> str:
     """The Markdown of ``LEADERBOARD.md``: the default flow and load first, one row per policy at
     its default settings; then the variants, the other loads, lifelong scenarios and the legacy
-    Poisson flow, each in a section of its own."""
-    groups = policy_groups(rows)
+    Poisson flow, each in a section of its own.
+
+    Args:
+        rows: The stored rows.
+        groups: ``policy_groups(rows)`` when the caller has them already (they are the costly
+            part on large stores); computed here when None.
+    """
+    groups = policy_groups(rows) if groups is None else list(groups)
     lead = [g for g in groups if g.is_default_setting]
     other_loads = [
         g for g in groups if g.flow == "wave" and g.scenario == "preset" and g not in lead
@@ -485,8 +426,9 @@ def run_leaderboard(args: argparse.Namespace) -> int:
             f"no results at {results}: run `warehouse-bench tables` first, or pass --results"
         )
     rows = collect_rows(results)
-    text = render_leaderboard(rows)
-    for conflict in disagreements(policy_groups(rows)):
+    groups = policy_groups(rows)
+    text = render_leaderboard(rows, groups)
+    for conflict in disagreements(groups):
         print(f"warning: cells disagree: {conflict.describe()}", file=sys.stderr)
     folder = results if results.is_dir() else results.parent
     out = Path(args.out) if args.out else folder / "LEADERBOARD.md"
