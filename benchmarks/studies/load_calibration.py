@@ -89,13 +89,22 @@ def map_load_scenario(
     )
 
 
+def bundled_fleet(map_name: str) -> tuple[int, int] | None:
+    """:data:`MAP_FLEETS`' ``(robots, tasks)`` of a bundled map, None for another map file: read
+    without loading the map (a competition map's distance table is gigabytes)."""
+    path = resolve_map_path(map_name).resolve()
+    if path.parent == BUNDLED_MAPS_DIR.resolve() and path.stem in MAP_FLEETS:
+        return MAP_FLEETS[path.stem]
+    return None
+
+
 def map_fleet(map_name: str, warehouse: Warehouse | None = None) -> tuple[int, int]:
     """The tables' ``(robots, tasks)`` of a map: :data:`MAP_FLEETS` for a bundled map; for
     another file, :data:`MAP_FLEET_ROBOTS` robots and the tasks whose first estimate puts the
     moderate window at :data:`MAP_TARGET_WINDOW_S` (rounded to 100; no simulation)."""
-    path = resolve_map_path(map_name).resolve()
-    if path.parent == BUNDLED_MAPS_DIR.resolve() and path.stem in MAP_FLEETS:
-        return MAP_FLEETS[path.stem]
+    bundled = bundled_fleet(map_name)
+    if bundled is not None:
+        return bundled
     warehouse = warehouse or Warehouse.from_file(map_name)
     robots, probe = MAP_FLEET_ROBOTS, 1000
     # The estimate scales with tasks: the window of ``probe`` tasks at moderate, scaled.
