@@ -26,7 +26,9 @@ Outputs:
   without it, the table.
 * ``--out`` (default ``results/predict/``): ``metrics.json`` (the metrics of the fitted models;
   per model the parameter count, seconds per epoch, epochs, best epoch, whether early stopping
-  or the time budget ended training and the description, or
+  or the time budget ended training, the training's wall and CPU seconds (every epoch's, those
+  before a resume included; the CPU figure None after a resume from a checkpoint that lacks it)
+  and the description, or
   ``{"skipped": reason}``; and the run's settings), rewritten after each model, ``flow.png``
   (predicted against true flow at the first horizon for the busiest sectors of the test part)
   and ``checkpoints/<model>/`` (``last.pt``, ``best.pt``) for the learned models.
@@ -433,6 +435,8 @@ def run_predict(args: argparse.Namespace) -> int:
             "out_of_time": report.out_of_time,
             "micro_batch_size": report.micro_batch_size,
             "fit_seconds": fit_s,
+            "train_seconds": report.train_seconds,
+            "train_cpu_seconds": report.train_cpu_seconds,
             "test_windows": len(frames),
             "description": description,
         }

@@ -117,6 +117,9 @@ class FitReport:
             was split; see ``TrainConfig.activation_budget_mb``); 0 for statistical predictors.
         train_seconds: Wall seconds of all training epochs, those run before a resume
             included (what ``TrainConfig.time_budget_s`` bounds); 0 for statistical predictors.
+        train_cpu_seconds: CPU seconds of the training process (all its threads) over the same
+            epochs: the fit's cost whatever else shares the machine; None when it resumed from
+            a checkpoint written without them.
     """
 
     name: str
@@ -132,6 +135,7 @@ class FitReport:
     fit_seconds: float = 0.0
     micro_batch_size: int = 0
     train_seconds: float = 0.0
+    train_cpu_seconds: float | None = 0.0
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.best_epoch < 0 or self.best_epoch > self.epochs:

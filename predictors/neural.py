@@ -282,6 +282,7 @@ class NeuralPredictor(Predictor):
             fit_seconds=time.perf_counter() - start,
             micro_batch_size=result.micro_batch_size,
             train_seconds=result.train_seconds,
+            train_cpu_seconds=result.train_cpu_seconds,
         )
         self.last_report = report
         return report

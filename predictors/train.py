@@ -114,6 +114,9 @@ class TrainResult:
     best_state: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
     micro_batch_size: int = 0  # windows per forward/backward pass used
     train_seconds: float = 0.0  # wall seconds of all epochs, those before a resume included
+    # CPU seconds of the process (all its threads) over the same epochs: the cost of the fit
+    # whatever else shares the machine; None when resumed from a last.pt that lacks it.
+    train_cpu_seconds: float | None = 0.0
 
 
 def resolve_device(spec: str) -> torch.device:
@@ -300,6 +303,7 @@ def train_model(
     stopped = False
     resumed_from: int | None = None
     spent_before = 0.0  # training seconds of the epochs run before a resume
+    cpu_before: float | None = 0.0  # their CPU seconds (None: a last.pt without them)
     last_path = ckpt_dir / "last.pt" if ckpt_dir else None
     if resume and last_path is not None and last_path.exists():
         saved = read_checkpoint(last_path, kind="train-state")
@@ -324,6 +328,8 @@ def train_model(
         stopped = bool(saved["stopped"])
         # A last.pt written before this field existed counts as no time spent.
         spent_before = float(saved.get("train_seconds", 0.0))
+        saved_cpu = saved.get("train_cpu_seconds")
+        cpu_before = None if saved_cpu is None else float(saved_cpu)
         generator.set_state(saved["rng"]["generator"])
         torch.set_rng_state(saved["rng"]["torch"])
         if device.type == "cuda" and saved["rng"].get("cuda") is not None:
@@ -333,6 +339,7 @@ def train_model(
 
     show = config.progress if config.progress is not None else sys.stderr.isatty()
     seconds: list[float] = []
+    cpu_seconds: list[float] = []
     out_of_time = False
     with _deterministic():
         while epoch < config.epochs and not stopped:
@@ -344,7 +351,7 @@ def train_model(
             ):
                 out_of_time = True
                 break
-            start = time.perf_counter()
+            start, cpu_start = time.perf_counter(), time.process_time()
             model.train()
             running, seen = 0.0, 0
             bar = tqdm(
@@ -381,6 +388,8 @@ def train_model(
                 bad_epochs += 1
                 stopped = bad_epochs >= config.patience
             seconds.append(time.perf_counter() - start)
+            cpu_seconds.append(time.process_time() - cpu_start)
+            cpu_total = None if cpu_before is None else cpu_before + sum(cpu_seconds)
             if last_path is not None:
                 write_checkpoint(
                     last_path,
@@ -402,6 +411,7 @@ def train_model(
                         "best_state": best_state,
                         "stopped": stopped,
                         "train_seconds": spent_before + sum(seconds),
+                        "train_cpu_seconds": cpu_total,
                         "rng": {
                             "generator": generator.get_state(),
                             "torch": torch.get_rng_state(),
@@ -425,4 +435,5 @@ def train_model(
         best_state=best_state,
         micro_batch_size=micro,
         train_seconds=spent_before + sum(seconds),
+        train_cpu_seconds=None if cpu_before is None else cpu_before + sum(cpu_seconds),
     )

@@ -249,6 +249,7 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         stopped=report.stop_reason,
         fit_seconds=scored.fit_seconds,  # this call's, scoring included
         train_seconds=report.train_seconds,  # every epoch's, those before a resume included
+        train_cpu_seconds=report.train_cpu_seconds,  # their CPU time (None: not recorded)
         resumed_from=report.resumed_from,
     )
     if len(frames):

@@ -342,7 +342,9 @@ def run_tables(args: argparse.Namespace) -> int:
                 "statistical reference rows in *italics*. A model trained on several seeds shows "
                 "the mean ± 95 % interval (Student t) over them; its skill and rank are those of "
                 "the mean. 'stopped by' says what ended the runs' training, 'min per fit' their "
-                "mean minutes of training.\n"
+                "mean minutes of training (wall time, beside whatever shared the machine), "
+                "'CPU min per fit' the training process's CPU minutes ('-': a run resumed from a "
+                "checkpoint that did not record them).\n"
             )
         markdown.append(write_table(out, "table2", title2, table2, rows2, records2, note=note2))
         if not args.no_plots:

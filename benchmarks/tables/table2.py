@@ -28,6 +28,9 @@ REFERENCE_PREDICTORS = ("flow-oracle", "historical-average", "seasonal-naive", "
 PRIVILEGED_PREDICTORS = ("flow-oracle",)  # reads the generator: a bound, never ranked
 TABLE2_HORIZONS = (3, 5, 10, 15)
 _P_METRICS = ("mae", "rmse", "wmape")
+FIT_COLUMNS = ("epochs", "stopped by", "min per fit", "CPU min per fit")
+"""The columns of a converged run: wall minutes are what the run took beside whatever shared the
+machine; CPU minutes (the training process's, all its threads) are the fit's own cost."""
 
 
 def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -36,9 +39,10 @@ def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     Each entry has ``dataset``, ``predictor``, ``runs`` (the rows merged: one per training
     seed; a row given twice, same key, counts once), ``metrics`` (``h{h}`` -> metric ->
     ``(mean, 95 % half-width, n)`` over the ``n`` runs that have it) and ``fit``: the epochs
-    reached (min, max), what stopped the runs (their distinct reasons, sorted) and the mean
-    training seconds of a fit (every epoch's, those before a resume included), or None where
-    not every run recorded them.
+    reached (min, max), what stopped the runs (their distinct reasons, sorted), the mean
+    training seconds of a fit (every epoch's, those before a resume included) and their mean CPU
+    seconds (``cpu_seconds``: None unless every run recorded them), or None where not every run
+    recorded what stopped it.
     """
     groups: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
     for row in rows:
@@ -67,10 +71,16 @@ def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 float(r["metrics"].get("train_seconds", r["metrics"].get("fit_seconds", 0.0)))
                 for r in runs
             ]
+            cpu = [r["metrics"].get("train_cpu_seconds") for r in runs]
             fit = {
                 "epochs": (min(epochs), max(epochs)),
                 "stopped": sorted({str(r["metrics"]["stopped"]) for r in runs}),
                 "fit_seconds": sum(seconds) / len(seconds),
+                "cpu_seconds": (
+                    sum(float(c) for c in cpu) / len(cpu)
+                    if all(isinstance(c, int | float) for c in cpu)
+                    else None
+                ),
             }
         merged.append(
             {
@@ -96,12 +106,18 @@ def _figure(stat: tuple[float, float, int] | None, runs: int) -> str:
 
 def _fit_cells(fit: dict[str, Any] | None) -> list[str]:
     if fit is None:
-        return ["-", "-", "-"]
+        return ["-"] * len(FIT_COLUMNS)
     low, high = fit["epochs"]
     if high == 0:  # a statistical predictor: nothing trained
-        return ["-", "-", "-"]
+        return ["-"] * len(FIT_COLUMNS)
     epochs = str(low) if low == high else f"{low}-{high}"
-    return [epochs, ", ".join(fit["stopped"]), f"{fit['fit_seconds'] / 60:.1f}"]
+    cpu = fit.get("cpu_seconds")
+    return [
+        epochs,
+        ", ".join(fit["stopped"]),
+        f"{fit['fit_seconds'] / 60:.1f}",
+        "-" if cpu is None else f"{cpu / 60:.1f}",
+    ]
 
 
 def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[Cell | str]]]:
@@ -114,8 +130,8 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     3 and 15 where it has the model (:mod:`benchmarks.tables.paper_table2`). Rows trained on
     several seeds show mean ± 95 % interval and a ``seeds`` column appears; when the rows
     record what stopped their training (every row of a run made since), the epochs reached,
-    the stop reasons and the minutes per fit follow. The skill of a row is that of its mean
-    WMAPE.
+    the stop reasons and the wall and CPU minutes per fit follow. The skill of a row is that of
+    its mean WMAPE.
     """
     from benchmarks.tables.paper_table2 import paper_wmape
 
@@ -129,7 +145,7 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
         header += [f"H{h} MAE", f"H{h} RMSE", f"H{h} WMAPE", f"H{h} skill"]
     header += ["rank", "paper H3 WMAPE", "paper H15 WMAPE"]
     if with_fit:
-        header += ["epochs", "stopped by", "min per fit"]
+        header += list(FIT_COLUMNS)
     body: list[list[Cell | str]] = []
     for profile in PROFILES:
         block = [e for e in merged if e["dataset"] == profile]

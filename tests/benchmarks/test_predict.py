@@ -48,6 +48,8 @@ def test_predict_cli__json_has_every_model_and_horizon(tmp_path, capsys) -> None
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["models"]["stgcn"]["num_parameters"] > 0
     assert saved["models"]["stgcn"]["seconds_per_epoch"] > 0
+    assert saved["models"]["stgcn"]["train_seconds"] > 0
+    assert saved["models"]["stgcn"]["train_cpu_seconds"] > 0
     assert saved["models"]["stgcn"]["micro_batch_size"] == 64  # 6 sectors: one pass per batch
     assert (tmp_path / "flow.png").stat().st_size > 1000
     assert (tmp_path / "checkpoints" / "stgcn" / "best.pt").is_file()

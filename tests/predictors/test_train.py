@@ -144,6 +144,29 @@ def test_train__resume_counts_the_earlier_epochs_against_the_time_budget(
     assert report.train_seconds == spent
 
 
+def test_train__cpu_seconds_add_up_over_a_resume_and_are_unknown_from_an_old_checkpoint(
+    small_data, tmp_path
+) -> None:
+    first = predictors.make("tiny", epochs=1, checkpoint_dir=str(tmp_path), **FAST)
+    before = first.fit(small_data).train_cpu_seconds
+    assert before is not None and before > 0
+    assert torch.load(tmp_path / "last.pt")["train_cpu_seconds"] == before
+    report = predictors.make("tiny", epochs=2, checkpoint_dir=str(tmp_path), **FAST).fit(
+        small_data, resume=True
+    )
+    assert report.train_cpu_seconds is not None and report.train_cpu_seconds > before
+    assert torch.load(tmp_path / "last.pt")["train_cpu_seconds"] == report.train_cpu_seconds
+    # A last.pt written before the field existed: the total is unknown, not a partial sum.
+    state = torch.load(tmp_path / "last.pt")
+    del state["train_cpu_seconds"]
+    torch.save(state, tmp_path / "last.pt")
+    old = predictors.make("tiny", epochs=3, checkpoint_dir=str(tmp_path), **FAST).fit(
+        small_data, resume=True
+    )
+    assert old.epochs == 3 and old.train_cpu_seconds is None
+    assert torch.load(tmp_path / "last.pt")["train_cpu_seconds"] is None
+
+
 def test_train__resume_accepts_a_checkpoint_from_before_the_memory_settings(
     small_data, tmp_path
 ) -> None:

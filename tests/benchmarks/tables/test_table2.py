@@ -87,21 +87,64 @@ def test_fit_report__stop_reason_names_what_ended_the_fit() -> None:
 def test_render_table2__means_over_train_seeds_with_their_interval_and_the_fit() -> None:
     rows = [
         _row("historical-average", 0.5, epochs_run=0, stopped="-", fit_seconds=0.0),
-        _row("tdtgcn", 0.4, 0, epochs_run=12, stopped="early stopping", train_seconds=60.0),
-        _row("tdtgcn", 0.6, 1, epochs_run=20, stopped="epoch cap", train_seconds=180.0),
+        _row(
+            "tdtgcn",
+            0.4,
+            0,
+            epochs_run=12,
+            stopped="early stopping",
+            train_seconds=60.0,
+            train_cpu_seconds=90.0,
+        ),
+        _row(
+            "tdtgcn",
+            0.6,
+            1,
+            epochs_run=20,
+            stopped="epoch cap",
+            train_seconds=180.0,
+            train_cpu_seconds=150.0,
+        ),
     ]
     header, body = render_table2(rows)
-    assert header[2] == "seeds" and header[-3:] == ["epochs", "stopped by", "min per fit"]
+    assert header[2] == "seeds"
+    assert header[-4:] == ["epochs", "stopped by", "min per fit", "CPU min per fit"]
     by_name = {r[1]: r for r in body}
     tdtgcn = by_name["tdtgcn"]
     assert tdtgcn[2] == "2"
     # mean 0.5; half-width t(0.975, 1) * s / sqrt(2) = 12.7062 * 0.141421 / 1.414214 = 1.2706
     assert tdtgcn[5].text == "0.5000 ± 1.2706"
     assert tdtgcn[6].text == "+0.000"  # the skill of the mean: 1 - 0.5 / 0.5
-    assert tdtgcn[-3:] == ["12-20", "early stopping, epoch cap", "2.0"]  # (60 + 180) / 2 s
+    # (60 + 180) / 2 s of wall time, (90 + 150) / 2 s of CPU time
+    assert tdtgcn[-4:] == ["12-20", "early stopping, epoch cap", "2.0", "2.0"]
     assert by_name["historical-average"][2] == "1"
     assert by_name["historical-average"][5].text == "0.5000"  # one run: no interval
-    assert by_name["historical-average"][-3:] == ["-", "-", "-"]
+    assert by_name["historical-average"][-4:] == ["-", "-", "-", "-"]
+
+
+def test_render_table2__cpu_minutes_need_every_seeds_figure() -> None:
+    rows = [
+        _row(
+            "stgcn",
+            0.4,
+            0,
+            epochs_run=9,
+            stopped="early stopping",
+            train_seconds=120.0,
+            train_cpu_seconds=300.0,
+        ),
+        _row(
+            "stgcn",
+            0.5,
+            1,
+            epochs_run=9,
+            stopped="early stopping",
+            train_seconds=120.0,
+            train_cpu_seconds=None,
+        ),  # resumed from a checkpoint without the figure
+    ]
+    _, body = render_table2(rows)
+    assert body[0][-2:] == ["2.0", "-"]
 
 
 def test_render_table2__one_run_per_model_keeps_the_earlier_layout() -> None:
@@ -191,7 +234,14 @@ def test_predict_cell__trains_with_the_cells_protocol_and_records_what_stopped_i
 
     def fake_fit_and_score(model, dataset, config, horizons, **kwargs):
         seen["config"] = config
-        report = FitReport("stgcn", epochs=11, best_epoch=3, stopped_early=True, train_seconds=42.0)
+        report = FitReport(
+            "stgcn",
+            epochs=11,
+            best_epoch=3,
+            stopped_early=True,
+            train_seconds=42.0,
+            train_cpu_seconds=63.0,
+        )
         empty = np.zeros((0, 1, 1))
         return Scored(report, 1.5, np.zeros(0, dtype=int), empty, empty, {3: {"wmape": 0.4}})
 
@@ -212,3 +262,4 @@ def test_predict_cell__trains_with_the_cells_protocol_and_records_what_stopped_i
     assert (config.seed, config.patience, config.time_budget_s) == (7, 8, 90.0)
     assert metrics["stopped"] == "early stopping" and metrics["epochs_run"] == 11
     assert metrics["train_seconds"] == 42.0 and metrics["fit_seconds"] == 1.5
+    assert metrics["train_cpu_seconds"] == 63.0
