@@ -118,8 +118,9 @@ class FitReport:
         train_seconds: Wall seconds of all training epochs, those run before a resume
             included (what ``TrainConfig.time_budget_s`` bounds); 0 for statistical predictors.
         train_cpu_seconds: CPU seconds of the training process (all its threads) over the same
-            epochs: the fit's cost whatever else shares the machine; None when it resumed from
-            a checkpoint written without them.
+            epochs, less sensitive to other load on the machine than the wall time (GPU time
+            not included); None when not measured (a statistical predictor, a plug-in that does
+            not record it, a resume from a checkpoint written without it).
     """
 
     name: str
@@ -135,7 +136,7 @@ class FitReport:
     fit_seconds: float = 0.0
     micro_batch_size: int = 0
     train_seconds: float = 0.0
-    train_cpu_seconds: float | None = 0.0
+    train_cpu_seconds: float | None = None
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.best_epoch < 0 or self.best_epoch > self.epochs:

@@ -114,9 +114,9 @@ class TrainResult:
     best_state: dict[str, torch.Tensor] = field(repr=False, default_factory=dict)
     micro_batch_size: int = 0  # windows per forward/backward pass used
     train_seconds: float = 0.0  # wall seconds of all epochs, those before a resume included
-    # CPU seconds of the process (all its threads) over the same epochs: the cost of the fit
-    # whatever else shares the machine; None when resumed from a last.pt that lacks it.
-    train_cpu_seconds: float | None = 0.0
+    # CPU seconds of the process (all its threads) over the same epochs, less sensitive to other
+    # load than the wall time; None when resumed from a last.pt that lacks them.
+    train_cpu_seconds: float | None = None
 
 
 def resolve_device(spec: str) -> torch.device:

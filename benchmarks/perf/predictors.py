@@ -113,7 +113,10 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
 
         import predictors.train as trainer
 
-        trainer.time = types.SimpleNamespace(perf_counter=time.process_time)  # type: ignore[assignment]
+        # Both of its clocks: the epoch timer reads CPU seconds, the CPU total stays CPU.
+        trainer.time = types.SimpleNamespace(  # type: ignore[assignment]
+            perf_counter=time.process_time, process_time=time.process_time
+        )
     dataset = random_dataset(
         args.worker_sectors, args.frames, args.interval_s, args.neighbours, args.seed
     )

@@ -180,7 +180,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     store = ResultsStore(args.results / "results.jsonl")
     store.load()
-    store.pin_provenance()  # the commit this run starts from, for every cell it adds
     rows = store.rows()
     for hold in args.constant_hold:
         rows = [*rows, *constant_hold_rows(rows, args.map, hold)]

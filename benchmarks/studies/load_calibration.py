@@ -90,8 +90,15 @@ def map_load_scenario(
 
 
 def bundled_fleet(map_name: str) -> tuple[int, int] | None:
-    """:data:`MAP_FLEETS`' ``(robots, tasks)`` of a bundled map, None for another map file: read
-    without loading the map (a competition map's distance table is gigabytes)."""
+    """The tables' fleet of a bundled map, read without loading the map (a competition map's
+    distance table is gigabytes).
+
+    Args:
+        map_name: A bundled map's name or any map file's path.
+
+    Returns:
+        :data:`MAP_FLEETS`' ``(robots, tasks)`` of a bundled map; None for another map file.
+    """
     path = resolve_map_path(map_name).resolve()
     if path.parent == BUNDLED_MAPS_DIR.resolve() and path.stem in MAP_FLEETS:
         return MAP_FLEETS[path.stem]

@@ -342,9 +342,10 @@ def run_tables(args: argparse.Namespace) -> int:
                 "statistical reference rows in *italics*. A model trained on several seeds shows "
                 "the mean ± 95 % interval (Student t) over them; its skill and rank are those of "
                 "the mean. 'stopped by' says what ended the runs' training, 'min per fit' their "
-                "mean minutes of training (wall time, beside whatever shared the machine), "
-                "'CPU min per fit' the training process's CPU minutes ('-': a run resumed from a "
-                "checkpoint that did not record them).\n"
+                "mean minutes of training (wall time, slowed by whatever shared the machine), "
+                "'CPU min per fit' (where some row records it) the training process's CPU "
+                "minutes ('-': not recorded, by a row stored before the figure existed or a run "
+                "resumed from such a checkpoint).\n"
             )
         markdown.append(write_table(out, "table2", title2, table2, rows2, records2, note=note2))
         if not args.no_plots:

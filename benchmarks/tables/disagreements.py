@@ -50,8 +50,19 @@ def kept_cell(
     old: dict[str, Any] | None, new: dict[str, Any], label: str, pair: tuple[int, int]
 ) -> dict[str, Any]:
     """The cell an entry keeps for one episode: the first, unless a later-finished one disagrees
-    on the metrics shown (:data:`EPISODE_METRICS`); a disagreement is recorded on the kept row
-    (``_disagreements``) so that the leaderboard says which cells it dropped."""
+    on the metrics shown (:data:`EPISODE_METRICS`).
+
+    Args:
+        old: The row kept so far for this episode, or None for the first one seen.
+        new: Another stored row of the same entry and episode.
+        label: The entry (policy label, qualified), for the disagreement's record.
+        pair: The episode's ``(seed, run)``.
+
+    Returns:
+        The row to keep. When the two disagree it is the one finished last, with the pair
+        recorded in its ``_disagreements`` list (those of both rows kept), so that the
+        leaderboard says which cells it dropped.
+    """
     if old is None:
         return new
     shown = [(old["metrics"].get(m), new["metrics"].get(m)) for m in EPISODE_METRICS]

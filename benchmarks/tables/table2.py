@@ -28,9 +28,12 @@ REFERENCE_PREDICTORS = ("flow-oracle", "historical-average", "seasonal-naive", "
 PRIVILEGED_PREDICTORS = ("flow-oracle",)  # reads the generator: a bound, never ranked
 TABLE2_HORIZONS = (3, 5, 10, 15)
 _P_METRICS = ("mae", "rmse", "wmape")
-FIT_COLUMNS = ("epochs", "stopped by", "min per fit", "CPU min per fit")
-"""The columns of a converged run: wall minutes are what the run took beside whatever shared the
-machine; CPU minutes (the training process's, all its threads) are the fit's own cost."""
+FIT_COLUMNS = ("epochs", "stopped by", "min per fit")
+"""The columns of a run whose rows record what stopped their training; wall minutes include the
+slowdown from whatever shared the machine."""
+CPU_COLUMN = "CPU min per fit"
+"""Added when some row records its CPU seconds (the training process's, all its threads): less
+sensitive to other load than the wall minutes."""
 
 
 def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -104,20 +107,19 @@ def _figure(stat: tuple[float, float, int] | None, runs: int) -> str:
     return text if n == runs else f"{text} ({n} of {runs})"
 
 
-def _fit_cells(fit: dict[str, Any] | None) -> list[str]:
+def _fit_cells(fit: dict[str, Any] | None, with_cpu: bool) -> list[str]:
+    width = len(FIT_COLUMNS) + with_cpu
     if fit is None:
-        return ["-"] * len(FIT_COLUMNS)
+        return ["-"] * width
     low, high = fit["epochs"]
     if high == 0:  # a statistical predictor: nothing trained
-        return ["-"] * len(FIT_COLUMNS)
+        return ["-"] * width
     epochs = str(low) if low == high else f"{low}-{high}"
-    cpu = fit.get("cpu_seconds")
-    return [
-        epochs,
-        ", ".join(fit["stopped"]),
-        f"{fit['fit_seconds'] / 60:.1f}",
-        "-" if cpu is None else f"{cpu / 60:.1f}",
-    ]
+    cells = [epochs, ", ".join(fit["stopped"]), f"{fit['fit_seconds'] / 60:.1f}"]
+    if with_cpu:
+        cpu = fit.get("cpu_seconds")
+        cells.append("-" if cpu is None else f"{cpu / 60:.1f}")
+    return cells
 
 
 def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[Cell | str]]]:
@@ -130,7 +132,8 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     3 and 15 where it has the model (:mod:`benchmarks.tables.paper_table2`). Rows trained on
     several seeds show mean ± 95 % interval and a ``seeds`` column appears; when the rows
     record what stopped their training (every row of a run made since), the epochs reached,
-    the stop reasons and the wall and CPU minutes per fit follow. The skill of a row is that of
+    the stop reasons and the wall minutes per fit follow, and the CPU minutes where some row
+    records them. The skill of a row is that of
     its mean WMAPE.
     """
     from benchmarks.tables.paper_table2 import paper_wmape
@@ -138,6 +141,9 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     merged = merge_train_seeds(rows)
     with_seeds = any(len(e["runs"]) > 1 for e in merged)
     with_fit = any(e["fit"] is not None and e["fit"]["epochs"][1] > 0 for e in merged)
+    with_cpu = with_fit and any(
+        e["fit"] is not None and e["fit"].get("cpu_seconds") is not None for e in merged
+    )
     header = ["Data set", "Model"]
     if with_seeds:
         header.append("seeds")
@@ -145,7 +151,7 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
         header += [f"H{h} MAE", f"H{h} RMSE", f"H{h} WMAPE", f"H{h} skill"]
     header += ["rank", "paper H3 WMAPE", "paper H15 WMAPE"]
     if with_fit:
-        header += list(FIT_COLUMNS)
+        header += [*FIT_COLUMNS, *([CPU_COLUMN] if with_cpu else [])]
     body: list[list[Cell | str]] = []
     for profile in PROFILES:
         block = [e for e in merged if e["dataset"] == profile]
@@ -208,6 +214,6 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
                 p = paper_wmape(profile, name, h)
                 cells.append("-" if p is None else f"{p:.4f}")
             if with_fit:
-                cells += _fit_cells(entry["fit"])
+                cells += _fit_cells(entry["fit"], with_cpu)
             body.append(cells)
     return header, body

@@ -108,7 +108,15 @@ def test_tables__unknown_map_is_a_clear_error(capsys: pytest.CaptureFixture[str]
     assert "warehouse_large, warehouse_small" in err
 
 
-def test_tables__map_robots_sets_a_map_files_fleet_with_its_tasks_in_proportion() -> None:
+def test_tables__map_robots_sets_a_map_files_fleet_with_its_tasks_in_proportion(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import benchmarks.tables.cells
+
+    def no_load(name: str) -> None:
+        raise AssertionError(f"{name}: a bundled map's fleet is a constant; its map is not loaded")
+
+    monkeypatch.setattr(benchmarks.tables.cells, "_warehouse", no_load)
     assert map_fields("warehouse_large", 300) == {"robots": 300, "tasks": 7_200}
     assert map_fields("warehouse_large") == {"robots": 100, "tasks": 2_400}
     assert map_fields("small", 300) == {}  # presets keep their fleet

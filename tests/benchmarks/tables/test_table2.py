@@ -103,7 +103,7 @@ def test_render_table2__means_over_train_seeds_with_their_interval_and_the_fit()
             epochs_run=20,
             stopped="epoch cap",
             train_seconds=180.0,
-            train_cpu_seconds=150.0,
+            train_cpu_seconds=210.0,
         ),
     ]
     header, body = render_table2(rows)
@@ -115,36 +115,29 @@ def test_render_table2__means_over_train_seeds_with_their_interval_and_the_fit()
     # mean 0.5; half-width t(0.975, 1) * s / sqrt(2) = 12.7062 * 0.141421 / 1.414214 = 1.2706
     assert tdtgcn[5].text == "0.5000 ± 1.2706"
     assert tdtgcn[6].text == "+0.000"  # the skill of the mean: 1 - 0.5 / 0.5
-    # (60 + 180) / 2 s of wall time, (90 + 150) / 2 s of CPU time
-    assert tdtgcn[-4:] == ["12-20", "early stopping, epoch cap", "2.0", "2.0"]
+    # (60 + 180) / 2 s of wall time, (90 + 210) / 2 s of CPU time
+    assert tdtgcn[-4:] == ["12-20", "early stopping, epoch cap", "2.0", "2.5"]
     assert by_name["historical-average"][2] == "1"
     assert by_name["historical-average"][5].text == "0.5000"  # one run: no interval
     assert by_name["historical-average"][-4:] == ["-", "-", "-", "-"]
 
 
 def test_render_table2__cpu_minutes_need_every_seeds_figure() -> None:
+    fit = {"epochs_run": 9, "stopped": "early stopping", "train_seconds": 120.0}
     rows = [
-        _row(
-            "stgcn",
-            0.4,
-            0,
-            epochs_run=9,
-            stopped="early stopping",
-            train_seconds=120.0,
-            train_cpu_seconds=300.0,
-        ),
-        _row(
-            "stgcn",
-            0.5,
-            1,
-            epochs_run=9,
-            stopped="early stopping",
-            train_seconds=120.0,
-            train_cpu_seconds=None,
-        ),  # resumed from a checkpoint without the figure
+        _row("stgcn", 0.4, 0, **fit, train_cpu_seconds=300.0),
+        _row("stgcn", 0.5, 1, **fit, train_cpu_seconds=None),  # resumed from an old last.pt
+        _row("tdtgcn", 0.3, 0, **fit, train_cpu_seconds=330.0),
     ]
-    _, body = render_table2(rows)
-    assert body[0][-2:] == ["2.0", "-"]
+    header, body = render_table2(rows)
+    assert header[-2:] == ["min per fit", "CPU min per fit"]
+    by_name = {r[1]: r for r in body}
+    assert by_name["stgcn"][-2:] == ["2.0", "-"]
+    assert by_name["tdtgcn"][-2:] == ["2.0", "5.5"]
+    # No row records CPU seconds (every store before the figure existed): no column for it.
+    header, body = render_table2([_row("stgcn", 0.4, 0, **fit), _row("stgcn", 0.5, 1, **fit)])
+    assert header[-3:] == ["epochs", "stopped by", "min per fit"]
+    assert body[0][-3:] == ["9", "early stopping", "2.0"]
 
 
 def test_render_table2__one_run_per_model_keeps_the_earlier_layout() -> None:
