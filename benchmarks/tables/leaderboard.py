@@ -38,6 +38,8 @@ from benchmarks.tables.store import ResultsStore, find_stores
 from warehouse_env.world.layouts import DEFAULT_LOAD
 
 __all__ = [
+    "ABLATION_GROUP",
+    "ABLATION_PREFIX",
     "DEFAULT_HORIZON",
     "Disagreement",
     "PolicyGroup",
@@ -54,6 +56,12 @@ __all__ = [
 
 DEFAULT_HORIZON = 10
 """The horizon (frames) of ``simulate`` and the quickstart: a policy's default setting."""
+
+ABLATION_PREFIX = "tdtgcn-no-"
+"""The names of TDTGCN's ablation variants (``predictors.registry.TDTGCN_ABLATIONS``; a test
+keeps them equal, read here by name so that the leaderboard needs no torch)."""
+ABLATION_GROUP = ": TDTGCN ablation"
+"""The suffix of the group that ranks a budget's ablation variants beside the full model."""
 
 
 def collect_rows(results: Path) -> list[dict[str, Any]]:
@@ -214,6 +222,10 @@ def rank_predictors(
     """Per data set, flow and budget, the predictors by mean WMAPE then mean MAE over horizons;
     ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked.
 
+    TDTGCN's ablation variants (``tdtgcn-no-*``) are not models of their own: they rank in a
+    group of their budget's (its title plus :data:`ABLATION_GROUP`) beside the full ``tdtgcn``,
+    which also keeps its place among the models.
+
     Args:
         rows: The stored rows (others than ``predict`` cells are skipped).
         flow: Only the data sets of this task flow (all when None).
@@ -263,6 +275,14 @@ def rank_predictors(
                 "seeds": len(members),
             }
         )
+    for budget in list(ranked):
+        variants = [e for e in ranked[budget] if e["predictor"].startswith(ABLATION_PREFIX)]
+        if variants:
+            models = [e for e in ranked[budget] if not e["predictor"].startswith(ABLATION_PREFIX)]
+            full = [dict(e) for e in models if e["predictor"] == "tdtgcn"]
+            ranked[budget] = models
+            ranked[budget + ABLATION_GROUP] = [*full, *variants]
+            flows[budget + ABLATION_GROUP] = flows[budget]
     for entries in ranked.values():
         entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
     return {k: v for k, v in sorted(ranked.items()) if flow is None or flows[k] == flow}

@@ -197,6 +197,39 @@ def test_merge_train_seeds__a_row_stored_twice_counts_once() -> None:
     assert len(entry["runs"]) == 1
 
 
+def test_rank_predictors__ablation_variants_rank_beside_the_full_model_in_their_own_group() -> None:
+    from benchmarks.tables.leaderboard import ABLATION_GROUP
+
+    rows = [
+        _row("tdtgcn", 0.40, 0),
+        _row("tdtgcn", 0.42, 1),
+        _row("graph-wavenet", 0.39),
+        _row("tdtgcn-no-fft", 0.38),
+        _row("tdtgcn-no-dwt", 0.45),
+    ]
+    ranked = rank_predictors(rows)
+    budget, ablation = sorted(ranked)
+    assert ablation == budget + ABLATION_GROUP
+    assert [e["predictor"] for e in ranked[budget]] == ["graph-wavenet", "tdtgcn"]
+    assert [e["predictor"] for e in ranked[ablation]] == [
+        "tdtgcn-no-fft",
+        "tdtgcn",
+        "tdtgcn-no-dwt",
+    ]
+    assert ranked[ablation][1]["seeds"] == 2 and ranked[ablation][1]["wmape"] == pytest.approx(0.41)
+    # A budget without variants has no ablation group.
+    assert list(rank_predictors(rows[:3])) == [budget]
+
+
+def test_leaderboard__ablation_prefix_names_exactly_the_registrys_variants() -> None:
+    import predictors
+    from benchmarks.tables.leaderboard import ABLATION_PREFIX
+    from predictors.registry import TDTGCN_ABLATIONS
+
+    named = {n for n in predictors.available() if n.startswith(ABLATION_PREFIX)}
+    assert named == set(TDTGCN_ABLATIONS) and named
+
+
 def test_rank_predictors__the_same_training_seed_in_two_stores_counts_once() -> None:
     default = _row("tdtgcn", 0.4)  # a cell without train_seed: trained with the data's seed 0
     seeded = [_row("tdtgcn", w, i) for i, w in enumerate((0.4, 0.5, 0.6))]
