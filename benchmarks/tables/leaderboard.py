@@ -222,7 +222,9 @@ def rank_predictors(
     """Per data set, flow and budget, the predictors by mean WMAPE then mean MAE over horizons;
     ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked.
 
-    TDTGCN's ablation variants (``tdtgcn-no-*``) are not models of their own: they rank in a
+    A run's untrained rows (the baselines and the flow oracle, stored without the learned
+    cells' patience or time budget) rank in its learned groups. TDTGCN's ablation variants
+    (``tdtgcn-no-*``) are not models of their own: they rank in a
     group of their budget's (its title plus :data:`ABLATION_GROUP`) beside the full ``tdtgcn``,
     which also keeps its place among the models.
 
@@ -232,6 +234,9 @@ def rank_predictors(
     """
     ranked: dict[str, list[dict[str, Any]]] = {}
     flows: dict[str, str] = {}
+    # What a budget shares with the statistical rows of its run, which carry no training
+    # settings (patience, time budget): data set, flow, days, epochs, windows, test windows.
+    bases: dict[str, tuple[Any, ...]] = {}
     # A model's runs per training seed (a cell without one trained with the data set's seed):
     # the same training stored twice counts once.
     runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
@@ -248,6 +253,14 @@ def rank_predictors(
             + ")"
         )
         flows[budget] = cell_flow(config)
+        bases[budget] = (
+            config["dataset"],
+            cell_flow(config),
+            config["days"],
+            config["epochs"],
+            config.get("max_windows"),
+            config.get("max_eval_windows"),
+        )
         train_seed = int(config.get("train_seed", config.get("seed", 0)))
         runs.setdefault((budget, config["predictor"]), {})[train_seed] = row
     for (budget, predictor), by_seed in runs.items():
@@ -275,6 +288,7 @@ def rank_predictors(
                 "seeds": len(members),
             }
         )
+    _join_untrained(ranked, bases)
     for budget in list(ranked):
         variants = [e for e in ranked[budget] if e["predictor"].startswith(ABLATION_PREFIX)]
         if variants:
@@ -286,6 +300,30 @@ def rank_predictors(
     for entries in ranked.values():
         entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
     return {k: v for k, v in sorted(ranked.items()) if flow is None or flows[k] == flow}
+
+
+def _join_untrained(
+    ranked: dict[str, list[dict[str, Any]]], bases: dict[str, tuple[Any, ...]]
+) -> None:
+    """Moves a group of untrained predictors only (the baselines and the flow oracle of a run
+    whose learned cells carry a patience or a time budget) into the learned groups of the same
+    run, so that every learned model is ranked against the references scored with it."""
+    for budget in list(ranked):
+        if any(e["num_parameters"] for e in ranked[budget]):
+            continue
+        hosts = [
+            other
+            for other in ranked
+            if other != budget
+            and bases[other] == bases[budget]
+            and any(e["num_parameters"] for e in ranked[other])
+        ]
+        if not hosts:
+            continue
+        for host in hosts:
+            present = {e["predictor"] for e in ranked[host]}
+            ranked[host] += [dict(e) for e in ranked[budget] if e["predictor"] not in present]
+        del ranked[budget]
 
 
 def _policy_table(entries: Sequence[dict[str, Any]]) -> str:

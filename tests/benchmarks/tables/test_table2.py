@@ -221,6 +221,22 @@ def test_rank_predictors__ablation_variants_rank_beside_the_full_model_in_their_
     assert list(rank_predictors(rows[:3])) == [budget]
 
 
+def test_rank_predictors__a_runs_baselines_rank_with_its_learned_models() -> None:
+    # The converged run stores its baselines without the learned cells' patience.
+    baseline = _row("last-value", 0.45, num_parameters=0)
+    del baseline["config"]["patience"]
+    learned = _row("tdtgcn", 0.40, 0, num_parameters=1000)
+    ranked = rank_predictors([baseline, learned])
+    (budget,) = ranked
+    assert "patience 8" in budget
+    assert [e["predictor"] for e in ranked[budget]] == ["tdtgcn", "last-value"]
+    # Scored on other test windows, the baseline is another run's: its group stays apart.
+    other = _row("last-value", 0.45, num_parameters=0)
+    del other["config"]["patience"]
+    other["config"]["max_eval_windows"] = 512
+    assert len(rank_predictors([other, learned])) == 2
+
+
 def test_leaderboard__ablation_prefix_names_exactly_the_registrys_variants() -> None:
     import predictors
     from benchmarks.tables.leaderboard import ABLATION_PREFIX
