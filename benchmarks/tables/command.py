@@ -26,7 +26,9 @@
 Tables III and IV end with the paired MPT reductions against null-km and against dwell-km.
 
 Every finished cell goes at once into ``OUT/results.jsonl`` (:mod:`benchmarks.tables.store`); a
-rerun skips it, so an interrupted sweep resumes where it stopped. Each table is written as Markdown
+rerun skips it, so an interrupted sweep resumes where it stopped; ``--render-only`` writes the
+tables from the stored cells alone (a long sweep's so far) and runs none. Each table is written as
+Markdown
 (laid out like the paper's, best bold, second underlined), CSV and JSON, with PNG plots:
 ``table3_horizon.png`` (ERR and MPT against horizon per map), ``table5_headroom.png``,
 ``table2_flow_<data set>.png`` (predicted against true flow), ``maps.png`` (the maps).
@@ -218,6 +220,12 @@ def add_tables_parser(sub: Any) -> None:
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--render-only",
+        action="store_true",
+        help="write the tables from the cells already in --out's store and run none (the "
+        "missing ones are counted): a long sweep's tables so far, or a committed store's",
+    )
     parser.set_defaults(func=run_tables)
 
 
@@ -310,6 +318,14 @@ def run_tables(args: argparse.Namespace) -> int:
             if "map" in cell:
                 # A map file's fleet (--map-robots: another, same load); nothing for presets.
                 cell.update(map_fields(cell["map"], args.map_robots))
+        if args.render_only:
+            missing = len({cell_key(c) for c in cells if cell_key(c) not in store})
+            print(
+                f"{desc}: {missing} of {len({cell_key(c) for c in cells})} cells not stored yet, "
+                "not run (--render-only)",
+                file=sys.stderr,
+            )
+            return
         prepare_maps(list(cells))  # map files' loads measured once, here, not in each worker
         report = run_cells(
             cells,

@@ -234,6 +234,23 @@ def test_tables__smoke_sweep_of_all_three_tables_through_the_cli(
     assert len(_lines(tmp_path / "results.jsonl")) == len(rows)
 
 
+def test_tables__render_only_writes_the_stored_cells_and_runs_none(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["tables", "--table", "2", "--out", str(tmp_path), "--no-plots", *SMALL_SWEEP]
+    assert main([*base, "--predictors", "zero"]) == 0  # 3 cells: zero on the 3 profiles
+    stored = _lines(tmp_path / "results.jsonl")
+    capsys.readouterr()
+    assert main([*base, "--predictors", "zero", "last-value", "--render-only"]) == 0
+    assert "table II: 3 of 6 cells not stored yet, not run (--render-only)" in (
+        capsys.readouterr().err
+    )
+    assert _lines(tmp_path / "results.jsonl") == stored  # nothing ran
+    table2 = json.loads((tmp_path / "table2.json").read_text())["results"]
+    assert {r["config"]["predictor"] for r in table2} == {"zero"}
+    assert "zero" in (tmp_path / "table2.md").read_text()
+
+
 def test_tables__resumes_after_a_kill_without_recomputing_or_losing_cells(tmp_path: Path) -> None:
     args = ["tables", "--table", "3", "--out", str(tmp_path), "--workers", "1", *SMALL_SWEEP]
     store = tmp_path / "results.jsonl"
