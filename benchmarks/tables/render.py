@@ -344,7 +344,10 @@ def provenance_note(rows: Sequence[dict[str, Any]]) -> str:
     versions = sorted({str(r.get("version", "unknown")) for r in rows})
     note = f"{len(rows)} cells; version {', '.join(versions)}; commit {', '.join(commits)}"
     if len(commits) > 1:
-        note += " (**warning: cells from several commits**: remove the store to recompute)"
+        note += (
+            " (**warning: cells from several commits**: the table mixes their results; check "
+            "that no change between them alters a cell, or remove the store to recompute)"
+        )
     return note + "\n"
 
 

@@ -807,3 +807,14 @@ def test_operating_point__train_loss_defaults_to_how_each_floor_ships() -> None:
     assert floor[2]["train_loss"] == "mse"
     with pytest.raises(ValueError, match="train_loss must be"):
         plan("alpha", [0.1], ["small"], [0], "moderate", "zero", train_loss="huber")
+
+
+def test_provenance_note__warns_when_the_cells_come_from_several_commits() -> None:
+    from benchmarks.tables.render import provenance_note
+
+    one = [{"git_commit": "a" * 40, "version": "0.1.0"}] * 2
+    assert provenance_note(one) == f"2 cells; version 0.1.0; commit {'a' * 40}\n"
+    two = [*one, {"git_commit": "b" * 40, "version": "0.1.0"}]
+    note = provenance_note(two)
+    assert note.startswith(f"3 cells; version 0.1.0; commit {'a' * 40}, {'b' * 40} (")
+    assert "cells from several commits" in note and "check that no change" in note
