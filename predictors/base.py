@@ -108,6 +108,8 @@ class FitReport:
             scaled counts, or the Poisson NLL of the counts).
         val_loss: Validation loss per epoch, in the same terms.
         seconds_per_epoch: Wall time of each epoch run in this call.
+        cpu_seconds_per_epoch: CPU seconds of the process in each of those epochs (empty when
+            not measured).
         num_parameters: Trainable parameters (0 for statistical predictors).
         stopped_early: Whether early stopping ended training.
         out_of_time: Whether the time budget (``TrainConfig.time_budget_s``) ended training.
@@ -129,6 +131,7 @@ class FitReport:
     train_loss: tuple[float, ...] = ()
     val_loss: tuple[float, ...] = ()
     seconds_per_epoch: tuple[float, ...] = ()
+    cpu_seconds_per_epoch: tuple[float, ...] = ()
     num_parameters: int = 0
     stopped_early: bool = False
     out_of_time: bool = False

@@ -275,6 +275,7 @@ class NeuralPredictor(Predictor):
             train_loss=result.train_loss,
             val_loss=result.val_loss,
             seconds_per_epoch=result.seconds_per_epoch,
+            cpu_seconds_per_epoch=result.cpu_seconds_per_epoch,
             num_parameters=num_parameters(model),
             stopped_early=result.stopped_early,
             out_of_time=result.out_of_time,

@@ -107,7 +107,7 @@ class TrainResult:
     epochs: int
     train_loss: tuple[float, ...]
     val_loss: tuple[float, ...]
-    seconds_per_epoch: tuple[float, ...]
+    seconds_per_epoch: tuple[float, ...]  # wall seconds of each epoch run in this call
     stopped_early: bool
     resumed_from: int | None
     out_of_time: bool = False
@@ -117,6 +117,7 @@ class TrainResult:
     # CPU seconds of the process (all its threads) over the same epochs, less sensitive to other
     # load than the wall time; None when resumed from a last.pt that lacks them.
     train_cpu_seconds: float | None = None
+    cpu_seconds_per_epoch: tuple[float, ...] = ()  # CPU seconds of each epoch run in this call
 
 
 def resolve_device(spec: str) -> torch.device:
@@ -429,6 +430,7 @@ def train_model(
         train_loss=tuple(train_hist),
         val_loss=tuple(val_hist),
         seconds_per_epoch=tuple(seconds),
+        cpu_seconds_per_epoch=tuple(cpu_seconds),
         stopped_early=stopped,
         resumed_from=resumed_from,
         out_of_time=out_of_time,

@@ -26,9 +26,9 @@ For every (sector count, model) pair a fresh subprocess (so that its peak RSS is
    maths: zeros stored dense, padding taps and products a backward pass recomputes are counted
    (see :mod:`benchmarks.perf.flop_floor`).
 
-``--clock cpu`` times the same epochs in CPU seconds of the process (``time.process_time``
-in place of the trainer's ``time.perf_counter``): on one thread that is the wall time the epoch
-would take on an idle machine, and it is far less noisy on a shared one.
+``--clock cpu`` reads the same epochs in CPU seconds of the process (the trainer's
+``FitReport.cpu_seconds_per_epoch``, ``time.process_time``): on one thread that is the wall time
+the epoch would take on an idle machine, and it is far less noisy on a shared one.
 
 With ``--train-windows N`` only ``N`` training windows (and a proportional share of the
 validation windows) are used, evenly spread (``TrainConfig.max_windows`` /
@@ -108,15 +108,6 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     from predictors.data import split_bounds, window_starts
 
     torch.set_num_threads(1)
-    if args.clock == "cpu":  # the trainer's epoch clock, in CPU seconds of this process
-        import types
-
-        import predictors.train as trainer
-
-        # Both of its clocks: the epoch timer reads CPU seconds, the CPU total stays CPU.
-        trainer.time = types.SimpleNamespace(  # type: ignore[assignment]
-            perf_counter=time.process_time, process_time=time.process_time
-        )
     dataset = random_dataset(
         args.worker_sectors, args.frames, args.interval_s, args.neighbours, args.seed
     )
@@ -140,7 +131,9 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         scale = (full["train"] + full["val"]) / (args.train_windows + used_val)
     predictor = predictors.make(args.worker, **options)
     report = predictor.fit(dataset)
-    seconds = statistics.median(report.seconds_per_epoch) * scale
+    # The trainer times every epoch on both clocks: wall, and CPU seconds of this process.
+    epochs = report.cpu_seconds_per_epoch if args.clock == "cpu" else report.seconds_per_epoch
+    seconds = statistics.median(epochs) * scale
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     train_flops, eval_flops = window_flops(
         predictor, dataset.num_sectors, report.micro_batch_size, args.seed
@@ -151,7 +144,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         "sectors": args.worker_sectors,
         "model": args.worker,
         "s/epoch": seconds,
-        "epoch_seconds": list(report.seconds_per_epoch),
+        "epoch_seconds": list(epochs),
         "scaled": scale != 1.0,
         "clock": args.clock,
         "peak MiB": peak_kib / 1024.0,

@@ -148,8 +148,10 @@ def test_train__cpu_seconds_add_up_over_a_resume_and_are_unknown_from_an_old_che
     small_data, tmp_path
 ) -> None:
     first = predictors.make("tiny", epochs=1, checkpoint_dir=str(tmp_path), **FAST)
-    before = first.fit(small_data).train_cpu_seconds
+    fresh = first.fit(small_data)
+    before = fresh.train_cpu_seconds
     assert before is not None and before > 0
+    assert len(fresh.cpu_seconds_per_epoch) == 1 and fresh.cpu_seconds_per_epoch[0] == before
     assert torch.load(tmp_path / "last.pt")["train_cpu_seconds"] == before
     report = predictors.make("tiny", epochs=2, checkpoint_dir=str(tmp_path), **FAST).fit(
         small_data, resume=True
