@@ -450,7 +450,13 @@ def run_predict(args: argparse.Namespace) -> int:
                 if 0 < report.micro_batch_size < args.batch_size
                 else ""
             )
-            + f"), fit {fit_s:.1f} s, {len(frames)} test windows",
+            + f"), fit {fit_s:.1f} s"
+            + (
+                f" ({report.train_cpu_seconds:.1f} CPU s of training)"
+                if report.train_cpu_seconds is not None and report.epochs
+                else ""
+            )
+            + f", {len(frames)} test windows",
             file=log,
         )
         if description:

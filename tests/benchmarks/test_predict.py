@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,7 @@ def test_predict_cli__json_has_every_model_and_horizon(tmp_path, capsys) -> None
     assert payload["zero"]["3"]["wmape"] == 1.0
     assert set(payload["stgcn"]["15"]) == {"mae", "rmse", "wmape"}
     assert "parameters" in captured.err and "h=15" in captured.err
+    assert re.search(r"stgcn: .* fit [0-9.]+ s \([0-9.]+ CPU s of training\)", captured.err)
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["models"]["stgcn"]["num_parameters"] > 0
     assert saved["models"]["stgcn"]["seconds_per_epoch"] > 0
