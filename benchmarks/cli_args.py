@@ -31,6 +31,7 @@ __all__ = [
     "add_load_arg",
     "add_map_args",
     "load_warehouse",
+    "parse_options",
     "positive_int",
     "positive_seconds",
     "print_json",
@@ -139,3 +140,30 @@ def add_traffic_arg(parser: argparse.ArgumentParser) -> None:
         "robot per cell, moves planned collision-free by PIBT; blocked_share says what "
         "waiting for each other cost)",
     )
+
+
+def parse_options(pairs: list[str] | None) -> dict[str, Any]:
+    """``["rematch=true", "age_weight=0.5"]`` -> ``{"rematch": True, "age_weight": 0.5}``."""
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--option expects KEY=VALUE; got {pair!r}")
+        lowered = text.strip().lower()
+        value: Any
+        if lowered in ("true", "yes", "on"):
+            value = True
+        elif lowered in ("false", "no", "off"):
+            value = False
+        elif lowered in ("none", "null"):
+            value = None
+        else:
+            try:
+                value = int(text)
+            except ValueError:
+                try:
+                    value = float(text)
+                except ValueError:
+                    value = text
+        out[key.strip().replace("-", "_")] = value
+    return out

@@ -55,6 +55,7 @@ in ``--models`` directly.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -66,8 +67,9 @@ from typing import Any
 import numpy as np
 
 import predictors
+from benchmarks.cli_args import parse_options
 from benchmarks.plots import plot_forecast
-from benchmarks.predict_args import DEFAULT_MODELS, add_predict_arguments
+from benchmarks.predict_args import DEFAULT_MODELS, OWN_FLAGS, add_predict_arguments
 from benchmarks.tables.store import package_version
 from predictors.base import FitReport, forecast_split
 from predictors.data import HORIZON, load_dataset
@@ -178,6 +180,10 @@ def run_predict(args: argparse.Namespace) -> int:
     horizon = max(horizons)
     # The default horizon builds every model exactly as before (and plug-ins without a horizon).
     make_options: dict[str, Any] = {} if horizon == HORIZON else {"horizon": horizon}
+    options = parse_options(getattr(args, "option", None))
+    for key in options:
+        if key in OWN_FLAGS:
+            raise ValueError(f"--option {key}: predict sets it with {OWN_FLAGS[key]}")
     unknown = [m for m in models if m not in predictors.available()]
     if unknown:
         raise ValueError(
@@ -218,6 +224,7 @@ def run_predict(args: argparse.Namespace) -> int:
         "max_windows": args.max_windows,
         "max_eval_windows": args.max_eval_windows,
         "models": list(models),
+        "options": options,
         "horizons": list(horizons),
         "horizon_frames": horizon,
         "version": package_version(),
@@ -236,8 +243,23 @@ def run_predict(args: argparse.Namespace) -> int:
             json.dumps({"metrics": metrics, "models": details, "settings": settings}, indent=2)
         )
 
+    def skip(name: str, err: Exception) -> None:
+        skipped[name] = _reason(name, err)
+        details[name] = {"skipped": skipped[name]}
+        print(f"{name}: skipped: {skipped[name]}", file=log)
+        write()
+
     for name in models:
-        config = TrainConfig(
+        try:
+            model = predictors.make(name, **make_options, **options)
+        except Exception as err:  # an option this model does not take: report it, go on
+            skip(name, err)
+            continue
+        # From the model's own training settings (the registry's, and --option's), so that
+        # only what predict's flags set changes.
+        own = getattr(model, "train_config", None)
+        config = dataclasses.replace(
+            own if isinstance(own, TrainConfig) else TrainConfig(),
             epochs=args.epochs,
             batch_size=args.batch_size,
             loss=args.loss,
@@ -252,7 +274,6 @@ def run_predict(args: argparse.Namespace) -> int:
             progress=progress,
         )
         try:
-            model = predictors.make(name, **make_options)
             scored = fit_and_score(
                 model,
                 dataset,
@@ -262,10 +283,7 @@ def run_predict(args: argparse.Namespace) -> int:
                 resume=args.resume,
             )
         except Exception as err:  # any failure of one model: report it, keep the others
-            skipped[name] = _reason(name, err)
-            details[name] = {"skipped": skipped[name]}
-            print(f"{name}: skipped: {skipped[name]}", file=log)
-            write()
+            skip(name, err)
             continue
         report, frames, y_true = scored.report, scored.frames, scored.y_true
         fit_s = scored.fit_seconds

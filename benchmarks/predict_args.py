@@ -16,12 +16,30 @@ from predictors.metrics import HORIZONS
 from predictors.train import TrainConfig
 from warehouse_env.flow.common import FLOWS
 
+OWN_FLAGS = {
+    "epochs": "--epochs",
+    "batch_size": "--batch-size",
+    "loss": "--loss",
+    "activation_budget_mb": "--activation-budget-mb",
+    "patience": "--patience",
+    "time_budget_s": "--time-budget-s",
+    "max_windows": "--max-windows",
+    "max_val_windows": "--max-windows",
+    "seed": "--seed",
+    "device": "--device",
+    "checkpoint_dir": "--out",
+    "progress": "--json",
+    "horizon": "--horizons",
+}
+"""Training settings ``predict`` sets from flags of its own, which ``--option`` may not set."""
+
 __all__ = [
     "DEFAULT_EPOCHS",
     "DEFAULT_MAX_WINDOWS",
     "DEFAULT_MODELS",
     "DEFAULT_PATIENCE",
     "DEFAULT_TIME_BUDGET_S",
+    "OWN_FLAGS",
     "add_predict_arguments",
 ]
 
@@ -179,6 +197,15 @@ def add_predict_arguments(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="also run each learned backbone behind the Gaussian-kernel embedding "
         "(stgcn+embed, graph-wavenet+embed, ddstgcn+embed, stsgcn+embed, d2stgnn+embed)",
+    )
+    p.add_argument(
+        "--option",
+        action="append",
+        metavar="KEY=VALUE",
+        help="a predictors.make keyword for every model named, repeatable: a model setting "
+        "(mixture_components=1, dropout=0.1, input_frames=24) or a training one that has no "
+        "flag of its own (aux_weight=0, std_weight=0, lr=0.001); a model that does not take it "
+        "is skipped with the reason",
     )
     p.add_argument("--out", default="results/predict", help="output folder")
     p.add_argument("--json", action="store_true", help="print one JSON object only on stdout")

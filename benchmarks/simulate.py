@@ -12,6 +12,7 @@ from benchmarks.cli_args import (
     add_load_arg,
     add_map_args,
     add_traffic_arg,
+    parse_options,
     print_json,
     progress_wanted,
 )
@@ -100,33 +101,6 @@ def add_simulate_parser(sub: Any) -> None:
     )
     simulate.add_argument("--json", action="store_true", help="print one JSON object")
     simulate.set_defaults(func=cmd_simulate)
-
-
-def parse_options(pairs: list[str] | None) -> dict[str, Any]:
-    """``["rematch=true", "age_weight=0.5"]`` -> ``{"rematch": True, "age_weight": 0.5}``."""
-    out: dict[str, Any] = {}
-    for pair in pairs or []:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--option expects KEY=VALUE; got {pair!r}")
-        lowered = text.strip().lower()
-        value: Any
-        if lowered in ("true", "yes", "on"):
-            value = True
-        elif lowered in ("false", "no", "off"):
-            value = False
-        elif lowered in ("none", "null"):
-            value = None
-        else:
-            try:
-                value = int(text)
-            except ValueError:
-                try:
-                    value = float(text)
-                except ValueError:
-                    value = text
-        out[key.strip().replace("-", "_")] = value
-    return out
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:

@@ -49,13 +49,13 @@ the fleet (0.3 to 0.6)."""
 
 def parse_setting(text: str) -> dict[str, Any]:
     """``"rule=sqrt,per_sector=2"`` -> ``{"rule": "sqrt", "per_sector": 2}``: the comma-joined
-    form of ``simulate --option`` (:func:`benchmarks.simulate.parse_options`: numbers cast,
+    form of ``simulate --option`` (:func:`benchmarks.cli_args.parse_options`: numbers cast,
     ``none`` is None).
 
     Raises:
         ValueError: A part without ``=``.
     """
-    from benchmarks.simulate import parse_options
+    from benchmarks.cli_args import parse_options
 
     return parse_options([part for part in text.split(",") if part])
 

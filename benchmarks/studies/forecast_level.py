@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.horizon < 1 or args.stride < 1:
         parser.error("--horizon and --stride must be at least 1")
-    from benchmarks.simulate import parse_options  # lazy, as the other studies import it
+    from benchmarks.cli_args import parse_options  # lazy, as the other studies import it
 
     try:
         options = parse_options(args.predictor_option)

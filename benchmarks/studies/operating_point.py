@@ -167,7 +167,7 @@ def main() -> None:
     config = HybridKMConfig if args.floor == "none" else DwellConfig
     if args.knob not in config.__dataclass_fields__:
         raise SystemExit(f"--knob {args.knob!r} is not a {config.__name__} field")
-    from benchmarks.simulate import parse_options
+    from benchmarks.cli_args import parse_options
 
     values = [parse_options([f"value={v}"])["value"] for v in args.values]
     out = Path(args.out)

@@ -258,3 +258,47 @@ def test_predict_cli__loss_trains_the_learned_models_and_is_saved(tmp_path) -> N
     assert saved["settings"]["loss"] == "poisson"
     checkpoint = torch.load(tmp_path / "checkpoints" / "stgcn" / "best.pt", weights_only=False)
     assert checkpoint["config"]["loss"] == "poisson"
+
+
+def test_predict_cli__option_reaches_the_model_and_its_training_from_the_registrys_defaults(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import benchmarks.predict
+    from benchmarks.predict import Scored
+    from predictors.base import FitReport
+
+    seen: dict[str, object] = {}
+
+    def fake_fit_and_score(model, dataset, config, horizons, **kwargs):
+        seen["model"], seen["config"] = model, config
+        empty = np.zeros((0, 15, dataset.num_sectors))
+        return Scored(FitReport(model.name), 0.0, np.zeros(0, dtype=int), empty, empty, {})
+
+    monkeypatch.setattr(benchmarks.predict, "fit_and_score", fake_fit_and_score)
+    args = _parser().parse_args(
+        [
+            "predict", "--dataset", "synthetic-bb", "--days", "1", "--models", "tdtgcn",
+            "--epochs", "7", "--option", "aux_weight=0", "--option", "mixture_components=1",
+            "--out", str(tmp_path),
+        ]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    config, model = seen["config"], seen["model"]
+    assert config.aux_weight == 0.0 and config.epochs == 7  # --option and predict's own flag
+    assert config.mc_samples == 0  # the registry's TDTGCN setting, not TrainConfig's default 4
+    assert model.model_config.mixture_components == 1
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["settings"]["options"] == {"aux_weight": 0, "mixture_components": 1}
+
+
+def test_predict_cli__option_a_model_does_not_take_skips_it_and_own_flags_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    saved = _tiny_stgcn_run(tmp_path, "--models", "zero,stgcn", "--option", "input_frames=16")
+    assert "input_frames" in saved["models"]["zero"]["skipped"]
+    assert saved["models"]["stgcn"]["num_parameters"] > 0
+    args = _parser().parse_args(
+        ["predict", "--dataset", "synthetic-bb", "--option", "epochs=3", "--out", str(tmp_path)]
+    )
+    with pytest.raises(ValueError, match="--option epochs: predict sets it with --epochs"):
+        run_predict(args)
