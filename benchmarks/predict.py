@@ -33,16 +33,20 @@ Outputs:
   (predicted against true flow at the first horizon for the busiest sectors of the test part)
   and ``checkpoints/<model>/`` (``last.pt``, ``best.pt``) for the learned models.
 
-**Training budget**, the same for every learned model and Table II's converged protocol, so
-that a default run gives a converged, like-for-like comparison: Adam at the paper's learning
+**Training budget**, the same for every learned model (unless ``--option`` changes a training
+setting) and Table II's converged protocol, so that a default run gives a converged,
+like-for-like comparison: Adam at the paper's learning
 rate (5e-4) and weight decay (1e-4), 4,000 training and 4,000 validation windows an epoch
 (``--max-windows``, evenly spread), early stopping after ``--patience`` 8 epochs without a better
 validation loss (the best epoch's weights are kept), at most ``--epochs`` 200, and at most
 ``--time-budget-s`` 1,800 s of training wall time per model (no epoch starts after it). On the
 6-sector ``synthetic-bb`` every model measured so far stopped early, within 26 minutes (21-104
 epochs); on the 24-sector ``synthetic-tg`` the larger models would need more (estimated from
-their seconds per epoch). The epochs each
-model reached, and whether early stopping or the budget ended it, are printed and saved.
+their seconds per epoch). The epochs each model reached, and whether early stopping or the
+budget ended it, are printed and saved. Each model trains from its own registered training
+settings, changed only by these flags and ``--option KEY=VALUE`` (a ``predictors.make`` keyword
+for every model named: a model setting, or a training one without a flag of its own; a model
+that does not take it is skipped with the reason).
 
 Interrupted learned runs resume from ``checkpoints/<model>/last.pt`` with ``--resume``.
 

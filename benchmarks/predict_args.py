@@ -16,6 +16,16 @@ from predictors.metrics import HORIZONS
 from predictors.train import TrainConfig
 from warehouse_env.flow.common import FLOWS
 
+__all__ = [
+    "DEFAULT_EPOCHS",
+    "DEFAULT_MAX_WINDOWS",
+    "DEFAULT_MODELS",
+    "DEFAULT_PATIENCE",
+    "DEFAULT_TIME_BUDGET_S",
+    "OWN_FLAGS",
+    "add_predict_arguments",
+]
+
 OWN_FLAGS = {
     "epochs": "--epochs",
     "batch_size": "--batch-size",
@@ -32,16 +42,6 @@ OWN_FLAGS = {
     "horizon": "--horizons",
 }
 """Training settings ``predict`` sets from flags of its own, which ``--option`` may not set."""
-
-__all__ = [
-    "DEFAULT_EPOCHS",
-    "DEFAULT_MAX_WINDOWS",
-    "DEFAULT_MODELS",
-    "DEFAULT_PATIENCE",
-    "DEFAULT_TIME_BUDGET_S",
-    "OWN_FLAGS",
-    "add_predict_arguments",
-]
 
 DEFAULT_TIME_BUDGET_S = 1800.0  # per learned model: a default run is a like-for-like comparison
 DEFAULT_EPOCHS = 200  # Table II's converged protocol: early stopping ends a run, not the cap
@@ -87,8 +87,14 @@ def _name_list(text: str) -> tuple[str, ...]:
 
 
 def add_predict_arguments(subparsers: Any) -> argparse.ArgumentParser:
-    """Adds the ``predict`` subcommand's parser with its arguments to an ``argparse`` subparsers
-    object and returns it (:func:`benchmarks.predict.add_predict_parser` sets what it runs)."""
+    """Adds the ``predict`` subcommand's parser, with its arguments, to a subparsers object.
+
+    Args:
+        subparsers: What ``argparse.ArgumentParser.add_subparsers`` returned.
+
+    Returns:
+        The ``predict`` parser; :func:`benchmarks.predict.add_predict_parser` sets what it runs.
+    """
     p = subparsers.add_parser(
         "predict",
         help="train and evaluate task-flow predictors on a data set",

@@ -131,7 +131,6 @@ class FitReport:
     train_loss: tuple[float, ...] = ()
     val_loss: tuple[float, ...] = ()
     seconds_per_epoch: tuple[float, ...] = ()
-    cpu_seconds_per_epoch: tuple[float, ...] = ()
     num_parameters: int = 0
     stopped_early: bool = False
     out_of_time: bool = False
@@ -140,6 +139,7 @@ class FitReport:
     micro_batch_size: int = 0
     train_seconds: float = 0.0
     train_cpu_seconds: float | None = None
+    cpu_seconds_per_epoch: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.epochs < 0 or self.best_epoch < 0 or self.best_epoch > self.epochs:

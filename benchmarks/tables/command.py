@@ -27,9 +27,8 @@ Tables III and IV end with the paired MPT reductions against null-km and against
 
 Every finished cell goes at once into ``OUT/results.jsonl`` (:mod:`benchmarks.tables.store`); a
 rerun skips it, so an interrupted sweep resumes where it stopped; ``--render-only`` writes the
-tables from the stored cells alone (a long sweep's so far) and runs none. Each table is written as
-Markdown
-(laid out like the paper's, best bold, second underlined), CSV and JSON, with PNG plots:
+tables from the stored cells alone (a long sweep's so far) and runs none. Each table is written
+as Markdown (laid out like the paper's, best bold, second underlined), CSV and JSON, with PNG plots:
 ``table3_horizon.png`` (ERR and MPT against horizon per map), ``table5_headroom.png``,
 ``table2_flow_<data set>.png`` (predicted against true flow), ``maps.png`` (the maps).
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -20,6 +21,7 @@ from scipy import stats
 __all__ = [
     "Cell",
     "csv_table",
+    "finite_mean",
     "fixed",
     "interval95",
     "mark_best",
@@ -136,3 +138,9 @@ def csv_table(header: Sequence[str], rows: Sequence[Sequence[Cell | str]]) -> st
     for row in rows:
         writer.writerow([c.text if isinstance(c, Cell) else c for c in row])
     return buffer.getvalue()
+
+
+def finite_mean(values: Sequence[float | None]) -> float:
+    """The mean of the finite values; ``inf`` when there is none (ranks such an entry last)."""
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return statistics.fmean(finite) if finite else math.inf

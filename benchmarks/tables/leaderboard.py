@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -32,8 +31,13 @@ from typing import Any
 from benchmarks.labels import policy_label
 from benchmarks.tables.cells import cell_flow
 from benchmarks.tables.disagreements import Disagreement, disagreements_section, kept_cell
-from benchmarks.tables.formatting import Cell, fixed, mark_best, markdown_table
-from benchmarks.tables.render import PRIVILEGED_PREDICTORS
+from benchmarks.tables.formatting import Cell, finite_mean, mark_best, markdown_table
+from benchmarks.tables.predictor_ranks import (
+    ABLATION_GROUP,
+    ABLATION_PREFIX,
+    predictor_table,
+    rank_predictors,
+)
 from benchmarks.tables.store import ResultsStore, find_stores
 from warehouse_env.world.layouts import DEFAULT_LOAD
 
@@ -56,12 +60,6 @@ __all__ = [
 
 DEFAULT_HORIZON = 10
 """The horizon (frames) of ``simulate`` and the quickstart: a policy's default setting."""
-
-ABLATION_PREFIX = "tdtgcn-no-"
-"""The names of TDTGCN's ablation variants (``predictors.registry.TDTGCN_ABLATIONS``; a test
-keeps them equal, read here by name so that the leaderboard needs no torch)."""
-ABLATION_GROUP = ": TDTGCN ablation"
-"""The suffix of the group that ranks a budget's ablation variants beside the full model."""
 
 
 def collect_rows(results: Path) -> list[dict[str, Any]]:
@@ -200,7 +198,7 @@ def rank_entries(group: PolicyGroup, labels: Sequence[str]) -> list[dict[str, An
         entry: dict[str, Any] = {"policy": label, "runs": len(metrics)}
         entry["reference"] = label.startswith(("oracle-km", "clairvoyant-km"))
         for metric in ("err", "err_pickup", "mpt_min", "mtr"):
-            entry[metric] = _mean([m.get(metric) for m in metrics])
+            entry[metric] = finite_mean([m.get(metric) for m in metrics])
         entries.append(entry)
     entries.sort(key=lambda e: (e["reference"], e["mpt_min"], e["err_pickup"], e["policy"]))
     return entries
@@ -209,121 +207,6 @@ def rank_entries(group: PolicyGroup, labels: Sequence[str]) -> list[dict[str, An
 def rank_policies(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
     """Per group (:func:`policy_groups`), every entry ranked (:func:`rank_entries`)."""
     return {g.title: rank_entries(g, list(g.runs)) for g in policy_groups(rows)}
-
-
-def _mean(values: list[float | None]) -> float:
-    finite = [v for v in values if v is not None and math.isfinite(v)]
-    return statistics.fmean(finite) if finite else math.inf
-
-
-def rank_predictors(
-    rows: Sequence[dict[str, Any]], flow: str | None = None
-) -> dict[str, list[dict[str, Any]]]:
-    """Per data set, flow and budget, the predictors by mean WMAPE then mean MAE over horizons;
-    ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked.
-
-    A run's untrained rows (the baselines and the flow oracle, stored without the learned
-    cells' patience or time budget) rank in its learned groups. TDTGCN's ablation variants
-    (``tdtgcn-no-*``) are not models of their own: they rank in a
-    group of their budget's (its title plus :data:`ABLATION_GROUP`) beside the full ``tdtgcn``,
-    which also keeps its place among the models.
-
-    Args:
-        rows: The stored rows (others than ``predict`` cells are skipped).
-        flow: Only the data sets of this task flow (all when None).
-    """
-    ranked: dict[str, list[dict[str, Any]]] = {}
-    flows: dict[str, str] = {}
-    # What a budget shares with the statistical rows of its run, which carry no training
-    # settings (patience, time budget): data set, flow, days, epochs, windows, test windows.
-    bases: dict[str, tuple[Any, ...]] = {}
-    # A model's runs per training seed (a cell without one trained with the data set's seed):
-    # the same training stored twice counts once.
-    runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
-    for row in rows:
-        config = row["config"]
-        if config.get("kind") != "predict":
-            continue
-        budget = (
-            f"{config['dataset']} ({cell_flow(config)} flow, {config['days']:g} "
-            f"days, {config['epochs']} epoch{'' if config['epochs'] == 1 else 's'}, "
-            f"{config.get('max_windows') or 'all'} windows"
-            + (f", patience {config['patience']}" if "patience" in config else "")
-            + (f", time budget {config['time_budget_s']:g} s" if "time_budget_s" in config else "")
-            + ")"
-        )
-        flows[budget] = cell_flow(config)
-        bases[budget] = (
-            config["dataset"],
-            cell_flow(config),
-            config["days"],
-            config["epochs"],
-            config.get("max_windows"),
-            config.get("max_eval_windows"),
-        )
-        train_seed = int(config.get("train_seed", config.get("seed", 0)))
-        runs.setdefault((budget, config["predictor"]), {})[train_seed] = row
-    for (budget, predictor), by_seed in runs.items():
-        members = list(by_seed.values())
-        horizons = sorted(
-            {k for r in members for k in r["metrics"] if k.startswith("h") and k[1:].isdigit()},
-            key=lambda k: int(k[1:]),
-        )
-        # The mean over the training seeds, metric by metric.
-        per = {
-            k: {
-                m: _mean([r["metrics"].get(k, {}).get(m) for r in members])
-                for m in ("mae", "rmse", "wmape")
-            }
-            for k in horizons
-        }
-        ranked.setdefault(budget, []).append(
-            {
-                "predictor": predictor,
-                "wmape": _mean([p.get("wmape") for p in per.values()]),
-                "mae": _mean([p.get("mae") for p in per.values()]),
-                "per_horizon": per,
-                "num_parameters": members[0]["metrics"].get("num_parameters", 0),
-                "reference": predictor in PRIVILEGED_PREDICTORS,
-                "seeds": len(members),
-            }
-        )
-    _join_untrained(ranked, bases)
-    for budget in list(ranked):
-        variants = [e for e in ranked[budget] if e["predictor"].startswith(ABLATION_PREFIX)]
-        if variants:
-            models = [e for e in ranked[budget] if not e["predictor"].startswith(ABLATION_PREFIX)]
-            full = [dict(e) for e in models if e["predictor"] == "tdtgcn"]
-            ranked[budget] = models
-            ranked[budget + ABLATION_GROUP] = [*full, *variants]
-            flows[budget + ABLATION_GROUP] = flows[budget]
-    for entries in ranked.values():
-        entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
-    return {k: v for k, v in sorted(ranked.items()) if flow is None or flows[k] == flow}
-
-
-def _join_untrained(
-    ranked: dict[str, list[dict[str, Any]]], bases: dict[str, tuple[Any, ...]]
-) -> None:
-    """Moves a group of untrained predictors only (the baselines and the flow oracle of a run
-    whose learned cells carry a patience or a time budget) into the learned groups of the same
-    run, so that every learned model is ranked against the references scored with it."""
-    for budget in list(ranked):
-        if any(e["num_parameters"] for e in ranked[budget]):
-            continue
-        hosts = [
-            other
-            for other in ranked
-            if other != budget
-            and bases[other] == bases[budget]
-            and any(e["num_parameters"] for e in ranked[other])
-        ]
-        if not hosts:
-            continue
-        for host in hosts:
-            present = {e["predictor"] for e in ranked[host]}
-            ranked[host] += [dict(e) for e in ranked[budget] if e["predictor"] not in present]
-        del ranked[budget]
 
 
 def _policy_table(entries: Sequence[dict[str, Any]]) -> str:
@@ -352,27 +235,6 @@ def _policy_table(entries: Sequence[dict[str, Any]]) -> str:
     return markdown_table(header, body, left=2)
 
 
-def _predictor_table(entries: Sequence[dict[str, Any]]) -> str:
-    horizons = sorted({h for e in entries for h in e["per_horizon"]}, key=lambda k: int(k[1:]))
-    seeds = any(e.get("seeds", 1) > 1 for e in entries)  # means over training seeds
-    header = ["Rank", "Predictor", *(["Seeds"] if seeds else []), "mean WMAPE", "mean MAE"]
-    header += [f"{h.upper()} MAE" for h in horizons] + ["Parameters"]
-    marks = mark_best([None if e["reference"] else e["wmape"] for e in entries])
-    body = []
-    for i, e in enumerate(entries):
-        line: list[Cell | str] = [
-            "ref" if e["reference"] else str(i + 1),
-            e["predictor"],
-            *([str(e.get("seeds", 1))] if seeds else []),
-            Cell(f"{e['wmape']:.4f}", e["wmape"], "reference" if e["reference"] else marks[i]),
-            f"{e['mae']:.4f}",
-        ]
-        line += [fixed(e["per_horizon"].get(h, {}).get("mae"), 4) for h in horizons]
-        line.append(f"{e['num_parameters']:,}")
-        body.append(line)
-    return markdown_table(header, body, left=2)
-
-
 def _groups_part(groups: Sequence[PolicyGroup], defaults_only: bool) -> list[str]:
     parts = []
     for group in groups:
@@ -383,7 +245,7 @@ def _groups_part(groups: Sequence[PolicyGroup], defaults_only: bool) -> list[str
 
 
 def _predictors_part(predictors: dict[str, list[dict[str, Any]]]) -> list[str]:
-    return [f"### {group}\n\n" + _predictor_table(e) for group, e in predictors.items()]
+    return [f"### {group}\n\n" + predictor_table(e) for group, e in predictors.items()]
 
 
 def render_leaderboard(

@@ -128,3 +128,15 @@ def test_leaderboard_command__warns_on_stderr_of_each_disagreeing_cell(
     assert len(warnings) == 1  # seed 11 agrees: no warning for it
     assert "null-km, seed 10 run 0" in warnings[0] and "bbbbbbb" in warnings[0]
     assert "Disagreeing cells" in (tmp_path / "L.md").read_text()
+
+
+def test_leaderboard__committed_page_is_the_output_of_its_command() -> None:
+    """LEADERBOARD.md is ``warehouse-bench leaderboard --results docs/stores --out
+    LEADERBOARD.md`` (docs/reproducibility.md), byte for byte."""
+    from benchmarks.tables.leaderboard import collect_rows
+
+    root = Path(__file__).resolve().parents[3]
+    command = "warehouse-bench leaderboard --results docs/stores --out LEADERBOARD.md"
+    assert command in (root / "docs" / "reproducibility.md").read_text()
+    rows = collect_rows(root / "docs" / "stores")
+    assert render_leaderboard(rows) == (root / "LEADERBOARD.md").read_text()

@@ -217,8 +217,13 @@ def test_rank_predictors__ablation_variants_rank_beside_the_full_model_in_their_
         "tdtgcn-no-dwt",
     ]
     assert ranked[ablation][1]["seeds"] == 2 and ranked[ablation][1]["wmape"] == pytest.approx(0.41)
-    # A budget without variants has no ablation group.
+    # A budget without variants has no ablation group; one with variants only, no other group.
     assert list(rank_predictors(rows[:3])) == [budget]
+    assert list(rank_predictors(rows[3:])) == [ablation]
+    assert [e["predictor"] for e in rank_predictors(rows[3:])[ablation]] == [
+        "tdtgcn-no-fft",
+        "tdtgcn-no-dwt",
+    ]
 
 
 def test_rank_predictors__a_runs_baselines_rank_with_its_learned_models() -> None:
