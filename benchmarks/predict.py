@@ -156,6 +156,12 @@ def fit_and_score(
     return Scored(report, fit_seconds, frames, y_true, y_pred, metrics)
 
 
+def _train_seed(args: argparse.Namespace) -> int:
+    """``--train-seed``, or ``--seed`` when it is not given."""
+    train_seed = getattr(args, "train_seed", None)
+    return int(args.seed if train_seed is None else train_seed)
+
+
 def _reason(name: str, err: Exception) -> str:
     """Why model ``name`` was skipped: the message, less a leading ``"<name>: "``, with the
     exception type unless it is a ValueError (the package's error for data it cannot use)."""
@@ -223,6 +229,7 @@ def run_predict(args: argparse.Namespace) -> int:
         "days": args.days,
         "flow": args.flow,
         "seed": args.seed,
+        "train_seed": _train_seed(args),
         "epochs": args.epochs,
         "loss": args.loss,
         "max_windows": args.max_windows,
@@ -272,7 +279,7 @@ def run_predict(args: argparse.Namespace) -> int:
             time_budget_s=args.time_budget_s,
             max_windows=args.max_windows or None,  # 0: every window
             max_val_windows=args.max_windows or None,
-            seed=args.seed,
+            seed=_train_seed(args),
             device=args.device,
             checkpoint_dir=str(out / "checkpoints" / name),
             progress=progress,

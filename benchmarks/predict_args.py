@@ -35,7 +35,7 @@ OWN_FLAGS = {
     "time_budget_s": "--time-budget-s",
     "max_windows": "--max-windows",
     "max_val_windows": "--max-windows",
-    "seed": "--seed",
+    "seed": "--seed / --train-seed",
     "device": "--device",
     "checkpoint_dir": "--out",
     "progress": "--json",
@@ -153,7 +153,16 @@ def add_predict_arguments(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--days", type=float, metavar="D", help="days to generate for a profile (default 60)"
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="data and training seed")
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="S", help="data seed, and training seed by default"
+    )
+    p.add_argument(
+        "--train-seed",
+        type=int,
+        metavar="S",
+        help="training seed of the learned models (default --seed): Table II's --train-seeds "
+        "train on the data of seed 0",
+    )
     p.add_argument(
         "--flow",
         choices=FLOWS,

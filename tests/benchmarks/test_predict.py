@@ -279,7 +279,7 @@ def test_predict_cli__option_reaches_the_model_and_its_training_from_the_registr
         [
             "predict", "--dataset", "synthetic-bb", "--days", "1", "--models", "tdtgcn",
             "--epochs", "7", "--option", "aux_weight=0", "--option", "mixture_components=1",
-            "--out", str(tmp_path),
+            "--train-seed", "2", "--out", str(tmp_path),
         ]
     )  # fmt: skip
     assert run_predict(args) == 0
@@ -289,6 +289,9 @@ def test_predict_cli__option_reaches_the_model_and_its_training_from_the_registr
     assert model.model_config.mixture_components == 1
     saved = json.loads((tmp_path / "metrics.json").read_text())
     assert saved["settings"]["options"] == {"aux_weight": 0, "mixture_components": 1}
+    # Table II's training seeds: data of seed 0, training of seed 2.
+    assert config.seed == 2
+    assert (saved["settings"]["seed"], saved["settings"]["train_seed"]) == (0, 2)
 
 
 def test_predict_cli__option_a_model_does_not_take_skips_it_and_own_flags_are_refused(
