@@ -305,3 +305,34 @@ def test_predict_cli__option_a_model_does_not_take_skips_it_and_own_flags_are_re
     )
     with pytest.raises(ValueError, match="--option epochs: predict sets it with --epochs"):
         run_predict(args)
+
+
+def test_predict_cli__train_seed_repeats_a_table2_cell_bit_for_bit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``predict --train-seed S`` trains as Table II's cell of training seed S on the data of
+    seed 0, so a study run with ``predict`` compares with the stored cells."""
+    from benchmarks.cli import main
+    from benchmarks.tables.store import ResultsStore
+
+    tables = ["tables", "--table", "2", "--scale", "smoke", "--dataset-days", "2"]
+    tables += ["--epochs", "1", "--windows", "32", "--profiles", "synthetic-bb"]
+    tables += ["--predictors", "stgcn", "--train-seeds", "1", "--out", str(tmp_path / "t")]
+    assert main([*tables, "--no-plots", "--no-progress"]) == 0
+    (cell,) = [
+        r for r in ResultsStore(tmp_path / "t" / "results.jsonl").rows()
+        if r["config"]["predictor"] == "stgcn"
+    ]  # fmt: skip
+    capsys.readouterr()
+    args = _parser().parse_args(
+        [
+            "predict", "--dataset", "synthetic-bb", "--days", "2", "--models", "stgcn",
+            "--epochs", "1", "--max-windows", "32", "--max-eval-windows", "512",
+            "--train-seed", "1", "--device", "cpu", "--threads", "1", "--json",
+            "--out", str(tmp_path / "p"),
+        ]
+    )  # fmt: skip
+    assert run_predict(args) == 0
+    scored = json.loads(capsys.readouterr().out)["stgcn"]
+    for h in (3, 5, 10, 15):
+        assert scored[str(h)] == cell["metrics"][f"h{h}"]
