@@ -341,6 +341,7 @@ def train_model(
     show = config.progress if config.progress is not None else sys.stderr.isatty()
     seconds: list[float] = []
     cpu_seconds: list[float] = []
+    cpu_total = cpu_before  # CPU seconds of every epoch so far (None: unknown, see cpu_before)
     out_of_time = False
     with _deterministic():
         while epoch < config.epochs and not stopped:
@@ -390,7 +391,7 @@ def train_model(
                 stopped = bad_epochs >= config.patience
             seconds.append(time.perf_counter() - start)
             cpu_seconds.append(time.process_time() - cpu_start)
-            cpu_total = None if cpu_before is None else cpu_before + sum(cpu_seconds)
+            cpu_total = None if cpu_total is None else cpu_total + cpu_seconds[-1]
             if last_path is not None:
                 write_checkpoint(
                     last_path,
@@ -437,5 +438,5 @@ def train_model(
         best_state=best_state,
         micro_batch_size=micro,
         train_seconds=spent_before + sum(seconds),
-        train_cpu_seconds=None if cpu_before is None else cpu_before + sum(cpu_seconds),
+        train_cpu_seconds=cpu_total,
     )

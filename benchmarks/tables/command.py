@@ -318,10 +318,10 @@ def run_tables(args: argparse.Namespace) -> int:
                 # A map file's fleet (--map-robots: another, same load); nothing for presets.
                 cell.update(map_fields(cell["map"], args.map_robots))
         if args.render_only:
-            missing = len({cell_key(c) for c in cells if cell_key(c) not in store})
+            keys = {cell_key(c) for c in cells}
+            missing = sum(key not in store for key in keys)
             print(
-                f"{desc}: {missing} of {len({cell_key(c) for c in cells})} cells not stored yet, "
-                "not run (--render-only)",
+                f"{desc}: {missing} of {len(keys)} cells not stored yet, not run (--render-only)",
                 file=sys.stderr,
             )
             return

@@ -133,8 +133,7 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
     several seeds show mean ± 95 % interval and a ``seeds`` column appears; when the rows
     record what stopped their training (every row of a run made since), the epochs reached,
     the stop reasons and the wall minutes per fit follow, and the CPU minutes where some row
-    records them. The skill of a row is that of
-    its mean WMAPE.
+    records them. The skill of a row is that of its mean WMAPE.
     """
     from benchmarks.tables.paper_table2 import paper_wmape
 
