@@ -156,6 +156,25 @@ def fit_and_score(
     return Scored(report, fit_seconds, frames, y_true, y_pred, metrics)
 
 
+def flag_training(args: argparse.Namespace, checkpoint_dir: Path, progress: bool) -> dict[str, Any]:
+    """The training settings ``predict``'s own flags set, over a model's registered ones; the
+    keys ``--option`` may not set (:data:`~benchmarks.predict_args.OWN_FLAGS`)."""
+    return {
+        "epochs": args.epochs,
+        "batch_size": args.batch_size,
+        "loss": args.loss,
+        "activation_budget_mb": args.activation_budget_mb,
+        "patience": args.patience,
+        "time_budget_s": args.time_budget_s,
+        "max_windows": args.max_windows or None,  # 0: every window
+        "max_val_windows": args.max_windows or None,
+        "seed": _train_seed(args),
+        "device": args.device,
+        "checkpoint_dir": str(checkpoint_dir),
+        "progress": progress,
+    }
+
+
 def _train_seed(args: argparse.Namespace) -> int:
     """``--train-seed``, or ``--seed`` when it is not given."""
     train_seed = getattr(args, "train_seed", None)
@@ -271,18 +290,7 @@ def run_predict(args: argparse.Namespace) -> int:
         own = getattr(model, "train_config", None)
         config = dataclasses.replace(
             own if isinstance(own, TrainConfig) else TrainConfig(),
-            epochs=args.epochs,
-            batch_size=args.batch_size,
-            loss=args.loss,
-            activation_budget_mb=args.activation_budget_mb,
-            patience=args.patience,
-            time_budget_s=args.time_budget_s,
-            max_windows=args.max_windows or None,  # 0: every window
-            max_val_windows=args.max_windows or None,
-            seed=_train_seed(args),
-            device=args.device,
-            checkpoint_dir=str(out / "checkpoints" / name),
-            progress=progress,
+            **flag_training(args, out / "checkpoints" / name, progress),
         )
         try:
             scored = fit_and_score(

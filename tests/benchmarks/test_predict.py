@@ -336,3 +336,11 @@ def test_predict_cli__train_seed_repeats_a_table2_cell_bit_for_bit(
     scored = json.loads(capsys.readouterr().out)["stgcn"]
     for h in (3, 5, 10, 15):
         assert scored[str(h)] == cell["metrics"][f"h{h}"]
+
+
+def test_predict_cli__every_setting_its_flags_set_is_refused_as_an_option(tmp_path: Path) -> None:
+    from benchmarks.predict import flag_training
+    from benchmarks.predict_args import OWN_FLAGS
+
+    args = _parser().parse_args(["predict", "--dataset", "synthetic-bb"])
+    assert set(flag_training(args, tmp_path, progress=False)) | {"horizon"} == set(OWN_FLAGS)
