@@ -86,6 +86,7 @@ __all__ = [
     "Scored",
     "add_predict_parser",
     "fit_and_score",
+    "own_training",
     "run_predict",
     "with_embedded",
 ]
@@ -173,6 +174,14 @@ def flag_training(args: argparse.Namespace, checkpoint_dir: Path, progress: bool
         "checkpoint_dir": str(checkpoint_dir),
         "progress": progress,
     }
+
+
+def own_training(model: object, **fields: Any) -> TrainConfig:
+    """``model``'s own training settings (its registry's, or a plug-in's), with ``fields``
+    replaced; a fresh :class:`TrainConfig` for a model without any. ``predict`` and Table II's
+    cells both train from them, so a model trains alike in either."""
+    own = getattr(model, "train_config", None)
+    return dataclasses.replace(own if isinstance(own, TrainConfig) else TrainConfig(), **fields)
 
 
 def _train_seed(args: argparse.Namespace) -> int:
@@ -287,11 +296,7 @@ def run_predict(args: argparse.Namespace) -> int:
             continue
         # From the model's own training settings (the registry's, and --option's), so that
         # only what predict's flags set changes.
-        own = getattr(model, "train_config", None)
-        config = dataclasses.replace(
-            own if isinstance(own, TrainConfig) else TrainConfig(),
-            **flag_training(args, out / "checkpoints" / name, progress),
-        )
+        config = own_training(model, **flag_training(args, out / "checkpoints" / name, progress))
         try:
             scored = fit_and_score(
                 model,

@@ -202,9 +202,8 @@ def _scenario(cell: dict[str, Any]) -> Any:
 def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
     import predictors
     from benchmarks.plugins import ensure_predictor
-    from benchmarks.predict import fit_and_score
+    from benchmarks.predict import fit_and_score, own_training
     from predictors.data import load_dataset
-    from predictors.train import TrainConfig
 
     _threads()
     ensure_predictor(cell["predictor"])
@@ -217,7 +216,9 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
     protocol: dict[str, Any] = {
         name: cell[name] for name in ("patience", "time_budget_s") if name in cell
     }
-    config = TrainConfig(
+    # From the model's own training settings (a plug-in's may set its learning rate, say).
+    config = own_training(
+        model,
         epochs=cell["epochs"],
         max_windows=cell["max_windows"],
         max_val_windows=cell["max_windows"],

@@ -310,3 +310,32 @@ def test_predict_cell__trains_with_the_cells_protocol_and_records_what_stopped_i
     assert metrics["stopped"] == "early stopping" and metrics["epochs_run"] == 11
     assert metrics["train_seconds"] == 42.0 and metrics["fit_seconds"] == 1.5
     assert metrics["train_cpu_seconds"] == 63.0
+
+
+def test_predict_cell__trains_a_plugin_from_its_own_training_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A plug-in's registered learning rate reaches its Table II fit; the cell's protocol
+    (epochs, windows, seed) still overrides what the cell sets."""
+    import numpy as np
+
+    import benchmarks.predict
+    from benchmarks.predict import Scored
+    from benchmarks.tables.cells import execute
+
+    seen = {}
+
+    def fake_fit_and_score(model, dataset, config, horizons, **kwargs):
+        seen["config"] = config
+        empty = np.zeros((0, 1, 1))
+        return Scored(FitReport(model.name), 0.0, np.zeros(0, dtype=int), empty, empty, {})
+
+    monkeypatch.setattr(benchmarks.predict, "fit_and_score", fake_fit_and_score)
+    plugin = "tests.benchmarks.plugin_example:make_predictor"
+    scale = dataclasses.replace(SCALES["smoke"], dataset_days=2.0, profiles=("synthetic-bb",))
+    cell = plan_table2(scale, [plugin])[0]
+    execute({**cell, **flow_fields("wave")}, tmp_path)
+    config = seen["config"]
+    assert (config.lr, config.weight_decay) == (3e-4, 0.0)  # the plug-in's own
+    assert (config.epochs, config.max_windows) == (cell["epochs"], cell["max_windows"])
+    assert (config.seed, config.mc_samples) == (cell["seed"], 0)
