@@ -140,3 +140,95 @@ def test_leaderboard__committed_page_is_the_output_of_its_command() -> None:
     assert command in (root / "docs" / "reproducibility.md").read_text()
     rows = collect_rows(root / "docs" / "stores")
     assert render_leaderboard(rows) == (root / "LEADERBOARD.md").read_text()
+
+
+def test_leaderboard__orders_a_hand_made_results_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def sim(policy: str, errs: tuple[float, ...], mpt: float, **extra: object) -> list[dict]:
+        rows = []
+        for run, err in enumerate(errs):
+            config = {"kind": "simulate", "map": "small", "seed": 0, "run": run,
+                      "policy": policy, **extra}  # fmt: skip
+            rows.append({"key": cell_key(config), "config": config,
+                         "metrics": {"err": err, "mpt_min": mpt, "mtr": 0.0}})  # fmt: skip
+        return rows
+
+    def pred(name: str, wmapes: tuple[float, float]) -> dict:
+        config = {"kind": "predict", "dataset": "synthetic-tg", "days": 10.0, "epochs": 1,
+                  "max_windows": 256, "seed": 0, "predictor": name}  # fmt: skip
+        metrics = {"h3": {"mae": 1.0, "rmse": 1.0, "wmape": wmapes[0]},
+                   "h15": {"mae": 2.0, "rmse": 2.0, "wmape": wmapes[1]}}  # fmt: skip
+        return {"key": cell_key(config), "config": config, "metrics": metrics}
+
+    rows = [
+        *sim("A", (0.30, 0.30), 5.0),
+        *sim("B", (0.30, 0.30), 4.0),  # lowest MPT: first
+        *sim("C", (0.20, 0.40), 9.0),  # highest MPT: last
+        *sim("hybrid-km", (0.25, 0.25), 4.5, predictor="p1", horizon=10, history_days=7.0),
+        *sim("oracle-km", (0.10, 0.10), 1.0, horizon=10),  # the reference: listed, not ranked
+        *sim("D", (0.01,), 0.1),  # run on run 0 only: not ranked against the others
+        pred("p1", (0.5, 0.7)),  # mean 0.60
+        pred("p2", (0.4, 0.9)),  # mean 0.65
+        pred("flow-oracle", (0.1, 0.2)),  # reads the generator: a reference, not ranked
+        *sim("B", (0.50, 0.50), 7.0, flow="wave"),  # another task flow: its own group
+        *sim("residual-ppo:/tmp/x/run3/best_model.zip", (0.5, 0.5), 6.0, flow="wave"),
+    ]
+    path = tmp_path / "results.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows) + '{"cut": ')
+    assert main(["leaderboard", "--results", str(tmp_path)]) == 0
+    text = (tmp_path / "LEADERBOARD.md").read_text()
+    assert text in capsys.readouterr().out  # printed too
+    both_runs = text.split("### small, poisson flow: scenarios 0 x runs 0-1")[1].split("###")[0]
+    policy_rows = [
+        line.split(" | ")[:2] for line in both_runs.splitlines() if line.startswith("| ")
+    ]
+    assert policy_rows[1:] == [
+        ["| 1", "B"],
+        ["| 2", "hybrid-km (p1, 7 days) h=10"],
+        ["| 3", "A"],
+        ["| 4", "C"],
+        ["| ref", "oracle-km h=10"],
+    ]
+    assert "| 2 | hybrid-km (p1, 7 days) h=10 | <u>4.50</u> | - | 25.00 |" in both_runs
+    assert "| ref | oracle-km h=10 | *1.00* | *-* | 10.00 | 0.00 | 2 |" in both_runs
+    assert "| 4 | C | 9.00 | - | 30.00 | 0.00 | 2 |" in both_runs
+    assert "### small, poisson flow: scenarios 0 x runs 0\n" in text
+    assert "| 1 | D | **0.10** |" in text
+    wave = text.split("### small, wave flow: scenarios 0 x runs 0-1")[1].split("###")[0]
+    assert "| 1 | residual-ppo:run3/best_model.zip | **6.00** |" in wave  # folder and file
+    assert "| 2 | B | <u>7.00</u> |" in wave and "| A |" not in wave
+    assert "| 1 | p1 | **0.6000** |" in text and "| 2 | p2 | <u>0.6500</u> |" in text
+    assert "| ref | flow-oracle | *0.1500* |" in text
+
+
+def test_leaderboard__missing_results_folder_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["leaderboard", "--results", str(tmp_path / "nothing")]) == 2
+    assert "run `warehouse-bench tables` first" in capsys.readouterr().err
+
+
+def test_leaderboard__an_ablation_variant_is_its_own_entry_not_the_default(
+    tmp_path: Path,
+) -> None:
+    def sim(seed: int, mpt: float, **extra: object) -> dict:
+        config = {"kind": "simulate", "map": "small", "seed": seed, "run": 0,
+                  "policy": "hybrid-km", "predictor": "p1", "horizon": 10,
+                  "history_days": 7.0, **extra}  # fmt: skip
+        return {"key": cell_key(config), "config": config,
+                "metrics": {"err": 0.3, "mpt_min": mpt, "mtr": 0.0}}  # fmt: skip
+
+    rows = [
+        sim(0, 1.0, table="5"),
+        sim(0, 2.0, table="6", variant="full redesign", options={}),  # the default itself
+        sim(0, 3.0, table="6", variant="v0 + no sector lock", options={"sector_lock": False}),
+        sim(0, 4.0, options={"leave_weight": 3.0}),  # an --option run
+    ]
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert main(["leaderboard", "--results", str(tmp_path)]) == 0
+    text = (tmp_path / "LEADERBOARD.md").read_text()
+    assert "| hybrid-km (p1, 7 days) h=10 [v0 + no sector lock] | <u>3.00</u> |" in text
+    assert "| hybrid-km (p1, 7 days) h=10 [leave_weight=3.0] | 4.00 |" in text
+    assert "[full redesign]" not in text  # no options: the same entry as the default
+    assert text.count("| hybrid-km (p1, 7 days) h=10 |") == 1
