@@ -1,5 +1,5 @@
 """``benchmarks.perf.predictors`` at a tiny size: it runs, and its table and JSON have the columns
-(no timing is asserted)."""
+(no timing is asserted), and which clock each `--clock` reads."""
 
 from __future__ import annotations
 
@@ -52,3 +52,29 @@ def test_help__exits_cleanly(capsys: pytest.CaptureFixture[str]) -> None:
         perf_predictors.main(["--help"])
     assert stop.value.code == 0
     assert "--train-windows" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("clock, expected", [("wall", 5.0), ("cpu", 2.0)])
+def test_measure__clock_picks_the_trainers_wall_or_cpu_epochs(
+    clock: str, expected: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The two clocks read different fields of the fit's report (here 5 s of wall time and 2 s
+    of CPU time an epoch), so a swap or a fallback to the wall clock shows."""
+    import dataclasses
+
+    from predictors.neural import NeuralPredictor
+
+    fit = NeuralPredictor.fit
+
+    def timed_fit(self, *args, **kwargs):
+        report = fit(self, *args, **kwargs)
+        return dataclasses.replace(
+            report, seconds_per_epoch=(5.0, 9.0, 5.0), cpu_seconds_per_epoch=(2.0, 1.0, 2.0)
+        )
+
+    monkeypatch.setattr(NeuralPredictor, "fit", timed_fit)
+    worker = ["--worker", "stgcn", "--worker-sectors", "4", "--frames", "280", "--epochs", "1"]
+    args = perf_predictors.parse_args([*worker, "--clock", clock])
+    row = perf_predictors.measure(args)
+    assert row["s/epoch"] == expected  # the median of the three epochs, unscaled
+    assert row["clock"] == clock and not row["scaled"]
