@@ -13,6 +13,7 @@ from benchmarks.cli_args import (
     add_load_arg,
     add_map_args,
     add_traffic_arg,
+    positive_int,
     print_json,
     progress_wanted,
 )
@@ -36,15 +37,15 @@ def add_render_parser(sub: Any) -> None:
     add_map_args(render)
     render.add_argument("--policy", default="classic-km", help=f"one of {allocators.available()}")
     render.add_argument("--seed", type=int, default=0, help="scenario seed")
-    render.add_argument("--steps", type=int, default=200, help="decision steps to play")
-    render.add_argument("--every", type=int, default=2, help="keep one frame every N steps")
-    render.add_argument("--fps", type=int, default=8)
+    render.add_argument("--steps", type=positive_int, default=200, help="decision steps to play")
+    render.add_argument("--every", type=positive_int, default=2, help="one frame every N steps")
+    render.add_argument("--fps", type=positive_int, default=8)
     render.add_argument("--robots", type=int)
     render.add_argument("--tasks", type=int)
     render.add_argument("--window-h", type=float)
     add_load_arg(render)
     add_traffic_arg(render)
-    render.add_argument("--max-open-tasks", type=int, default=256)
+    render.add_argument("--max-open-tasks", type=positive_int, default=256)
     render.add_argument("--out", required=True, metavar="FILE.gif")
     render.add_argument("--json", action="store_true", help="print one JSON object")
     render.set_defaults(func=cmd_render)

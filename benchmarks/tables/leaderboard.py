@@ -346,6 +346,11 @@ def run_leaderboard(args: argparse.Namespace) -> int:
             f"no results at {results}: run `warehouse-bench tables` first, or pass --results"
         )
     rows = collect_rows(results)
+    if not rows:  # an empty board would read as "nothing ranks", not "wrong folder"
+        raise ValueError(
+            f"no stored cells at {results}: it holds no results store (*.jsonl) with cells; "
+            "`warehouse-bench tables --out DIR` writes DIR/results.jsonl"
+        )
     groups = policy_groups(rows)
     text = render_leaderboard(rows, groups)
     for conflict in disagreements(groups):

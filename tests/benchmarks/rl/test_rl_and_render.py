@@ -137,6 +137,18 @@ def test_render__writes_an_animated_gif(tmp_path: Path, capsys: pytest.CaptureFi
         assert gif.n_frames == 5 and gif.size[0] > 300
 
 
+@pytest.mark.parametrize("flag", ["--steps", "--every", "--fps", "--max-open-tasks"])
+def test_render__counts_below_one_are_refused_with_the_flag_named(
+    flag: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--steps -5`` ended in an UnboundLocalError, ``--every 0`` would divide by zero."""
+    target = tmp_path / "episode.gif"
+    with pytest.raises(SystemExit) as stop:
+        main(["render", "--preset", "small", flag, "0", "--out", str(target)])
+    assert stop.value.code == 2 and not target.exists()
+    assert f"argument {flag}: expected a whole number >= 1, got '0'" in capsys.readouterr().err
+
+
 def test_render__a_map_file_at_a_named_load_uses_its_calibrated_window(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

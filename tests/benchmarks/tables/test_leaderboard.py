@@ -207,6 +207,11 @@ def test_leaderboard__missing_results_folder_is_a_clear_error(
 ) -> None:
     assert main(["leaderboard", "--results", str(tmp_path / "nothing")]) == 2
     assert "run `warehouse-bench tables` first" in capsys.readouterr().err
+    # A folder that is there but holds no cells: an error too, and no empty board written.
+    (tmp_path / "notes.jsonl").write_text('{"not": "a cell"}\n')
+    assert main(["leaderboard", "--results", str(tmp_path)]) == 2
+    assert f"no stored cells at {tmp_path}" in capsys.readouterr().err
+    assert not (tmp_path / "LEADERBOARD.md").exists()
 
 
 def test_leaderboard__an_ablation_variant_is_its_own_entry_not_the_default(
