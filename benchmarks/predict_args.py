@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 import predictors
-from benchmarks.cli_args import TRAIN_LOSSES, positive_seconds
+from benchmarks.cli_args import TRAIN_LOSSES, positive_int, positive_seconds
 from predictors.metrics import HORIZONS
 from predictors.train import TrainConfig
 from warehouse_env.flow.common import FLOWS
@@ -149,7 +149,9 @@ def add_predict_arguments(subparsers: Any) -> argparse.ArgumentParser:
         help="training (and validation) windows an epoch, evenly spread (default "
         f"{DEFAULT_MAX_WINDOWS}, Table II's converged protocol; 0: every window)",
     )
-    p.add_argument("--max-eval-windows", type=int, metavar="N", help="cap the scored test windows")
+    p.add_argument(
+        "--max-eval-windows", type=positive_int, metavar="N", help="cap the scored test windows"
+    )
     p.add_argument(
         "--days", type=float, metavar="D", help="days to generate for a profile (default 60)"
     )
@@ -205,7 +207,9 @@ def add_predict_arguments(subparsers: Any) -> argparse.ArgumentParser:
         "improving or 30 minutes have passed)",
     )
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda[:N]")
-    p.add_argument("--threads", type=int, metavar="T", help="torch CPU threads (default: torch's)")
+    p.add_argument(
+        "--threads", type=positive_int, metavar="T", help="torch CPU threads (default: torch's)"
+    )
     p.add_argument("--resume", action="store_true", help="resume learned models from last.pt")
     p.add_argument(
         "--embed",

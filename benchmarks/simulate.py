@@ -13,9 +13,11 @@ from benchmarks.cli_args import (
     add_map_args,
     add_traffic_arg,
     parse_options,
+    positive_int,
     print_json,
     progress_wanted,
 )
+from benchmarks.plugins import RL_PREFIXES
 from benchmarks.quickstart import print_table
 from benchmarks.runs import MAP_FILE_ROBOTS, MAP_FILE_TASKS, run_policy
 from warehouse_env.sim.simulator import SimConfig
@@ -92,7 +94,7 @@ def add_simulate_parser(sub: Any) -> None:
     simulate.add_argument("--decision-interval-s", type=float, default=5.0)
     simulate.add_argument(
         "--max-steps",
-        type=int,
+        type=positive_int,
         help="trained agents (ppo:, residual-ppo:, maskable-ppo:) only: cut the episode after "
         "this many steps",
     )
@@ -105,6 +107,11 @@ def add_simulate_parser(sub: Any) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     check_load(args.load)
+    if args.max_steps is not None and not args.policy.startswith(RL_PREFIXES):
+        raise ValueError(
+            f"--max-steps cuts the episodes of trained agents ({', '.join(RL_PREFIXES)}); "
+            f"{args.policy} always plays the whole episode"
+        )
     result = run_policy(
         None if args.map else args.preset,
         args.policy,

@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from benchmarks.cli_args import add_flow_arg, add_load_arg, print_json
+from benchmarks.cli_args import add_flow_arg, add_load_arg, non_negative_int, print_json
 from warehouse_env.flow.common import FlowName
 from warehouse_env.flow.dataset import TaskFlowDataset
 from warehouse_env.flow.formats import save_csv, save_npz
@@ -43,7 +43,7 @@ def add_taskflow_parser(sub: Any) -> None:
     source.add_argument("--profile", choices=sorted(PROFILES))
     source.add_argument("--preset", choices=sorted(PRESETS))
     flow.add_argument("--days", type=float, default=60.0)
-    flow.add_argument("--seed", type=int, default=0)
+    flow.add_argument("--seed", type=non_negative_int, default=0)
     add_flow_arg(flow)
     add_load_arg(flow)
     flow.add_argument(

@@ -110,7 +110,10 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument("--scale", choices=sorted(SCALES), default="smoke")
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument(
-        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes"
+        "--workers",
+        type=positive_int,
+        default=min(2, os.cpu_count() or 1),
+        help="parallel processes",
     )
     parser.add_argument("--out", default="results/tables", help="output folder and its store")
     parser.add_argument(

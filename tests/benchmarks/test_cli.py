@@ -188,6 +188,30 @@ def test_cli__simulate_without_robots_or_tasks_is_a_clear_error(
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize(("argv", "message"), [
+    (["simulate", "--max-steps", "0"], "argument --max-steps: expected a whole number >= 1"),
+    (["predict", "--threads", "0"], "argument --threads: expected a whole number >= 1"),
+    (["predict", "--max-eval-windows", "-3"], "argument --max-eval-windows: expected a whole"),
+    (["tables", "--workers", "0"], "argument --workers: expected a whole number >= 1"),
+    (["taskflow", "--seed", "-1", "--out", "x.npz"], "argument --seed: expected a whole number"),
+])  # fmt: skip
+def test_cli__counts_out_of_range_are_refused_with_the_flag_named(
+    capsys: pytest.CaptureFixture[str], argv: list[str], message: str
+) -> None:
+    """Each reached a library error or traceback (torch's set_num_threads, numpy's seed) or ran
+    with a meaningless value (tables started a sweep with no workers)."""
+    with pytest.raises(SystemExit) as stop:
+        main(argv)
+    assert stop.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_cli__simulate_max_steps_for_a_policy_that_is_not_an_agent_is_refused(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["simulate", "--preset", "small", "--policy", "greedy", "--max-steps", "5"]) == 2
+    assert "greedy always plays the whole episode" in capsys.readouterr().err
+
+
 def test_cli__every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
     commands = ("quickstart", "map-info", "simulate", "taskflow", "render", "replay", "tables",
                 "leaderboard", "report", "cache")  # fmt: skip
