@@ -27,12 +27,16 @@ def make(name: str, **kwargs: Any) -> Allocator:
     """Builds the policy registered as ``name``.
 
     Raises:
-        ValueError: For an unknown name, listing the known ones.
+        ValueError: For an unknown name, listing the known ones, or an option the policy does not
+            take (naming the policy and the options given, as ``predictors.make`` does).
     """
     _load_builtins()
     if name not in _FACTORIES:
         raise ValueError(f"unknown allocator {name!r}; available: {', '.join(sorted(_FACTORIES))}")
-    return _FACTORIES[name](**kwargs)
+    try:
+        return _FACTORIES[name](**kwargs)
+    except TypeError as err:  # an unexpected keyword, from the factory or the class it builds
+        raise ValueError(f"{name}: invalid options {sorted(kwargs)}: {err}") from err
 
 
 def _load_builtins() -> None:

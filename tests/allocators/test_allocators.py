@@ -25,6 +25,13 @@ def test_registry__unknown_name_lists_the_known_ones() -> None:
         allocators.make("no-such-policy")
 
 
+@pytest.mark.parametrize("name", ["greedy", "classic-km", "null-km", "oracle-km", "clairvoyant-km"])
+def test_registry__an_option_the_policy_does_not_take_is_a_value_error_naming_it(name: str) -> None:
+    """``simulate --option foo=1`` ended in a TypeError traceback; the CLI reports ValueErrors."""
+    with pytest.raises(ValueError, match=rf"^{name}: invalid options \['foo'\]: "):
+        allocators.make(name, foo=1)
+
+
 def test_registry__refuses_a_second_policy_under_a_taken_name() -> None:
     with pytest.raises(ValueError, match="already registered"):
         allocators.register("greedy", lambda: None)  # type: ignore[arg-type,return-value]
