@@ -74,6 +74,7 @@ from benchmarks.tables.render import (
 )
 from benchmarks.tables.store import ResultsStore, cell_key
 from benchmarks.tables.sweep import run_cells
+from benchmarks.tables.table2_ablation import ABLATION_NOTE, FULL_MODEL, render_table2_ablation
 from warehouse_env.flow.common import FLOWS
 from warehouse_env.world.layouts import LOADS
 
@@ -366,6 +367,19 @@ def run_tables(args: argparse.Namespace) -> int:
                 "resumed from such a checkpoint).\n"
             )
         markdown.append(write_table(out, "table2", title2, table2, rows2, records2, note=note2))
+        ablation = render_table2_ablation(rows2)
+        if any(e["predictor"] != FULL_MODEL for e in ablation[2]):  # variants beside the model
+            markdown.append(
+                write_table(
+                    out,
+                    "table2_ablation",
+                    "Table II: TDTGCN's ablation, each variant paired with the full model",
+                    ablation[:2],
+                    rows2,
+                    ablation[2],
+                    note=ABLATION_NOTE,
+                )
+            )
         if not args.no_plots:
             from benchmarks.tables.figures import plot_flow_samples
 

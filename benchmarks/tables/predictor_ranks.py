@@ -14,13 +14,32 @@ from benchmarks.tables.cells import cell_flow
 from benchmarks.tables.formatting import Cell, finite_mean, fixed, mark_best, markdown_table
 from benchmarks.tables.render import PRIVILEGED_PREDICTORS
 
-__all__ = ["ABLATION_GROUP", "ABLATION_PREFIX", "predictor_table", "rank_predictors"]
+__all__ = [
+    "ABLATION_GROUP",
+    "ABLATION_PREFIX",
+    "budget_title",
+    "predictor_table",
+    "rank_predictors",
+]
 
 ABLATION_PREFIX = "tdtgcn-no-"
 """The names of TDTGCN's ablation variants (``predictors.registry.TDTGCN_ABLATIONS``; a test
 keeps them equal, read here by name so that the leaderboard needs no torch)."""
 ABLATION_GROUP = ": TDTGCN ablation"
 """The suffix of the group that ranks a budget's ablation variants beside the full model."""
+
+
+def budget_title(config: dict[str, Any]) -> str:
+    """The training budget of a Table II cell, as its group's title: ``synthetic-bb (wave flow,
+    60 days, 200 epochs, 4000 windows, patience 8)``."""
+    return (
+        f"{config['dataset']} ({cell_flow(config)} flow, {config['days']:g} "
+        f"days, {config['epochs']} epoch{'' if config['epochs'] == 1 else 's'}, "
+        f"{config.get('max_windows') or 'all'} windows"
+        + (f", patience {config['patience']}" if "patience" in config else "")
+        + (f", time budget {config['time_budget_s']:g} s" if "time_budget_s" in config else "")
+        + ")"
+    )
 
 
 def rank_predictors(
@@ -51,14 +70,7 @@ def rank_predictors(
         config = row["config"]
         if config.get("kind") != "predict":
             continue
-        budget = (
-            f"{config['dataset']} ({cell_flow(config)} flow, {config['days']:g} "
-            f"days, {config['epochs']} epoch{'' if config['epochs'] == 1 else 's'}, "
-            f"{config.get('max_windows') or 'all'} windows"
-            + (f", patience {config['patience']}" if "patience" in config else "")
-            + (f", time budget {config['time_budget_s']:g} s" if "time_budget_s" in config else "")
-            + ")"
-        )
+        budget = budget_title(config)
         flows[budget] = cell_flow(config)
         bases[budget] = (
             config["dataset"],

@@ -40,8 +40,10 @@ from benchmarks.tables.leaderboard import (
     rank_entries,
     rank_predictors,
 )
+from benchmarks.tables.predictor_ranks import budget_title
 from benchmarks.tables.render import paired_reduction, scenario_means
 from benchmarks.tables.store import ResultsStore, find_stores
+from benchmarks.tables.table2_ablation import ABLATION_NOTE, FULL_MODEL, render_table2_ablation
 
 __all__ = [
     "add_report_parser",
@@ -284,6 +286,23 @@ def _predictor_section(group: str, entries: Sequence[dict[str, Any]]) -> str:
     return f"### {group}\n\n" + markdown_table(header, body, left=1)
 
 
+def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """TDTGCN's ablation per training budget, each variant paired with the full model seed by
+    seed (:mod:`benchmarks.tables.table2_ablation`); none where no budget has variants."""
+    budgets: dict[str, list[dict[str, Any]]] = {}
+    for row in rows:
+        if row["config"].get("kind") == "predict":
+            budgets.setdefault(budget_title(row["config"]), []).append(row)
+    sections = []
+    for title in sorted(budgets):
+        header, body, entries = render_table2_ablation(budgets[title])
+        if any(e["predictor"] != FULL_MODEL for e in entries):
+            sections.append(f"### {title}\n\n" + markdown_table(header, body, left=2))
+    if not sections:
+        return []
+    return [f"## TDTGCN ablation, paired with the full model\n\n{ABLATION_NOTE}", *sections]
+
+
 def render_report(
     stores: Sequence[Store],
     command: str,
@@ -328,6 +347,7 @@ def render_report(
         "bound.\n"
     )
     parts += [_predictor_section(k, v) for k, v in predictors.items()] or ["No predictor runs.\n"]
+    parts += _ablation_sections(rows)
     conflicts = disagreements(groups)
     if conflicts:
         parts.append(disagreements_section(conflicts))

@@ -1,0 +1,163 @@
+"""TDTGCN's ablation among Table II's cells: each variant paired with the full model, seed by seed.
+
+A variant (``tdtgcn-no-*``, one component off) creates its parameters in another order, so its
+initial weights differ as another seed's would: the variants' means alone cannot tell what a
+component adds from seed noise. Trained on the same data with the same training seed (the same
+data order), the full model and a variant make a pair; the difference ``variant - full`` per
+seed, its mean ± 95 % interval (Student t) and the seeds on which the variant is worse say what
+the component adds: a positive difference means the model is better with the component.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from benchmarks.tables.formatting import Cell, mean_ci, plus_minus
+from benchmarks.tables.predictor_ranks import ABLATION_PREFIX
+from benchmarks.tables.table2 import PROFILES
+
+__all__ = [
+    "ABLATION_HORIZONS",
+    "ABLATION_NOTE",
+    "FULL_MODEL",
+    "paired_ablation",
+    "render_table2_ablation",
+]
+
+FULL_MODEL = "tdtgcn"
+ABLATION_HORIZONS = (3, 15)
+"""The horizons the issue's targets name: the nearest and the farthest of Table II."""
+ABLATION_NOTE = (
+    "WMAPE: mean ± 95 % interval (Student t) over the training seeds listed. 'vs full': the "
+    "difference variant - full model on each seed both were trained with (the same data and data "
+    "order), mean ± 95 % interval over those pairs; above 0, the model forecasts better with the "
+    "component. 'worse at H3': on how many of those seeds the variant's WMAPE is higher. An "
+    "interval excludes 0 one time in 20 with no effect at all, so among many variants and "
+    "horizons a few will by chance.\n"
+)
+
+
+def _seed(config: dict[str, Any]) -> int:
+    """A cell's training seed (a cell without one trained with the data set's seed)."""
+    return int(config.get("train_seed", config.get("seed", 0)))
+
+
+def paired_ablation(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per data set, the full model then each ablation variant (by name) with its pairs.
+
+    Args:
+        rows: Table II cells of one training budget (others than ``predict`` cells, and other
+            predictors than TDTGCN and its variants, are skipped); a training seed stored twice
+            counts once (the later row).
+
+    Returns:
+        One entry per (data set, predictor): ``dataset``, ``predictor``, ``seeds`` (its training
+        seeds, sorted), ``paired`` (those the full model has too), and per horizon ``h{h}``:
+        ``wmape`` (mean, 95 % half-width, n) over its seeds, ``delta`` (the same of ``variant -
+        full`` over the paired seeds; None for the full model or without a pair) and ``worse``
+        (on how many paired seeds the variant's WMAPE is higher); ``epochs`` (min, max) and
+        ``stopped`` (the distinct reasons) where every run recorded them, else None. Data sets
+        come in Table II's order; those without the full model are left out (nothing to pair
+        with).
+    """
+    by_model: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
+    for row in rows:
+        config = row["config"]
+        name = config.get("predictor", "")
+        if config.get("kind") != "predict" or not (
+            name == FULL_MODEL or name.startswith(ABLATION_PREFIX)
+        ):
+            continue
+        by_model.setdefault((config["dataset"], name), {})[_seed(config)] = row["metrics"]
+    with_full = {d for d, name in by_model if name == FULL_MODEL}
+    datasets = [d for d in PROFILES if d in with_full] + sorted(with_full - set(PROFILES))
+    entries = []
+    for dataset in datasets:
+        full = by_model[(dataset, FULL_MODEL)]
+        names = sorted(n for d, n in by_model if d == dataset and n != FULL_MODEL)
+        for name in [FULL_MODEL, *names]:
+            runs = by_model[(dataset, name)]
+            paired = sorted(set(runs) & set(full)) if name != FULL_MODEL else []
+            entry: dict[str, Any] = {
+                "dataset": dataset,
+                "predictor": name,
+                "seeds": sorted(runs),
+                "paired": paired,
+            }
+            for h in ABLATION_HORIZONS:
+                own = [_wmape(m, h) for m in runs.values()]
+                values = [v for v in own if v is not None]
+                diffs = [
+                    a - b
+                    for s in paired
+                    if (a := _wmape(runs[s], h)) is not None
+                    and (b := _wmape(full[s], h)) is not None
+                ]
+                entry[f"h{h}"] = {
+                    "wmape": (*mean_ci(values), len(values)) if values else None,
+                    "delta": (*mean_ci(diffs), len(diffs)) if diffs else None,
+                    "worse": sum(d > 0 for d in diffs),
+                }
+            metrics = list(runs.values())
+            if all("stopped" in m for m in metrics):
+                epochs = [int(m.get("epochs_run", 0)) for m in metrics]
+                entry["epochs"] = (min(epochs), max(epochs))
+                entry["stopped"] = sorted({str(m["stopped"]) for m in metrics})
+            else:
+                entry["epochs"], entry["stopped"] = None, None
+            entries.append(entry)
+    return entries
+
+
+def _wmape(metrics: dict[str, Any], h: int) -> float | None:
+    value = metrics.get(f"h{h}", {}).get("wmape")
+    return None if value is None else float(value)
+
+
+def _delta_text(delta: tuple[float, float, int] | None) -> str:
+    """``+0.004 ± 0.012`` (signed: above 0, the variant is worse); one pair: its difference."""
+    if delta is None:
+        return "-"
+    mean, half, n = delta
+    return f"{mean:+.3f} ± {half:.3f}" if n > 1 else f"{mean:+.3f}"
+
+
+def render_table2_ablation(
+    rows: Sequence[dict[str, Any]],
+) -> tuple[list[str], list[list[Cell | str]], list[dict[str, Any]]]:
+    """The ablation as header, rows and records (:func:`paired_ablation`'s entries).
+
+    Per horizon of :data:`ABLATION_HORIZONS`: the WMAPE (mean ± 95 % interval over the seeds)
+    and the paired difference to the full model (``variant - full``: above 0, removing the
+    component made the forecast worse), then on how many of the paired seeds the variant is
+    worse at the first horizon, the epochs reached and what stopped the runs.
+    """
+    entries = paired_ablation(rows)
+    first = ABLATION_HORIZONS[0]
+    header = ["Data set", "Variant", "seeds"]
+    for h in ABLATION_HORIZONS:
+        header += [f"H{h} WMAPE", f"H{h} vs full"]
+    header += [f"worse at H{first}", "epochs", "stopped by"]
+    body: list[list[Cell | str]] = []
+    previous = None
+    for entry in entries:
+        cells: list[Cell | str] = [
+            entry["dataset"] if entry["dataset"] != previous else "",
+            entry["predictor"] if entry["predictor"] != FULL_MODEL else "tdtgcn (full model)",
+            ",".join(map(str, entry["seeds"])),
+        ]
+        previous = entry["dataset"]
+        for h in ABLATION_HORIZONS:
+            stat = entry[f"h{h}"]
+            cells += [plus_minus(stat["wmape"], digits=3), _delta_text(stat["delta"])]
+        pairs = entry[f"h{first}"]["delta"]
+        cells.append("-" if pairs is None else f"{entry[f'h{first}']['worse']} of {pairs[2]}")
+        epochs = entry["epochs"]
+        if epochs is None or epochs[1] == 0:
+            cells += ["-", "-"]
+        else:
+            low, high = epochs
+            cells += [str(low) if low == high else f"{low}-{high}", ", ".join(entry["stopped"])]
+        body.append(cells)
+    return header, body, entries
