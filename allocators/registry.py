@@ -33,6 +33,8 @@ def make(name: str, **kwargs: Any) -> Allocator:
     _load_builtins()
     if name not in _FACTORIES:
         raise ValueError(f"unknown allocator {name!r}; available: {', '.join(sorted(_FACTORIES))}")
+    if not kwargs:  # nothing to be invalid: a TypeError would be a bug, raised as it is
+        return _FACTORIES[name]()
     try:
         return _FACTORIES[name](**kwargs)
     except TypeError as err:  # an unexpected keyword, from the factory or the class it builds

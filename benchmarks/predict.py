@@ -177,9 +177,17 @@ def flag_training(args: argparse.Namespace, checkpoint_dir: Path, progress: bool
 
 
 def own_training(model: object, **fields: Any) -> TrainConfig:
-    """``model``'s own training settings (its registry's, or a plug-in's), with ``fields``
-    replaced; a fresh :class:`TrainConfig` for a model without any. ``predict`` and Table II's
-    cells both train from them, so a model trains alike in either."""
+    """A model's own training settings with some replaced.
+
+    ``predict`` and Table II's cells both train from them, so a model trains alike in either.
+
+    Args:
+        model: A predictor; its ``train_config`` (the registry's, or a plug-in's) is the start.
+        **fields: :class:`TrainConfig` fields to set (the caller's protocol).
+
+    Returns:
+        The settings; from a fresh :class:`TrainConfig` for a model without any.
+    """
     own = getattr(model, "train_config", None)
     return dataclasses.replace(own if isinstance(own, TrainConfig) else TrainConfig(), **fields)
 

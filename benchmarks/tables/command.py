@@ -30,7 +30,9 @@ rerun skips it, so an interrupted sweep resumes where it stopped; ``--render-onl
 tables from the stored cells alone (a long sweep's so far) and runs none. Each table is written
 as Markdown (laid out like the paper's, best bold, second underlined), CSV and JSON, with PNG plots:
 ``table3_horizon.png`` (ERR and MPT against horizon per map), ``table5_headroom.png``,
-``table2_flow_<data set>.png`` (predicted against true flow), ``maps.png`` (the maps).
+``table2_flow_<data set>.png`` (predicted against true flow), ``maps.png`` (the maps); with
+TDTGCN's ablation variants among Table II's predictors, ``table2_ablation.md`` (each variant
+paired with the full model seed by seed, :mod:`benchmarks.tables.table2_ablation`).
 
 ``--backend local`` runs cells on a process pool of ``--workers``; ``--backend ray`` submits the
 same cells as Ray tasks (to the cluster at ``RAY_ADDRESS`` when set, a local Ray otherwise; the
@@ -65,7 +67,6 @@ from benchmarks.tables.plans import (
 from benchmarks.tables.render import (
     POLICY_NOTE,
     PROFILES,
-    render_table2,
     render_table3,
     render_table4,
     rows_of,
@@ -74,7 +75,7 @@ from benchmarks.tables.render import (
 )
 from benchmarks.tables.store import ResultsStore, cell_key
 from benchmarks.tables.sweep import run_cells
-from benchmarks.tables.table2_ablation import ABLATION_NOTE, FULL_MODEL, render_table2_ablation
+from benchmarks.tables.table2_files import write_table2_files
 from warehouse_env.flow.common import FLOWS
 from warehouse_env.world.layouts import LOADS
 
@@ -351,35 +352,7 @@ def run_tables(args: argparse.Namespace) -> int:
         cells2 = plan_table2(scale, names)
         sweep(cells2, "table II")
         rows2 = rows_of(store, cells2)
-        records2 = [{"config": r["config"], "metrics": r["metrics"]} for r in rows2]
-        title2 = "Table II: task-flow prediction"
-        table2 = render_table2(rows2)
-        note2 = None
-        if "seeds" in table2[0]:
-            note2 = (
-                "Lower is better; best **bold**, second <u>underlined</u> per data set, "
-                "statistical reference rows in *italics*. A model trained on several seeds shows "
-                "the mean ± 95 % interval (Student t) over them; its skill and rank are those of "
-                "the mean. 'stopped by' says what ended the runs' training, 'min per fit' their "
-                "mean minutes of training (wall time, slowed by whatever shared the machine), "
-                "'CPU min per fit' (where some row records it) the training process's CPU "
-                "minutes ('-': not recorded, by a row stored before the figure existed or a run "
-                "resumed from such a checkpoint).\n"
-            )
-        markdown.append(write_table(out, "table2", title2, table2, rows2, records2, note=note2))
-        ablation = render_table2_ablation(rows2)
-        if any(e["predictor"] != FULL_MODEL for e in ablation[2]):  # variants beside the model
-            markdown.append(
-                write_table(
-                    out,
-                    "table2_ablation",
-                    "Table II: TDTGCN's ablation, each variant paired with the full model",
-                    ablation[:2],
-                    rows2,
-                    ablation[2],
-                    note=ABLATION_NOTE,
-                )
-            )
+        markdown += write_table2_files(out, rows2)
         if not args.no_plots:
             from benchmarks.tables.figures import plot_flow_samples
 

@@ -17,16 +17,25 @@ from benchmarks.tables.render import PRIVILEGED_PREDICTORS
 __all__ = [
     "ABLATION_GROUP",
     "ABLATION_PREFIX",
+    "FULL_MODEL",
     "budget_title",
     "predictor_table",
     "rank_predictors",
+    "train_seed",
 ]
 
 ABLATION_PREFIX = "tdtgcn-no-"
 """The names of TDTGCN's ablation variants (``predictors.registry.TDTGCN_ABLATIONS``; a test
 keeps them equal, read here by name so that the leaderboard needs no torch)."""
+FULL_MODEL = "tdtgcn"
+"""The model the ablation variants take one component from."""
 ABLATION_GROUP = ": TDTGCN ablation"
 """The suffix of the group that ranks a budget's ablation variants beside the full model."""
+
+
+def train_seed(config: dict[str, Any]) -> int:
+    """A Table II cell's training seed (a cell without one trained with its data set's)."""
+    return int(config.get("train_seed", config.get("seed", 0)))
 
 
 def budget_title(config: dict[str, Any]) -> str:
@@ -82,8 +91,7 @@ def rank_predictors(
             config.get("seed"),  # the data set's
             tuple(config.get("horizons") or ()),
         )
-        train_seed = int(config.get("train_seed", config.get("seed", 0)))
-        runs.setdefault((budget, config["predictor"]), {})[train_seed] = row
+        runs.setdefault((budget, config["predictor"]), {})[train_seed(config)] = row
     for (budget, predictor), by_seed in runs.items():
         members = list(by_seed.values())
         horizons = sorted(
@@ -114,7 +122,7 @@ def rank_predictors(
         variants = [e for e in ranked[budget] if e["predictor"].startswith(ABLATION_PREFIX)]
         if variants:
             models = [e for e in ranked[budget] if not e["predictor"].startswith(ABLATION_PREFIX)]
-            full = [dict(e) for e in models if e["predictor"] == "tdtgcn"]
+            full = [dict(e) for e in models if e["predictor"] == FULL_MODEL]
             if models:
                 ranked[budget] = models
             else:  # only variants were run at this budget

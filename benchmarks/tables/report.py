@@ -43,6 +43,7 @@ from benchmarks.tables.leaderboard import (
 from benchmarks.tables.predictor_ranks import budget_title
 from benchmarks.tables.render import paired_reduction, scenario_means
 from benchmarks.tables.store import ResultsStore, find_stores
+from benchmarks.tables.table2 import PROFILES
 from benchmarks.tables.table2_ablation import ABLATION_NOTE, FULL_MODEL, render_table2_ablation
 
 __all__ = [
@@ -294,7 +295,8 @@ def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
         if row["config"].get("kind") == "predict":
             budgets.setdefault(budget_title(row["config"]), []).append(row)
     sections = []
-    for title in sorted(budgets):
+    order = {name: i for i, name in enumerate(PROFILES)}  # Table II's order, then by title
+    for title in sorted(budgets, key=lambda t: (order.get(t.split(" ", 1)[0], len(order)), t)):
         header, body, entries = render_table2_ablation(budgets[title])
         if any(e["predictor"] != FULL_MODEL for e in entries):
             sections.append(f"### {title}\n\n" + markdown_table(header, body, left=2))

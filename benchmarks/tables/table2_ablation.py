@@ -14,8 +14,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from benchmarks.tables.formatting import Cell, mean_ci, plus_minus
-from benchmarks.tables.predictor_ranks import ABLATION_PREFIX
-from benchmarks.tables.table2 import PROFILES
+from benchmarks.tables.predictor_ranks import ABLATION_PREFIX, FULL_MODEL, train_seed
+from benchmarks.tables.table2 import PROFILES, merge_train_seeds
 
 __all__ = [
     "ABLATION_HORIZONS",
@@ -25,22 +25,17 @@ __all__ = [
     "render_table2_ablation",
 ]
 
-FULL_MODEL = "tdtgcn"
 ABLATION_HORIZONS = (3, 15)
-"""The horizons the issue's targets name: the nearest and the farthest of Table II."""
+"""The horizons shown: Table II's nearest and farthest."""
 ABLATION_NOTE = (
     "WMAPE: mean ± 95 % interval (Student t) over the training seeds listed. 'vs full': the "
     "difference variant - full model on each seed both were trained with (the same data and data "
     "order), mean ± 95 % interval over those pairs; above 0, the model forecasts better with the "
-    "component. 'worse at H3': on how many of those seeds the variant's WMAPE is higher. An "
-    "interval excludes 0 one time in 20 with no effect at all, so among many variants and "
-    "horizons a few will by chance.\n"
+    "component. A variant's seeds that the full model lacks, in brackets ('0,1 (+5)'), count in "
+    "its WMAPE but not in 'vs full'. 'worse at H3': on how many of the paired seeds the "
+    "variant's WMAPE is higher. An interval excludes 0 one time in 20 with no effect at all, so "
+    "among many variants and horizons a few will by chance.\n"
 )
-
-
-def _seed(config: dict[str, Any]) -> int:
-    """A cell's training seed (a cell without one trained with the data set's seed)."""
-    return int(config.get("train_seed", config.get("seed", 0)))
 
 
 def paired_ablation(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -49,17 +44,17 @@ def paired_ablation(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     Args:
         rows: Table II cells of one training budget (others than ``predict`` cells, and other
             predictors than TDTGCN and its variants, are skipped); a training seed stored twice
-            counts once (the later row).
+            counts once (the later row, as in the leaderboard's ranking).
 
     Returns:
         One entry per (data set, predictor): ``dataset``, ``predictor``, ``seeds`` (its training
-        seeds, sorted), ``paired`` (those the full model has too), and per horizon ``h{h}``:
-        ``wmape`` (mean, 95 % half-width, n) over its seeds, ``delta`` (the same of ``variant -
-        full`` over the paired seeds; None for the full model or without a pair) and ``worse``
-        (on how many paired seeds the variant's WMAPE is higher); ``epochs`` (min, max) and
-        ``stopped`` (the distinct reasons) where every run recorded them, else None. Data sets
-        come in Table II's order; those without the full model are left out (nothing to pair
-        with).
+        seeds, sorted), ``paired`` (those the full model has too; empty for the full model), and
+        per horizon ``h{h}``: ``wmape`` (mean, 95 % half-width, n) over its seeds, ``delta`` (the
+        same of ``variant - full`` over the paired seeds; None for the full model or without a
+        pair) and ``worse`` (on how many paired seeds the variant's WMAPE is higher); ``epochs``
+        (min, max) and ``stopped`` (the distinct reasons) as Table II's rows give them, None
+        where not every run recorded them. Data sets come in Table II's order; those without
+        the full model are left out (nothing to pair with).
     """
     by_model: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
     for row in rows:
@@ -69,7 +64,7 @@ def paired_ablation(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             name == FULL_MODEL or name.startswith(ABLATION_PREFIX)
         ):
             continue
-        by_model.setdefault((config["dataset"], name), {})[_seed(config)] = row["metrics"]
+        by_model.setdefault((config["dataset"], name), {})[train_seed(config)] = row
     with_full = {d for d, name in by_model if name == FULL_MODEL}
     datasets = [d for d in PROFILES if d in with_full] + sorted(with_full - set(PROFILES))
     entries = []
@@ -86,8 +81,7 @@ def paired_ablation(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "paired": paired,
             }
             for h in ABLATION_HORIZONS:
-                own = [_wmape(m, h) for m in runs.values()]
-                values = [v for v in own if v is not None]
+                values = [v for r in runs.values() if (v := _wmape(r, h)) is not None]
                 diffs = [
                     a - b
                     for s in paired
@@ -99,20 +93,27 @@ def paired_ablation(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                     "delta": (*mean_ci(diffs), len(diffs)) if diffs else None,
                     "worse": sum(d > 0 for d in diffs),
                 }
-            metrics = list(runs.values())
-            if all("stopped" in m for m in metrics):
-                epochs = [int(m.get("epochs_run", 0)) for m in metrics]
-                entry["epochs"] = (min(epochs), max(epochs))
-                entry["stopped"] = sorted({str(m["stopped"]) for m in metrics})
-            else:
-                entry["epochs"], entry["stopped"] = None, None
+            # What ended the fits, summarised as Table II's rows are (one key per seed).
+            (merged,) = merge_train_seeds([{**r, "key": str(s)} for s, r in runs.items()])
+            fit = merged["fit"]
+            entry["epochs"] = None if fit is None else fit["epochs"]
+            entry["stopped"] = None if fit is None else fit["stopped"]
             entries.append(entry)
     return entries
 
 
-def _wmape(metrics: dict[str, Any], h: int) -> float | None:
-    value = metrics.get(f"h{h}", {}).get("wmape")
+def _wmape(row: dict[str, Any], h: int) -> float | None:
+    value = row["metrics"].get(f"h{h}", {}).get("wmape")
     return None if value is None else float(value)
+
+
+def _seeds_text(entry: dict[str, Any]) -> str:
+    """``0,1,2``; a variant's seeds without a pair follow in brackets: ``0,1 (+5)``."""
+    if entry["predictor"] == FULL_MODEL:
+        return ",".join(map(str, entry["seeds"]))
+    alone = [s for s in entry["seeds"] if s not in entry["paired"]]
+    text = ",".join(map(str, entry["paired"])) or "-"
+    return text + (f" (+{','.join(map(str, alone))})" if alone else "")
 
 
 def _delta_text(delta: tuple[float, float, int] | None) -> str:
@@ -145,7 +146,7 @@ def render_table2_ablation(
         cells: list[Cell | str] = [
             entry["dataset"] if entry["dataset"] != previous else "",
             entry["predictor"] if entry["predictor"] != FULL_MODEL else "tdtgcn (full model)",
-            ",".join(map(str, entry["seeds"])),
+            _seeds_text(entry),
         ]
         previous = entry["dataset"]
         for h in ABLATION_HORIZONS:

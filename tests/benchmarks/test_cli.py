@@ -198,8 +198,8 @@ def test_cli__simulate_without_robots_or_tasks_is_a_clear_error(
 def test_cli__counts_out_of_range_are_refused_with_the_flag_named(
     capsys: pytest.CaptureFixture[str], argv: list[str], message: str
 ) -> None:
-    """Each reached a library error or traceback (torch's set_num_threads, numpy's seed) or ran
-    with a meaningless value (tables started a sweep with no workers)."""
+    """Some reached a library error or traceback (torch's set_num_threads, numpy's seed, the
+    window subsampling's); tables --workers 0 ran the sweep serially, as 1 does."""
     with pytest.raises(SystemExit) as stop:
         main(argv)
     assert stop.value.code == 2 and message in capsys.readouterr().err

@@ -190,23 +190,31 @@ def test_report__committed_results_page_is_the_output_of_its_command(tmp_path: P
 
 
 def test_report__tdtgcns_ablation_is_paired_with_the_full_model_per_budget(tmp_path: Path) -> None:
-    def cell(predictor: str, seed: int, wmape: float) -> dict:
+    def cell(predictor: str, seed: int, wmape: float, epochs: int = 200) -> dict:
         config = {"kind": "predict", "dataset": "synthetic-bb", "flow": "wave", "days": 60.0,
-                  "epochs": 200, "max_windows": 4000, "patience": 8, "seed": 0, "train_seed": seed,
-                  "predictor": predictor}  # fmt: skip
+                  "epochs": epochs, "max_windows": 4000, "patience": 8, "seed": 0,
+                  "train_seed": seed, "predictor": predictor}  # fmt: skip
         metrics = {f"h{h}": {"mae": wmape, "rmse": wmape, "wmape": wmape} for h in (3, 15)}
         return {"key": cell_key(config), "config": config, "metrics": metrics,
                 "git_commit": "a" * 40, "version": "0.1.0"}  # fmt: skip
 
     rows = [cell("tdtgcn", 0, 0.30), cell("tdtgcn", 1, 0.32)]
     rows += [cell("tdtgcn-no-dwt", 0, 0.33), cell("tdtgcn-no-dwt", 1, 0.33)]
+    # Another budget (20 epochs) of the same seeds: paired within itself, not with the above.
+    rows += [cell("tdtgcn", 0, 0.40, 20), cell("tdtgcn-no-dwt", 0, 0.35, 20)]
+    rows += [cell("tdtgcn-no-fft", 0, 0.50, 20), cell("tdtgcn", 0, 0.60, 7)]  # 7: no variant
     path = tmp_path / "ablation" / "results.jsonl"
     path.parent.mkdir()
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
     text = render_report(load_stores([path]), "cmd", tmp_path / "r.md", plots=False)
     section = text.split("## TDTGCN ablation, paired with the full model\n", 1)[1]
-    assert section.count("### synthetic-bb (wave flow, 60 days, 200 epochs") == 1
+    short, long = section.split("### synthetic-bb (wave flow, 60 days, 20 epochs")[1].split(
+        "### synthetic-bb (wave flow, 60 days, 200 epochs"
+    )
     # Pairs +0.03 and +0.01: mean +0.02, half-width 12.706 * 0.01414 / 1.414 = 0.127.
-    assert "|  | tdtgcn-no-dwt | 0,1 | 0.330 ± 0.000 | +0.020 ± 0.127 |" in section
+    assert "|  | tdtgcn-no-dwt | 0,1 | 0.330 ± 0.000 | +0.020 ± 0.127 |" in long
+    assert "|  | tdtgcn-no-dwt | 0 | 0.350 | -0.050 |" in short  # 0.35 - 0.40, its own pair
+    assert "|  | tdtgcn-no-fft | 0 | 0.500 | +0.100 |" in short
+    assert "7 epochs" not in section  # a budget without variants has no section
     without = render_report(load_stores([_store(tmp_path)]), "cmd", tmp_path / "r.md", plots=False)
     assert "TDTGCN ablation, paired" not in without  # no variants: no section

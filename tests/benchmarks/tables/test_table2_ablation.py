@@ -64,7 +64,7 @@ def test_render_table2_ablation__signed_differences_and_the_count_of_worse_seeds
     ]  # fmt: skip
     bb_full, no_fft = body[1], body[2]
     assert bb_full[:2] == ["synthetic-bb", "tdtgcn (full model)"] and bb_full[4] == "-"
-    assert no_fft[:3] == ["", "tdtgcn-no-fft", "0,1,5"]
+    assert no_fft[:3] == ["", "tdtgcn-no-fft", "0,1 (+5)"]  # seed 5: in its mean, not paired
     assert no_fft[4] == "+0.020 ± 0.127" and no_fft[6] == "-0.005 ± 0.064"
     assert no_fft[7:] == ["2 of 2", "10-15", "early stopping"]
     assert body[0][3] == "0.250" and body[0][7] == "-"  # one seed: its figure, no pair
@@ -95,8 +95,11 @@ def test_tables__table2_with_ablation_variants_writes_the_paired_table(
     assert not (tmp_path / "table2_ablation.md").exists()  # no variant: no ablation table
     assert main([*args, "--predictors", "tdtgcn", "tdtgcn-no-fft"]) == 0
     text = (tmp_path / "table2_ablation.md").read_text()
+    saved = json.loads((tmp_path / "table2_ablation.json").read_text())["results"]
+    # Again without the variant, into the same folder: the former ablation files go.
+    assert main([*args, "--predictors", "tdtgcn", "--render-only"]) == 0
+    assert not any(tmp_path.glob("table2_ablation.*"))
     assert "| synthetic-bb | tdtgcn (full model) | 0,1 | 0.300 ± 0.006 | - |" in text
     assert "|  | tdtgcn-no-fft | 0,1 | 0.310 ± 0.006 | +0.010 ± 0.000 |" in text
     assert "| 2 of 2 | 4 | early stopping |" in text
-    saved = json.loads((tmp_path / "table2_ablation.json").read_text())["results"]
     assert [e["predictor"] for e in saved] == ["tdtgcn", "tdtgcn-no-fft"]
