@@ -296,7 +296,11 @@ def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
             budgets.setdefault(budget_title(row["config"]), []).append(row)
     sections = []
     order = {name: i for i, name in enumerate(PROFILES)}  # Table II's order, then by title
-    for title in sorted(budgets, key=lambda t: (order.get(t.split(" ", 1)[0], len(order)), t)):
+
+    def place(title: str) -> tuple[int, str]:
+        return order.get(budgets[title][0]["config"]["dataset"], len(order)), title
+
+    for title in sorted(budgets, key=place):
         header, body, entries = render_table2_ablation(budgets[title])
         if any(e["predictor"] != FULL_MODEL for e in entries):
             sections.append(f"### {title}\n\n" + markdown_table(header, body, left=2))
