@@ -18,6 +18,7 @@ __all__ = [
     "ABLATION_GROUP",
     "ABLATION_PREFIX",
     "FULL_MODEL",
+    "budget_groups",
     "budget_title",
     "predictor_table",
     "rank_predictors",
@@ -51,6 +52,69 @@ def budget_title(config: dict[str, Any]) -> str:
     )
 
 
+_RUN_FIELDS = ("dataset", "flow", "days", "epochs", "max_windows", "max_eval_windows", "seed")
+
+
+def _run_fields(config: dict[str, Any]) -> tuple[Any, ...]:
+    """What every cell scored in one run shares, trained or not: data set, flow, days, epochs,
+    training windows, test windows, the data set's seed and the horizons."""
+    return (
+        config["dataset"],
+        cell_flow(config),
+        config["days"],
+        config["epochs"],
+        config.get("max_windows"),
+        config.get("max_eval_windows"),
+        config.get("seed"),
+        tuple(config.get("horizons") or ()),
+    )
+
+
+def _what_sets_apart(fields: tuple[Any, ...], others: Sequence[tuple[Any, ...]]) -> str:
+    """The run fields in which ``fields`` differs from another run of the same title, worded
+    for the title: ``data seed 7, 512 test windows``."""
+    words = []
+    for i, name in enumerate((*_RUN_FIELDS, "horizons")):
+        if all(other[i] == fields[i] for other in others):
+            continue
+        value = fields[i]
+        if name == "max_eval_windows":
+            words.append(f"{value or 'all'} test windows")
+        elif name == "seed":
+            words.append(f"data seed {value}")
+        elif name == "horizons":
+            words.append("horizons " + ("/".join(map(str, value)) or "default"))
+        elif name == "max_windows":
+            words.append(f"{value!r} windows")
+        else:
+            words.append(f"{name} {value}")
+    return ", ".join(words)
+
+
+def budget_groups(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """The ``predict`` cells grouped by run, each group titled by :func:`budget_title`.
+
+    Cells under one title that were scored in different runs (another data seed, other test
+    windows or horizons: two stores read together) would otherwise replace each other per
+    training seed; each such group's title names what sets it apart instead, for example
+    ``synthetic-bb (wave flow, ..., patience 8, data seed 7)``.
+    """
+    groups: dict[tuple[str, tuple[Any, ...]], list[dict[str, Any]]] = {}
+    for row in rows:
+        config = row["config"]
+        if config.get("kind") == "predict":
+            groups.setdefault((budget_title(config), _run_fields(config)), []).append(row)
+    runs_of: dict[str, list[tuple[Any, ...]]] = {}
+    for title, fields in groups:
+        runs_of.setdefault(title, []).append(fields)
+    titled: dict[str, list[dict[str, Any]]] = {}
+    for (title, fields), members in groups.items():
+        if len(runs_of[title]) > 1:
+            title = f"{title[:-1]}, {_what_sets_apart(fields, runs_of[title])})"
+        titled[title] = members
+    return titled
+
+
 def rank_predictors(
     rows: Sequence[dict[str, Any]], flow: str | None = None
 ) -> dict[str, list[dict[str, Any]]]:
@@ -75,23 +139,13 @@ def rank_predictors(
     # A model's runs per training seed (a cell without one trained with the data set's seed):
     # the same training stored twice counts once.
     runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
-    for row in rows:
-        config = row["config"]
-        if config.get("kind") != "predict":
-            continue
-        budget = budget_title(config)
-        flows[budget] = cell_flow(config)
-        bases[budget] = (
-            config["dataset"],
-            cell_flow(config),
-            config["days"],
-            config["epochs"],
-            config.get("max_windows"),
-            config.get("max_eval_windows"),
-            config.get("seed"),  # the data set's
-            tuple(config.get("horizons") or ()),
-        )
-        runs.setdefault((budget, config["predictor"]), {})[train_seed(config)] = row
+    for budget, members in budget_groups(rows).items():
+        flows[budget] = cell_flow(members[0]["config"])
+        bases[budget] = _run_fields(members[0]["config"])
+        for row in members:
+            runs.setdefault((budget, row["config"]["predictor"]), {})[
+                train_seed(row["config"])
+            ] = row
     for (budget, predictor), by_seed in runs.items():
         members = list(by_seed.values())
         horizons = sorted(

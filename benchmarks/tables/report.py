@@ -40,7 +40,7 @@ from benchmarks.tables.leaderboard import (
     rank_entries,
     rank_predictors,
 )
-from benchmarks.tables.predictor_ranks import budget_title
+from benchmarks.tables.predictor_ranks import budget_groups
 from benchmarks.tables.render import paired_reduction, scenario_means
 from benchmarks.tables.store import ResultsStore, find_stores
 from benchmarks.tables.table2 import PROFILES
@@ -290,10 +290,7 @@ def _predictor_section(group: str, entries: Sequence[dict[str, Any]]) -> str:
 def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
     """TDTGCN's ablation per training budget, each variant paired with the full model seed by
     seed (:mod:`benchmarks.tables.table2_ablation`); none where no budget has variants."""
-    budgets: dict[str, list[dict[str, Any]]] = {}
-    for row in rows:
-        if row["config"].get("kind") == "predict":
-            budgets.setdefault(budget_title(row["config"]), []).append(row)
+    budgets = budget_groups(rows)
     sections = []
     order = {name: i for i, name in enumerate(PROFILES)}  # Table II's order, then by title
 

@@ -242,6 +242,30 @@ def test_rank_predictors__a_runs_baselines_rank_with_its_learned_models() -> Non
     assert len(rank_predictors([other, learned])) == 2
 
 
+def test_rank_predictors__runs_of_one_title_on_other_data_seeds_stay_apart_and_say_why() -> None:
+    # Two stores read together: the same budget, another data set seed. Before, the second
+    # run's seed-0 cell silently replaced the first's.
+    first = _row("tdtgcn", 0.40, 0)
+    second = _row("tdtgcn", 0.60, 0)
+    second["config"]["seed"] = 7
+    ranked = rank_predictors([first, second, _row("stgcn", 0.5)])
+    assert len(ranked) == 2
+    by_seed = {title: [(e["predictor"], e["wmape"]) for e in entries]
+               for title, entries in ranked.items()}
+    (seed0,) = [t for t in by_seed if "data seed 0" in t]
+    (seed7,) = [t for t in by_seed if "data seed 7" in t]
+    assert seed0.endswith("patience 8, data seed 0)")
+    assert by_seed[seed0] == [("tdtgcn", pytest.approx(0.40)), ("stgcn", pytest.approx(0.5))]
+    assert by_seed[seed7] == [("tdtgcn", pytest.approx(0.60))]
+    # Other test windows are named the same way; a single run keeps its plain title.
+    third = _row("tdtgcn", 0.5, 0)
+    third["config"]["max_eval_windows"] = 512
+    titles = sorted(rank_predictors([first, third]))
+    assert [t.rsplit(", ", 1)[1] for t in titles] == ["512 test windows)", "all test windows)"]
+    (plain,) = rank_predictors([first])
+    assert plain.endswith("patience 8)")
+
+
 def test_leaderboard__ablation_prefix_names_exactly_the_registrys_variants() -> None:
     import predictors
     from benchmarks.tables.leaderboard import ABLATION_PREFIX
