@@ -298,7 +298,7 @@ def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
         return order.get(budgets[title][0]["config"]["dataset"], len(order)), title
 
     for title in sorted(budgets, key=place):
-        header, body, entries = render_table2_ablation(budgets[title])
+        header, body, entries = render_table2_ablation(budgets[title], with_dataset=False)
         if any(e["predictor"] != FULL_MODEL for e in entries):
             sections.append(f"### {title}\n\n" + markdown_table(header, body, left=2))
     if not sections:

@@ -107,15 +107,20 @@ def _figure(stat: tuple[float, float, int] | None, runs: int) -> str:
     return text if n == runs else f"{text} ({n} of {runs})"
 
 
+def fit_end_cells(fit: dict[str, Any] | None) -> list[str]:
+    """How a row's fits ended, as two cells: the epochs reached (``38`` or ``36-62`` over the
+    seeds) and what stopped them; ``-`` twice for a statistical predictor (nothing trained)."""
+    if fit is None or fit["epochs"][1] == 0:
+        return ["-", "-"]
+    low, high = fit["epochs"]
+    return [str(low) if low == high else f"{low}-{high}", ", ".join(fit["stopped"])]
+
+
 def _fit_cells(fit: dict[str, Any] | None, with_cpu: bool) -> list[str]:
     width = len(FIT_COLUMNS) + with_cpu
-    if fit is None:
+    if fit is None or fit["epochs"][1] == 0:
         return ["-"] * width
-    low, high = fit["epochs"]
-    if high == 0:  # a statistical predictor: nothing trained
-        return ["-"] * width
-    epochs = str(low) if low == high else f"{low}-{high}"
-    cells = [epochs, ", ".join(fit["stopped"]), f"{fit['fit_seconds'] / 60:.1f}"]
+    cells = [*fit_end_cells(fit), f"{fit['fit_seconds'] / 60:.1f}"]
     if with_cpu:
         cpu = fit.get("cpu_seconds")
         cells.append("-" if cpu is None else f"{cpu / 60:.1f}")

@@ -15,7 +15,7 @@ from typing import Any
 
 from benchmarks.tables.formatting import Cell, mean_ci, plus_minus
 from benchmarks.tables.predictor_ranks import ABLATION_PREFIX, FULL_MODEL, train_seed
-from benchmarks.tables.table2 import PROFILES, merge_train_seeds
+from benchmarks.tables.table2 import PROFILES, fit_end_cells, merge_train_seeds
 
 __all__ = [
     "ABLATION_HORIZONS",
@@ -125,7 +125,7 @@ def _delta_text(delta: tuple[float, float, int] | None) -> str:
 
 
 def render_table2_ablation(
-    rows: Sequence[dict[str, Any]],
+    rows: Sequence[dict[str, Any]], with_dataset: bool = True
 ) -> tuple[list[str], list[list[Cell | str]], list[dict[str, Any]]]:
     """The ablation as header, rows and records (:func:`paired_ablation`'s entries).
 
@@ -133,10 +133,15 @@ def render_table2_ablation(
     and the paired difference to the full model (``variant - full``: above 0, removing the
     component made the forecast worse), then on how many of the paired seeds the variant is
     worse at the first horizon, the epochs reached and what stopped the runs.
+
+    Args:
+        rows: Table II cells (see :func:`paired_ablation`).
+        with_dataset: Lead with a "Data set" column (left out where a title names the one data
+            set, as on the results page's sections per budget).
     """
     entries = paired_ablation(rows)
     first = ABLATION_HORIZONS[0]
-    header = ["Data set", "Variant", "seeds"]
+    header = [*(["Data set"] if with_dataset else []), "Variant", "seeds"]
     for h in ABLATION_HORIZONS:
         header += [f"H{h} WMAPE", f"H{h} vs full"]
     header += [f"worse at H{first}", "epochs", "stopped by"]
@@ -144,7 +149,7 @@ def render_table2_ablation(
     previous = None
     for entry in entries:
         cells: list[Cell | str] = [
-            entry["dataset"] if entry["dataset"] != previous else "",
+            *([entry["dataset"] if entry["dataset"] != previous else ""] if with_dataset else []),
             entry["predictor"] if entry["predictor"] != FULL_MODEL else "tdtgcn (full model)",
             _seeds_text(entry),
         ]
@@ -154,11 +159,7 @@ def render_table2_ablation(
             cells += [plus_minus(stat["wmape"], digits=3), _delta_text(stat["delta"])]
         pairs = entry[f"h{first}"]["delta"]
         cells.append("-" if pairs is None else f"{entry[f'h{first}']['worse']} of {pairs[2]}")
-        epochs = entry["epochs"]
-        if epochs is None or epochs[1] == 0:
-            cells += ["-", "-"]
-        else:
-            low, high = epochs
-            cells += [str(low) if low == high else f"{low}-{high}", ", ".join(entry["stopped"])]
+        fit = None if entry["epochs"] is None else entry
+        cells += fit_end_cells(fit)
         body.append(cells)
     return header, body, entries

@@ -212,9 +212,9 @@ def test_report__tdtgcns_ablation_is_paired_with_the_full_model_per_budget(tmp_p
         "### synthetic-bb (wave flow, 60 days, 200 epochs"
     )
     # Pairs +0.03 and +0.01: mean +0.02, half-width 12.706 * 0.01414 / 1.414 = 0.127.
-    assert "|  | tdtgcn-no-dwt | 0,1 | 0.330 ± 0.000 | +0.020 ± 0.127 |" in long
-    assert "|  | tdtgcn-no-dwt | 0 | 0.350 | -0.050 |" in short  # 0.35 - 0.40, its own pair
-    assert "|  | tdtgcn-no-fft | 0 | 0.500 | +0.100 |" in short
+    assert "| tdtgcn-no-dwt | 0,1 | 0.330 ± 0.000 | +0.020 ± 0.127 |" in long
+    assert "| tdtgcn-no-dwt | 0 | 0.350 | -0.050 |" in short  # 0.35 - 0.40, its own pair
+    assert "| tdtgcn-no-fft | 0 | 0.500 | +0.100 |" in short
     assert "7 epochs" not in section  # a budget without variants has no section
     without = render_report(load_stores([_store(tmp_path)]), "cmd", tmp_path / "r.md", plots=False)
     assert "TDTGCN ablation, paired" not in without  # no variants: no section

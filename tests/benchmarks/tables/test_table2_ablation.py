@@ -68,6 +68,9 @@ def test_render_table2_ablation__signed_differences_and_the_count_of_worse_seeds
     assert no_fft[4] == "+0.020 ± 0.127" and no_fft[6] == "-0.005 ± 0.064"
     assert no_fft[7:] == ["2 of 2", "10-15", "early stopping"]
     assert body[0][3] == "0.250" and body[0][7] == "-"  # one seed: its figure, no pair
+    # Under a title that names the data set, the same rows without the "Data set" column.
+    header_alone, body_alone, _ = render_table2_ablation(ROWS, with_dataset=False)
+    assert header_alone == header[1:] and body_alone == [row[1:] for row in body]
 
 
 def test_tables__table2_with_ablation_variants_writes_the_paired_table(
