@@ -300,7 +300,7 @@ def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
     for title in sorted(budgets, key=place):
         header, body, entries = render_table2_ablation(budgets[title], with_dataset=False)
         if any(e["predictor"] != FULL_MODEL for e in entries):
-            sections.append(f"### {title}\n\n" + markdown_table(header, body, left=2))
+            sections.append(f"### {title}\n\n" + markdown_table(header, body, left=1))
     if not sections:
         return []
     return [f"## TDTGCN ablation, paired with the full model\n\n{ABLATION_NOTE}", *sections]
