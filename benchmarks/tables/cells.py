@@ -41,6 +41,7 @@ __all__ = [
     "checkpoint_path",
     "execute",
     "flow_sample_path",
+    "predict_checkpoint_folder",
 ]
 
 FLOW_SECTORS = 3  # busiest sectors kept for the predicted-against-true plot
@@ -156,6 +157,12 @@ def cell_digest(cell: dict[str, Any]) -> str:
     return hashlib.sha1(cell_key(cell).encode()).hexdigest()[:12]
 
 
+def predict_checkpoint_folder(out: Path, cell: dict[str, Any]) -> Path:
+    """Where a Table II cell of a learned model keeps its training checkpoints (``last.pt``,
+    ``best.pt``) under the sweep's output folder ``out``."""
+    return out / "checkpoints" / "table2" / f"{_slug(cell['predictor'])}-{cell_digest(cell)}"
+
+
 def flow_sample_path(out: Path, cell: dict[str, Any]) -> Path:
     """Where a ``predict`` cell keeps its predicted-against-true slice."""
     return out / "flow" / cell["dataset"] / f"{_slug(cell['predictor'])}-{cell_digest(cell)}.npz"
@@ -211,7 +218,7 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         cell["dataset"], days=cell["days"], seed=cell["seed"], flow=cell_flow(cell)
     )
     model = predictors.make(cell["predictor"])
-    folder = out / "checkpoints" / "table2" / f"{_slug(cell['predictor'])}-{cell_digest(cell)}"
+    folder = predict_checkpoint_folder(out, cell)
     # The converged protocol's fields are in a cell only when set (plan_table2).
     protocol: dict[str, Any] = {
         name: cell[name] for name in ("patience", "time_budget_s") if name in cell
@@ -252,6 +259,10 @@ def _predict(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         train_seconds=report.train_seconds,  # every epoch's, those before a resume included
         train_cpu_seconds=report.train_cpu_seconds,  # their CPU time (None: not recorded)
         resumed_from=report.resumed_from,
+        # The learning curves (mean loss per epoch, resumed epochs included): what tells a
+        # model that trains slowly from one that cannot fit (benchmarks.studies.fit_curves).
+        train_loss=[float(v) for v in report.train_loss],
+        val_loss=[float(v) for v in report.val_loss],
     )
     if len(frames):
         busiest = np.argsort(-y_true[:, 0].sum(axis=0), kind="stable")[:FLOW_SECTORS]

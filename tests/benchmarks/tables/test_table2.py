@@ -312,6 +312,8 @@ def test_predict_cell__trains_with_the_cells_protocol_and_records_what_stopped_i
             stopped_early=True,
             train_seconds=42.0,
             train_cpu_seconds=63.0,
+            train_loss=(0.5, 0.4),
+            val_loss=(0.45, 0.41),
         )
         empty = np.zeros((0, 1, 1))
         return Scored(report, 1.5, np.zeros(0, dtype=int), empty, empty, {3: {"wmape": 0.4}})
@@ -334,6 +336,8 @@ def test_predict_cell__trains_with_the_cells_protocol_and_records_what_stopped_i
     assert metrics["stopped"] == "early stopping" and metrics["epochs_run"] == 11
     assert metrics["train_seconds"] == 42.0 and metrics["fit_seconds"] == 1.5
     assert metrics["train_cpu_seconds"] == 63.0
+    # The learning curves, for benchmarks.studies.fit_curves (JSON lists).
+    assert metrics["train_loss"] == [0.5, 0.4] and metrics["val_loss"] == [0.45, 0.41]
 
 
 def test_predict_cell__trains_a_plugin_from_its_own_training_settings(
