@@ -256,7 +256,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "summary": entries,
             "fits": [{k: v for k, v in f.items() if k != "source"} for f in fits],
         }
-        args.out.write_text(json.dumps(payload, indent=1) + "\n")
+        args.out.write_text(json.dumps(payload) + "\n")  # one line: about 4 KB a fit
         print(f"wrote {args.out}")
     if args.plot:
         plot_curves(fits, f"{args.dataset}: validation loss per epoch", args.plot)
