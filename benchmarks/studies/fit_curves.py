@@ -254,9 +254,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             "dataset": args.dataset,
             "at_epochs": at_epochs,
             "summary": entries,
-            "fits": [{k: v for k, v in f.items() if k != "source"} for f in fits],
+            "fits": [
+                {
+                    **{k: v for k, v in f.items() if k not in ("source", "train_loss", "val_loss")},
+                    # Six decimals: the curves' gaps are in the third.
+                    "train_loss": [round(v, 6) for v in f["train_loss"]],
+                    "val_loss": [round(v, 6) for v in f["val_loss"]],
+                }
+                for f in fits
+            ],
         }
-        args.out.write_text(json.dumps(payload) + "\n")  # one line: about 4 KB a fit
+        args.out.write_text(json.dumps(payload) + "\n")  # one line: about 2 KB a fit
         print(f"wrote {args.out}")
     if args.plot:
         plot_curves(fits, f"{args.dataset}: validation loss per epoch", args.plot)
