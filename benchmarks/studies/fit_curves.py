@@ -1,61 +1,99 @@
 """Learning curves of Table II's fits: a model that trains slowly, or one that cannot fit?
 
 ``python -m benchmarks.studies.fit_curves --results results/table2-converged --dataset
-synthetic-ja [--predictors tdtgcn tdtgcn-no-hypergraph] [--at-epochs 12 20] [--out F.json]
-[--plot F.png]`` reads every learned Table II cell of one data set in a ``tables`` output
-folder. Its curves (mean training and validation loss per epoch) come from the cell itself
-(stored since the cells record them) or, for an older cell, from the ``last.pt`` of the same run
-under ``checkpoints/table2/``. Per predictor, over its training seeds, it prints the best
-validation loss reached **by** each epoch of ``--at-epochs``: the same epochs for every model,
-so a gap there is what the models reach with equal training, not how long early stopping let
-each run. Beside it: the training loss at that epoch (a model that cannot fit the training data
-either is short of capacity, not overfitting), and the best validation loss of the whole run.
-A fit that stopped before an epoch has no figure there (its seeds are counted). The curves go
-to a JSON file, the validation curves to a plot (one line per fit, a colour per predictor).
+synthetic-ja [--predictors tdtgcn tdtgcn-no-hypergraph] [--at-epochs 12 20] [--budget TEXT]
+[--out F.json] [--plot F.png]`` reads every learned Table II cell of one data set and training
+budget in a ``tables`` output folder (``--budget`` picks one where the folder holds several).
+Its curves (mean training and validation loss per epoch) come from the cell itself (stored
+since the cells record them) or, for an older cell, from the ``last.pt`` of the same run under
+``checkpoints/table2/``. Per predictor, over its training seeds, it prints the best validation
+loss reached **by** each epoch of ``--at-epochs``: the same epochs for every model, so a gap
+there is what the models reach with equal training, not how long early stopping let each run.
+Beside it: the training loss of that epoch (the mean over its batches, dropout on), and the
+best validation loss of the whole run. A fit that stopped before an epoch has no figure there
+(the table says over how many fits each figure is). The curves go to a JSON file, the
+validation curves to a plot (one line per fit, a colour per predictor).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from benchmarks.tables.cells import predict_checkpoint_folder
-from benchmarks.tables.formatting import mean_ci, plus_minus
-from benchmarks.tables.predictor_ranks import train_seed
+from benchmarks.tables.formatting import markdown_table, mean_ci, plus_minus
+from benchmarks.tables.predictor_ranks import budget_groups, train_seed
 from benchmarks.tables.store import ResultsStore
 
-__all__ = ["best_by_epoch", "cell_curves", "fit_curves", "main", "summarise"]
+__all__ = [
+    "best_by_epoch",
+    "cell_curves",
+    "fit_curves",
+    "main",
+    "plot_curves",
+    "summarise",
+    "summary_table",
+]
 
 
 def best_by_epoch(val_loss: Sequence[float], epoch: int) -> float | None:
-    """The lowest validation loss of epochs 1..``epoch`` (what early stopping would have kept
-    had the run ended there); None when the run ended before ``epoch``."""
+    """The lowest validation loss of epochs 1..``epoch``: what early stopping would have kept
+    had the run ended there.
+
+    Args:
+        val_loss: Validation loss per epoch; a non-finite epoch (NaN) is never the best, as in
+            the training loop.
+        epoch: 1-based.
+
+    Returns:
+        The loss; None when the run ended before ``epoch`` or no epoch up to it is finite.
+    """
     if epoch < 1:
         raise ValueError(f"epoch must be >= 1; got {epoch}")
     if len(val_loss) < epoch:
         return None
-    return float(min(val_loss[:epoch]))
+    finite = [v for v in val_loss[:epoch] if math.isfinite(v)]
+    return float(min(finite)) if finite else None
+
+
+def _losses(values: Any, where: str) -> list[float]:
+    """A stored curve as floats; a null (how the store writes NaN) reads as NaN."""
+    try:
+        return [math.nan if v is None else float(v) for v in values]
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: a loss curve is not a list of numbers ({err})") from err
 
 
 def cell_curves(row: dict[str, Any], results: Path) -> dict[str, Any] | None:
-    """One learned cell's curves: ``train_loss`` and ``val_loss`` (per epoch) and their
-    ``source`` (``"cell"`` or the checkpoint's path); None for a statistical predictor's cell or
-    an older cell whose checkpoint is not under ``results`` (moved, or a store copied alone).
+    """One learned cell's curves, from the cell or else from the checkpoint of its run.
+
+    Args:
+        row: A stored Table II cell.
+        results: The ``tables`` output folder the cell was run in (its ``checkpoints/``).
+
+    Returns:
+        ``train_loss`` and ``val_loss`` (per epoch) and their ``source`` (``"cell"`` or the
+        checkpoint's path); None for a statistical predictor's cell, or for an older cell
+        (stored before the cells recorded curves) whose checkpoint is not under ``results``
+        (moved, or a store copied alone).
 
     Raises:
-        ValueError: The checkpoint is there but unreadable (the message names the file).
+        ValueError: The checkpoint is there but unreadable, or a curve is not numbers (the
+            message names the file or the cell).
     """
     metrics = row["metrics"]
     if not metrics.get("epochs_run"):
         return None  # nothing trained
     if "val_loss" in metrics:
+        where = f"cell {row['config'].get('predictor')!r} seed {train_seed(row['config'])}"
         return {
-            "train_loss": [float(v) for v in metrics.get("train_loss", [])],
-            "val_loss": [float(v) for v in metrics["val_loss"]],
+            "train_loss": _losses(metrics.get("train_loss", []), where),
+            "val_loss": _losses(metrics["val_loss"], where),
             "source": "cell",
         }
     path = predict_checkpoint_folder(results, row["config"]) / "last.pt"
@@ -64,12 +102,13 @@ def cell_curves(row: dict[str, Any], results: Path) -> dict[str, Any] | None:
     from predictors.base import read_checkpoint
 
     saved = read_checkpoint(path, kind="train-state")
-    try:
-        train = [float(v) for v in saved["train_loss"]]
-        val = [float(v) for v in saved["val_loss"]]
-    except (KeyError, TypeError, ValueError) as err:
-        raise ValueError(f"checkpoint {str(path)!r} has no loss curves ({err})") from err
-    return {"train_loss": train, "val_loss": val, "source": str(path)}
+    if "train_loss" not in saved or "val_loss" not in saved:
+        raise ValueError(f"checkpoint {str(path)!r} has no loss curves")
+    return {
+        "train_loss": _losses(saved["train_loss"], f"checkpoint {str(path)!r}"),
+        "val_loss": _losses(saved["val_loss"], f"checkpoint {str(path)!r}"),
+        "source": str(path),
+    }
 
 
 def fit_curves(
@@ -77,28 +116,60 @@ def fit_curves(
     results: Path,
     dataset: str,
     predictors: Sequence[str] | None = None,
-) -> tuple[list[dict[str, Any]], list[str]]:
-    """The curves of every learned cell of ``dataset`` (of ``predictors`` only, when given).
+    budget: str | None = None,
+) -> tuple[list[dict[str, Any]], list[str], str]:
+    """The curves of every learned cell of ``dataset`` in one training budget.
+
+    Args:
+        rows: The store's rows.
+        results: The ``tables`` output folder (for older cells' checkpoints).
+        dataset: The data set, e.g. ``synthetic-ja``.
+        predictors: Only these (all learned ones when None).
+        budget: A part of the budget's title (:func:`~benchmarks.tables.predictor_ranks.
+            budget_groups`); needed when the store holds learned cells of ``dataset`` under
+            more than one budget, so that fits of different runs are never mixed.
 
     Returns:
         One record per fit (``predictor``, ``train_seed``, ``best_epoch``, ``stopped``, the
-        curves and their source), sorted by predictor then seed; and the cells without curves,
-        as ``predictor seed N``.
+        curves and their source), sorted by predictor then seed; the cells without curves, as
+        ``predictor seed N``; and the budget's title.
+
+    Raises:
+        ValueError: No learned cell of ``dataset``, several budgets and no ``budget`` that
+            picks one (the message lists them), or an unreadable curve.
     """
+
+    def learned(row: dict[str, Any]) -> bool:
+        config = row["config"]
+        return (
+            config.get("dataset") == dataset
+            and bool(row["metrics"].get("epochs_run"))
+            and (predictors is None or config["predictor"] in predictors)
+        )
+
+    groups = {t: [r for r in g if learned(r)] for t, g in budget_groups(rows).items()}
+    titles = sorted(t for t, g in groups.items() if g)
+    if budget is not None:
+        titles = [t for t in titles if budget in t]
+    if not titles:
+        raise ValueError(
+            f"no learned cell of {dataset!r}"
+            + (f" under a budget titled like {budget!r}" if budget is not None else "")
+        )
+    if len(titles) > 1:
+        raise ValueError(
+            f"learned cells of {dataset!r} under {len(titles)} training budgets; pick one with "
+            "--budget (a part of its title): " + "; ".join(titles)
+        )
+    (title,) = titles
     fits: dict[tuple[str, int], dict[str, Any]] = {}
     missing = []
-    for row in rows:
+    for row in groups[title]:
         config = row["config"]
-        if config.get("kind") != "predict" or config.get("dataset") != dataset:
-            continue
-        if predictors is not None and config["predictor"] not in predictors:
-            continue
-        if not row["metrics"].get("epochs_run"):
-            continue
         seed = train_seed(config)
         curves = cell_curves(row, results)
         if curves is None:
-            missing.append(f"{config['predictor']} seed {seed}")
+            missing.append((config["predictor"], seed))
             continue
         fits[(config["predictor"], seed)] = {  # a seed stored twice: the later row
             "predictor": config["predictor"],
@@ -107,20 +178,36 @@ def fit_curves(
             "stopped": row["metrics"].get("stopped"),
             **curves,
         }
-    return [fits[k] for k in sorted(fits)], missing
+    named = [f"{name} seed {seed}" for name, seed in sorted(set(missing))]
+    return [fits[k] for k in sorted(fits)], named, title
 
 
 def summarise(fits: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -> list[dict[str, Any]]:
-    """Per predictor, over its fits: ``best_val_at`` and ``train_at`` each epoch of
-    ``at_epochs`` (``(mean, 95 % half-width, n)`` over the fits that reached it; None where
-    none did), ``best_val`` over the whole runs and the ``best_epochs`` (min, max); sorted by
-    the best validation loss at the first of ``at_epochs``, then by name."""
+    """Per predictor, the fits' curves read at equal epochs, over its training seeds.
+
+    A fit that stopped before an epoch is left out there rather than carried forward with its
+    final best (that would credit it with epochs it did not train); the table says how many
+    fits each figure is over.
+
+    Args:
+        fits: :func:`fit_curves`' records.
+        at_epochs: The epochs to read (1-based).
+
+    Returns:
+        One entry per predictor: ``seeds``; per epoch E of ``at_epochs``, ``best_val_at_E``
+        (the best validation loss by E) and ``train_at_E`` (the training loss of epoch E: the
+        mean over its batches, dropout on, not a loss of the weights at its end), each
+        ``(mean, 95 % half-width, n)`` over the fits that reached E with a finite value, or
+        None; ``best_val`` over the whole runs and ``best_epochs`` (min, max). Sorted by the
+        best validation loss by the first of ``at_epochs``, then by name.
+    """
     by_name: dict[str, list[dict[str, Any]]] = {}
     for fit in fits:
         by_name.setdefault(fit["predictor"], []).append(fit)
 
     def stat(values: list[float]) -> tuple[float, float, int] | None:
-        return (*mean_ci(values), len(values)) if values else None
+        finite = [v for v in values if math.isfinite(v)]
+        return (*mean_ci(finite), len(finite)) if finite else None
 
     entries = []
     for name, group in by_name.items():
@@ -130,7 +217,8 @@ def summarise(fits: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -> list[
             train = [f["train_loss"][epoch - 1] for f in group if len(f["train_loss"]) >= epoch]
             entry[f"best_val_at_{epoch}"] = stat(best)
             entry[f"train_at_{epoch}"] = stat(train)
-        entry["best_val"] = stat([min(f["val_loss"]) for f in group if f["val_loss"]])
+        ends = [best_by_epoch(f["val_loss"], len(f["val_loss"])) for f in group if f["val_loss"]]
+        entry["best_val"] = stat([v for v in ends if v is not None])
         epochs = [f["best_epoch"] for f in group]
         entry["best_epochs"] = (min(epochs), max(epochs))
         entries.append(entry)
@@ -138,15 +226,18 @@ def summarise(fits: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -> list[
 
     def order(e: dict[str, Any]) -> tuple[float, str]:
         value = e[first]
-        return (float("inf") if value is None else value[0], e["predictor"])
+        return (math.inf if value is None else value[0], e["predictor"])
 
     return sorted(entries, key=order)
 
 
 def summary_table(entries: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -> str:
-    """The summary as a Markdown table (4 decimals: the gaps are in the third)."""
-    from benchmarks.tables.formatting import markdown_table
+    """:func:`summarise`'s entries as a Markdown table (4 decimals: the gaps are in the third).
 
+    Args:
+        entries: :func:`summarise`'s output.
+        at_epochs: The epochs it read.
+    """
     header = ["predictor", "seeds"]
     for epoch in at_epochs:
         header += [f"best val by epoch {epoch}", f"train loss at {epoch}"]
@@ -174,7 +265,13 @@ def _stat(value: tuple[float, float, int] | None, seeds: int) -> str:
 
 
 def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
-    """Validation loss per epoch, one line per fit, one colour per predictor."""
+    """Validation loss per epoch, one line per fit, one colour per predictor.
+
+    Args:
+        fits: :func:`fit_curves`' records.
+        title: The plot's title.
+        path: The PNG to write (its folder is created).
+    """
     from benchmarks.plots import pyplot, save_figure
 
     plt = pyplot()
@@ -193,7 +290,7 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
             alpha=0.85,
             label=name if first else None,
         )
-    losses = [v for f in fits for v in f["val_loss"]]
+    losses = [v for f in fits for v in f["val_loss"] if math.isfinite(v)]
     if losses:  # the first epochs' losses would flatten the part that matters
         low = min(losses)
         ax.set_ylim(low - 0.005, low + 4 * (sorted(losses)[len(losses) // 2] - low) + 0.01)
@@ -212,7 +309,20 @@ def _positive(text: str) -> int:
     return value
 
 
+def _json_ready(value: Any) -> Any:
+    """``value`` with every non-finite float as None (strict JSON, as the store writes it) and
+    the curves' floats to six decimals (their gaps are in the third)."""
+    if isinstance(value, float):
+        return round(value, 6) if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_ready(v) for v in value]
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """The command line (module docstring); returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--results",
@@ -222,6 +332,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--dataset", required=True, help="the data set, e.g. synthetic-ja")
     parser.add_argument("--predictors", nargs="+", help="only these (default: every learned one)")
+    parser.add_argument(
+        "--budget",
+        help="a part of the training budget's title, where the store holds several (e.g. "
+        "'200 epochs')",
+    )
     parser.add_argument(
         "--at-epochs",
         nargs="+",
@@ -235,36 +350,38 @@ def main(argv: Sequence[str] | None = None) -> int:
     store_path = args.results / "results.jsonl"
     if not store_path.is_file():
         parser.error(f"no results store at {str(store_path)!r} (--results is a tables folder)")
-    fits, missing = fit_curves(
-        ResultsStore(store_path).rows(), args.results, args.dataset, args.predictors
+    try:
+        fits, missing, title = fit_curves(
+            ResultsStore(store_path).rows(),
+            args.results,
+            args.dataset,
+            args.predictors,
+            args.budget,
+        )
+    except ValueError as err:
+        parser.error(f"{err} (in {str(store_path)!r})")
+    without = (
+        f"no curves for {', '.join(missing)}: stored before the cells recorded them, and no "
+        f"checkpoint of their run under {str(args.results)!r}"
     )
     if not fits:
-        parser.error(f"no learned cell of {args.dataset!r} with curves in {str(store_path)!r}")
+        parser.error(without)
     at_epochs = sorted(set(args.at_epochs))
     entries = summarise(fits, at_epochs)
-    print(summary_table(entries, at_epochs))
+    print(f"{title}\n\n{summary_table(entries, at_epochs)}")
     if missing:
-        print(
-            f"\nno curves (older cell, no checkpoint under {args.results}): " + ", ".join(missing),
-            file=sys.stderr,
-        )
+        print(f"\n{without}", file=sys.stderr)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         payload = {
             "dataset": args.dataset,
+            "budget": title,
             "at_epochs": at_epochs,
             "summary": entries,
-            "fits": [
-                {
-                    **{k: v for k, v in f.items() if k not in ("source", "train_loss", "val_loss")},
-                    # Six decimals: the curves' gaps are in the third.
-                    "train_loss": [round(v, 6) for v in f["train_loss"]],
-                    "val_loss": [round(v, 6) for v in f["val_loss"]],
-                }
-                for f in fits
-            ],
+            "fits": [{k: v for k, v in f.items() if k != "source"} for f in fits],
         }
-        args.out.write_text(json.dumps(payload) + "\n")  # one line: about 2 KB a fit
+        # One line, about 1.5 KB a fit.
+        args.out.write_text(json.dumps(_json_ready(payload), allow_nan=False) + "\n")
         print(f"wrote {args.out}")
     if args.plot:
         plot_curves(fits, f"{args.dataset}: validation loss per epoch", args.plot)

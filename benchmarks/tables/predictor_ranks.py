@@ -8,7 +8,7 @@ TDTGCN's ablation variants rank in a group of their own beside the full model.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 from benchmarks.tables.cells import cell_flow
 from benchmarks.tables.formatting import Cell, finite_mean, fixed, mark_best, markdown_table
@@ -52,13 +52,21 @@ def budget_title(config: dict[str, Any]) -> str:
     )
 
 
-_RUN_FIELDS = ("dataset", "flow", "days", "epochs", "max_windows", "max_eval_windows", "seed")
+class _Run(NamedTuple):
+    """What every cell scored in one run shares, trained or not."""
+
+    dataset: str
+    flow: str
+    days: float
+    epochs: int
+    max_windows: int | None  # training windows (None or 0: all)
+    max_eval_windows: int | None  # scored test windows (None or 0: all)
+    seed: int | None  # the data set's
+    horizons: tuple[int, ...]
 
 
-def _run_fields(config: dict[str, Any]) -> tuple[Any, ...]:
-    """What every cell scored in one run shares, trained or not: data set, flow, days, epochs,
-    training windows, test windows, the data set's seed and the horizons."""
-    return (
+def _run_fields(config: dict[str, Any]) -> _Run:
+    return _Run(
         config["dataset"],
         cell_flow(config),
         config["days"],
@@ -70,22 +78,22 @@ def _run_fields(config: dict[str, Any]) -> tuple[Any, ...]:
     )
 
 
-def _what_sets_apart(fields: tuple[Any, ...], others: Sequence[tuple[Any, ...]]) -> str:
-    """The run fields in which ``fields`` differs from another run of the same title, worded
-    for the title: ``data seed 7, 512 test windows``."""
+def _what_sets_apart(run: _Run, others: Sequence[_Run]) -> str:
+    """The fields in which ``run`` differs from another run of the same title, worded for the
+    title: ``data seed 7, 512 test windows``."""
     words = []
-    for i, name in enumerate((*_RUN_FIELDS, "horizons")):
-        if all(other[i] == fields[i] for other in others):
+    for name in _Run._fields:
+        value = getattr(run, name)
+        if all(getattr(other, name) == value for other in others):
             continue
-        value = fields[i]
         if name == "max_eval_windows":
             words.append(f"{value or 'all'} test windows")
+        elif name == "max_windows":
+            words.append(f"{value or 'all'} training windows")
         elif name == "seed":
-            words.append(f"data seed {value}")
+            words.append("no data seed" if value is None else f"data seed {value}")
         elif name == "horizons":
             words.append("horizons " + ("/".join(map(str, value)) or "default"))
-        elif name == "max_windows":
-            words.append(f"{value!r} windows")
         else:
             words.append(f"{name} {value}")
     return ", ".join(words)
@@ -99,19 +107,25 @@ def budget_groups(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, An
     training seed; each such group's title names what sets it apart instead, for example
     ``synthetic-bb (wave flow, ..., patience 8, data seed 7)``.
     """
-    groups: dict[tuple[str, tuple[Any, ...]], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, _Run], list[dict[str, Any]]] = {}
     for row in rows:
         config = row["config"]
         if config.get("kind") == "predict":
             groups.setdefault((budget_title(config), _run_fields(config)), []).append(row)
-    runs_of: dict[str, list[tuple[Any, ...]]] = {}
+    runs_of: dict[str, list[_Run]] = {}
     for title, fields in groups:
         runs_of.setdefault(title, []).append(fields)
     titled: dict[str, list[dict[str, Any]]] = {}
     for (title, fields), members in groups.items():
         if len(runs_of[title]) > 1:
             title = f"{title[:-1]}, {_what_sets_apart(fields, runs_of[title])})"
-        titled[title] = members
+        # Values worded alike (no test-window limit stored as None in one run and 0 in
+        # another): numbered, never merged.
+        unique, n = title, 1
+        while unique in titled:
+            n += 1
+            unique = f"{title[:-1]}, run {n})"
+        titled[unique] = members
     return titled
 
 
@@ -120,6 +134,11 @@ def rank_predictors(
 ) -> dict[str, list[dict[str, Any]]]:
     """Per data set, flow and budget, the predictors by mean WMAPE then mean MAE over horizons;
     ``flow-oracle`` (it reads the generator) is a reference, listed last and not ranked.
+
+    Groups are runs (:func:`budget_groups`): cells of one title scored on another data set
+    seed, other test windows or horizons are another group, never pooled as training seeds
+    (a cell without a ``train_seed`` trained with its data set's seed, so such cells of two
+    data seeds are two runs, not two seeds of one).
 
     A run's untrained rows (the baselines and the flow oracle, stored without the learned
     cells' patience or time budget) rank in its learned groups. TDTGCN's ablation variants
@@ -135,7 +154,7 @@ def rank_predictors(
     flows: dict[str, str] = {}
     # What a budget shares with the statistical rows of its run, which carry no training
     # settings (patience, time budget): data set, flow, days, epochs, windows, test windows.
-    bases: dict[str, tuple[Any, ...]] = {}
+    bases: dict[str, _Run] = {}
     # A model's runs per training seed (a cell without one trained with the data set's seed):
     # the same training stored twice counts once.
     runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
@@ -143,9 +162,8 @@ def rank_predictors(
         flows[budget] = cell_flow(members[0]["config"])
         bases[budget] = _run_fields(members[0]["config"])
         for row in members:
-            runs.setdefault((budget, row["config"]["predictor"]), {})[
-                train_seed(row["config"])
-            ] = row
+            config = row["config"]
+            runs.setdefault((budget, config["predictor"]), {})[train_seed(config)] = row
     for (budget, predictor), by_seed in runs.items():
         members = list(by_seed.values())
         horizons = sorted(
@@ -188,9 +206,7 @@ def rank_predictors(
     return {k: v for k, v in sorted(ranked.items()) if flow is None or flows[k] == flow}
 
 
-def _join_untrained(
-    ranked: dict[str, list[dict[str, Any]]], bases: dict[str, tuple[Any, ...]]
-) -> None:
+def _join_untrained(ranked: dict[str, list[dict[str, Any]]], bases: dict[str, _Run]) -> None:
     """Moves a group of untrained predictors only (the baselines and the flow oracle) into the
     learned groups of the same run (data set, flow, days, epochs, windows, test windows, data
     seed, horizons: the budget title less the learned cells' patience and time budget), so that

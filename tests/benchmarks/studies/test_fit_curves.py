@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -19,16 +20,25 @@ from benchmarks.tables.cells import predict_checkpoint_folder
 from benchmarks.tables.store import cell_key
 
 
-def _row(predictor: str, seed: int, val: list[float] | None, train: list[float] | None = None,
-         dataset: str = "synthetic-ja", epochs: int | None = None) -> dict:  # fmt: skip
+def _row(
+    predictor: str,
+    seed: int,
+    val: list[float | None] | None,
+    train: list[float | None] | None = None,
+    dataset: str = "synthetic-ja",
+    epochs: int | None = None,
+    budget: int = 200,
+) -> dict:
+    """A stored Table II cell; ``budget`` its epoch cap (another budget, another run)."""
     config = {"kind": "predict", "dataset": dataset, "flow": "wave", "days": 60.0,
-              "epochs": 200, "max_windows": 4000, "patience": 8, "seed": 0,
+              "epochs": budget, "max_windows": 4000, "patience": 8, "seed": 0,
               "train_seed": seed, "predictor": predictor}  # fmt: skip
     metrics: dict = {"h3": {"mae": 0.1, "rmse": 0.1, "wmape": 0.3}, "stopped": "early stopping"}
     metrics["epochs_run"] = epochs if epochs is not None else len(val or [])
     if val is not None:
-        metrics.update(val_loss=val, train_loss=train or [v + 0.1 for v in val])
-        metrics["best_epoch"] = 1 + val.index(min(val))
+        metrics.update(val_loss=val, train_loss=train or [v + 0.1 for v in val if v is not None])
+        finite = [v for v in val if v is not None]
+        metrics["best_epoch"] = 1 + val.index(min(finite))
     return {"key": cell_key(config), "config": config, "metrics": metrics}
 
 
@@ -42,8 +52,37 @@ def test_best_by_epoch__is_the_lowest_loss_so_far_and_none_past_the_runs_end() -
         best_by_epoch(val, 0)
 
 
+def test_best_by_epoch__a_nan_epoch_is_never_the_best() -> None:
+    nan = float("nan")
+    assert best_by_epoch([nan, 0.3], 2) == 0.3 and best_by_epoch([0.3, nan], 2) == 0.3
+    assert best_by_epoch([nan, 0.3], 1) is None  # no finite epoch yet
+
+
+def test_fit_curves__fits_of_two_budgets_are_never_mixed() -> None:
+    rows = [_row("tdtgcn", 0, [0.5, 0.3]), _row("tdtgcn", 0, [0.9, 0.8], budget=3)]
+    with pytest.raises(ValueError, match="under 2 training budgets; pick one with --budget"):
+        fit_curves(rows, Path("unused"), "synthetic-ja")
+    fits, _, title = fit_curves(rows, Path("unused"), "synthetic-ja", budget="200 epochs")
+    assert "200 epochs" in title and [f["val_loss"] for f in fits] == [[0.5, 0.3]]
+    fits, _, title = fit_curves(rows, Path("unused"), "synthetic-ja", budget="3 epochs")
+    assert [f["val_loss"] for f in fits] == [[0.9, 0.8]]
+    with pytest.raises(ValueError, match="no learned cell of 'synthetic-bb'"):
+        fit_curves(rows, Path("unused"), "synthetic-bb")
+
+
+def test_summarise__a_stored_null_loss_reads_as_nan_and_counts_nowhere() -> None:
+    fits, _, _ = fit_curves(
+        [_row("a", 0, [None, 0.4, 0.5], train=[None, 0.5, 0.45])], Path("unused"), "synthetic-ja"
+    )
+    assert math.isnan(fits[0]["val_loss"][0])
+    (entry,) = summarise(fits, [1, 2])
+    assert entry["best_val_at_1"] is None and entry["train_at_1"] is None
+    assert entry["best_val_at_2"] == (pytest.approx(0.4), 0.0, 1)
+    assert entry["best_val"] == (pytest.approx(0.4), 0.0, 1)
+
+
 def test_summarise__means_over_seeds_at_equal_epochs_with_hand_computed_intervals() -> None:
-    fits, _ = fit_curves(
+    fits, _, _ = fit_curves(
         [
             _row("a", 0, [0.5, 0.4, 0.45], train=[0.6, 0.5, 0.4]),
             _row("a", 1, [0.6, 0.3, 0.35, 0.2], train=[0.7, 0.4, 0.3, 0.2]),
@@ -113,9 +152,14 @@ def test_fit_curves_command__writes_the_summary_and_the_plot_and_names_cells_wit
     argv = ["--results", str(tmp_path), "--dataset", "synthetic-ja", "--at-epochs", "2"]
     assert main([*argv, "--out", str(out), "--plot", str(plot)]) == 0
     captured = capsys.readouterr()
+    assert captured.out.startswith("synthetic-ja (wave flow, 60 days, 200 epochs")
     assert "| tdtgcn | 0 | 0.3000 |" in captured.out
-    assert "stgcn seed 1" in captured.err
+    assert "no curves for stgcn seed 1" in captured.err
     payload = json.loads(out.read_text())
+    assert payload["budget"] in captured.out
+    assert {e["predictor"]: e["best_val_at_2"] for e in payload["summary"]} == {
+        "tdtgcn": [0.3, 0.0, 1], "stgcn": [0.4, 0.0, 1],
+    }  # fmt: skip
     assert [(f["predictor"], f["train_seed"]) for f in payload["fits"]] == [
         ("stgcn", 0), ("tdtgcn", 0),
     ]  # fmt: skip
@@ -126,3 +170,8 @@ def test_fit_curves_command__writes_the_summary_and_the_plot_and_names_cells_wit
     with pytest.raises(SystemExit):
         main(["--results", str(tmp_path), "--dataset", "synthetic-tg"])
     assert "no learned cell of 'synthetic-tg'" in capsys.readouterr().err
+    # Only cells without curves: the error names them and says why.
+    (tmp_path / "results.jsonl").write_text(json.dumps(rows[2]) + "\n")
+    with pytest.raises(SystemExit):
+        main(["--results", str(tmp_path), "--dataset", "synthetic-ja"])
+    assert "no curves for stgcn seed 1: stored before the cells" in capsys.readouterr().err

@@ -250,8 +250,9 @@ def test_rank_predictors__runs_of_one_title_on_other_data_seeds_stay_apart_and_s
     second["config"]["seed"] = 7
     ranked = rank_predictors([first, second, _row("stgcn", 0.5)])
     assert len(ranked) == 2
-    by_seed = {title: [(e["predictor"], e["wmape"]) for e in entries]
-               for title, entries in ranked.items()}
+    by_seed = {
+        title: [(e["predictor"], e["wmape"]) for e in entries] for title, entries in ranked.items()
+    }
     (seed0,) = [t for t in by_seed if "data seed 0" in t]
     (seed7,) = [t for t in by_seed if "data seed 7" in t]
     assert seed0.endswith("patience 8, data seed 0)")
@@ -264,6 +265,24 @@ def test_rank_predictors__runs_of_one_title_on_other_data_seeds_stay_apart_and_s
     assert [t.rsplit(", ", 1)[1] for t in titles] == ["512 test windows)", "all test windows)"]
     (plain,) = rank_predictors([first])
     assert plain.endswith("patience 8)")
+    # Each run's baselines (stored without the patience) join that run's group only.
+    baseline = _row("last-value", 0.7, num_parameters=0)
+    del baseline["config"]["patience"]
+    baseline["config"]["seed"] = 7
+    for learned in (first, second):
+        learned["metrics"]["num_parameters"] = 1000
+    joined = rank_predictors([first, second, baseline])
+    assert sorted((t[-12:], [e["predictor"] for e in es]) for t, es in joined.items()) == [
+        ("data seed 0)", ["tdtgcn"]),
+        ("data seed 7)", ["tdtgcn", "last-value"]),
+    ]
+    # Two values worded alike (no limit stored as None and as 0) stay two groups, numbered.
+    zero = _row("tdtgcn", 0.5, 0)
+    zero["config"]["max_eval_windows"] = 0
+    assert sorted(rank_predictors([first, zero])) == [
+        plain[:-1] + ", all test windows)",
+        plain[:-1] + ", all test windows, run 2)",
+    ]
 
 
 def test_leaderboard__ablation_prefix_names_exactly_the_registrys_variants() -> None:
