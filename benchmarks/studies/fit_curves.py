@@ -25,8 +25,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from benchmarks.cli_args import positive_int
 from benchmarks.tables.cells import predict_checkpoint_folder
-from benchmarks.tables.formatting import markdown_table, mean_ci, plus_minus
+from benchmarks.tables.formatting import markdown_table, mean_ci, plus_minus, plus_minus_of
 from benchmarks.tables.predictor_ranks import budget_groups, train_seed
 from benchmarks.tables.store import ResultsStore
 
@@ -39,6 +40,9 @@ __all__ = [
     "summarise",
     "summary_table",
 ]
+
+STOPPED = "- (stopped before)"
+"""A figure no fit reached: every run ended before that epoch (or was NaN there)."""
 
 
 def best_by_epoch(val_loss: Sequence[float], epoch: int) -> float | None:
@@ -247,21 +251,13 @@ def summary_table(entries: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -
         line = [e["predictor"], ",".join(map(str, e["seeds"]))]
         for epoch in at_epochs:
             line += [
-                _stat(e[f"best_val_at_{epoch}"], len(e["seeds"])),
-                _stat(e[f"train_at_{epoch}"], len(e["seeds"])),
+                plus_minus_of(e[f"best_val_at_{epoch}"], len(e["seeds"]), missing=STOPPED),
+                plus_minus_of(e[f"train_at_{epoch}"], len(e["seeds"]), missing=STOPPED),
             ]
         low, high = e["best_epochs"]
         line += [plus_minus(e["best_val"], digits=4), str(low) if low == high else f"{low}-{high}"]
         body.append(line)
     return markdown_table(header, body, left=1)
-
-
-def _stat(value: tuple[float, float, int] | None, seeds: int) -> str:
-    """``mean ± half`` with ``(n of N)`` where only some fits reached the epoch."""
-    if value is None:
-        return "- (stopped before)"
-    text = plus_minus(value, digits=4)
-    return text if value[2] == seeds else f"{text} ({value[2]} of {seeds})"
 
 
 def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
@@ -278,9 +274,11 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     names = sorted({f["predictor"] for f in fits})
     colours = {n: plt.get_cmap("tab10")(i % 10) for i, n in enumerate(names)}
+    labelled: set[str] = set()  # one legend entry per predictor
     for fit in fits:
         name = fit["predictor"]
-        first = fit is next(f for f in fits if f["predictor"] == name)
+        first = name not in labelled
+        labelled.add(name)
         epochs = range(1, len(fit["val_loss"]) + 1)
         ax.plot(
             epochs,
@@ -300,13 +298,6 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     save_figure(fig, path)
-
-
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1; got {value}")
-    return value
 
 
 def _json_ready(value: Any) -> Any:
@@ -340,7 +331,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--at-epochs",
         nargs="+",
-        type=_positive,
+        type=positive_int,
         default=[10, 20],
         help="epochs at which to compare the best validation loss so far",
     )

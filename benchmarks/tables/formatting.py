@@ -28,6 +28,7 @@ __all__ = [
     "markdown_table",
     "mean_ci",
     "plus_minus",
+    "plus_minus_of",
 ]
 
 
@@ -86,6 +87,17 @@ def plus_minus(stat: tuple[float, float, int] | None, digits: int = 2) -> str:
         return "-"
     mean, ci, n = stat
     return f"{mean:.{digits}f} ± {ci:.{digits}f}" if n > 1 else f"{mean:.{digits}f}"
+
+
+def plus_minus_of(
+    stat: tuple[float, float, int] | None, runs: int, digits: int = 4, missing: str = "-"
+) -> str:
+    """:func:`plus_minus` of a figure over ``runs`` runs, marked with how many of them it
+    averages where some lack it (``0.3400 ± 0.0100 (2 of 3)``); ``missing`` for none."""
+    if stat is None:
+        return missing
+    text = plus_minus(stat, digits=digits)
+    return text if stat[2] == runs else f"{text} ({stat[2]} of {runs})"
 
 
 def fixed(value: float | None, digits: int = 3) -> str:

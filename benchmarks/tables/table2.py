@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from benchmarks.tables.formatting import Cell, mark_best, mean_ci
+from benchmarks.tables.formatting import Cell, mark_best, mean_ci, plus_minus_of
 
 __all__ = [
     "PRIVILEGED_PREDICTORS",
@@ -97,16 +97,6 @@ def merge_train_seeds(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return merged
 
 
-def _figure(stat: tuple[float, float, int] | None, runs: int) -> str:
-    """``mean ± half-width`` over the runs; a figure some runs lack is marked with how many
-    of the ``runs`` it averages."""
-    if stat is None:
-        return "-"
-    mean, half, n = stat
-    text = f"{mean:.4f} ± {half:.4f}" if n > 1 else f"{mean:.4f}"
-    return text if n == runs else f"{text} ({n} of {runs})"
-
-
 def fit_end_cells(fit: dict[str, Any] | None) -> list[str]:
     """How a row's fits ended, as two cells: the epochs reached (``38`` or ``36-62`` over the
     seeds) and what stopped them; ``-`` twice for a statistical predictor (nothing trained)."""
@@ -178,7 +168,7 @@ def render_table2(rows: Sequence[dict[str, Any]]) -> tuple[list[str], list[list[
                 per = entry["metrics"][f"h{h}"]
                 for m in _P_METRICS:
                     row.append(per[m][0] if m in per else None)
-                    text.append(_figure(per.get(m), runs))
+                    text.append(plus_minus_of(per.get(m), runs))
                 w = per.get("wmape")
                 b = None if base is None else base[k]
                 skill = None if w is None or b is None or not b[0] else 1.0 - w[0] / b[0]
