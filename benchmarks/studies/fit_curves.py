@@ -29,7 +29,7 @@ from benchmarks.cli_args import positive_int
 from benchmarks.tables.cells import predict_checkpoint_folder
 from benchmarks.tables.formatting import markdown_table, mean_ci, plus_minus, plus_minus_of
 from benchmarks.tables.predictor_ranks import budget_groups, train_seed
-from benchmarks.tables.store import ResultsStore
+from benchmarks.tables.store import ResultsStore, json_safe
 
 __all__ = [
     "best_by_epoch",
@@ -300,18 +300,6 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
     save_figure(fig, path)
 
 
-def _json_ready(value: Any) -> Any:
-    """``value`` with every non-finite float as None (strict JSON, as the store writes it) and
-    the curves' floats to six decimals (their gaps are in the third)."""
-    if isinstance(value, float):
-        return round(value, 6) if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_ready(v) for v in value]
-    return value
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line (module docstring); returns the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -369,10 +357,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             "budget": title,
             "at_epochs": at_epochs,
             "summary": entries,
-            "fits": [{k: v for k, v in f.items() if k != "source"} for f in fits],
+            "fits": [
+                {
+                    **{k: v for k, v in f.items() if k != "source"},
+                    # Six decimals: the curves' gaps are in the third.
+                    "train_loss": [round(v, 6) for v in f["train_loss"]],
+                    "val_loss": [round(v, 6) for v in f["val_loss"]],
+                }
+                for f in fits
+            ],
         }
-        # One line, about 1.5 KB a fit.
-        args.out.write_text(json.dumps(_json_ready(payload), allow_nan=False) + "\n")
+        # One line, about 1.5 KB a fit; NaN as null, as the store writes it.
+        args.out.write_text(json.dumps(json_safe(payload), allow_nan=False) + "\n")
         print(f"wrote {args.out}")
     if args.plot:
         plot_curves(fits, f"{args.dataset}: validation loss per epoch", args.plot)

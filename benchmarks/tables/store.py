@@ -33,6 +33,7 @@ __all__ = [
     "cell_key",
     "find_stores",
     "git_commit",
+    "json_safe",
     "package_version",
     "provenance",
 ]
@@ -102,7 +103,7 @@ def provenance() -> dict[str, str]:
     }
 
 
-def _clean(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
     """JSON-safe copy: numpy scalars become Python ones, NaN / inf ``None`` (strict JSON has
     neither)."""
     if hasattr(value, "item") and getattr(value, "shape", None) == ():
@@ -110,9 +111,9 @@ def _clean(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, Mapping):
-        return {str(k): _clean(v) for k, v in value.items()}
+        return {str(k): json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
+        return [json_safe(v) for v in value]
     return value
 
 
@@ -218,8 +219,8 @@ class ResultsStore:
             "key": cell_key(config),
             "table": table,
             "kind": kind,
-            "config": _clean(dict(config)),
-            "metrics": _clean(dict(metrics)),
+            "config": json_safe(dict(config)),
+            "metrics": json_safe(dict(metrics)),
             "seed": config.get("seed"),
             **self._provenance,
             "finished_at": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
