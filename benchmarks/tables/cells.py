@@ -157,15 +157,20 @@ def cell_digest(cell: dict[str, Any]) -> str:
     return hashlib.sha1(cell_key(cell).encode()).hexdigest()[:12]
 
 
+def _cell_stem(cell: dict[str, Any]) -> str:
+    """A ``predict`` cell's file name stem: its predictor and configuration digest."""
+    return f"{_slug(cell['predictor'])}-{cell_digest(cell)}"
+
+
 def predict_checkpoint_folder(out: Path, cell: dict[str, Any]) -> Path:
     """Where a Table II cell of a learned model keeps its training checkpoints (``last.pt``,
     ``best.pt``) under the sweep's output folder ``out``."""
-    return out / "checkpoints" / "table2" / f"{_slug(cell['predictor'])}-{cell_digest(cell)}"
+    return out / "checkpoints" / "table2" / _cell_stem(cell)
 
 
 def flow_sample_path(out: Path, cell: dict[str, Any]) -> Path:
     """Where a ``predict`` cell keeps its predicted-against-true slice."""
-    return out / "flow" / cell["dataset"] / f"{_slug(cell['predictor'])}-{cell_digest(cell)}.npz"
+    return out / "flow" / cell["dataset"] / f"{_cell_stem(cell)}.npz"
 
 
 def _threads() -> None:

@@ -151,7 +151,6 @@ def rank_predictors(
         flow: Only the data sets of this task flow (all when None).
     """
     ranked: dict[str, list[dict[str, Any]]] = {}
-    flows: dict[str, str] = {}
     # What a budget shares with the statistical rows of its run, which carry no training
     # settings (patience, time budget): data set, flow, days, epochs, windows, test windows.
     bases: dict[str, _Run] = {}
@@ -159,7 +158,6 @@ def rank_predictors(
     # the same training stored twice counts once.
     runs: dict[tuple[str, str], dict[int, dict[str, Any]]] = {}
     for budget, members in budget_groups(rows).items():
-        flows[budget] = cell_flow(members[0]["config"])
         bases[budget] = _run_fields(members[0]["config"])
         for row in members:
             config = row["config"]
@@ -200,10 +198,10 @@ def rank_predictors(
             else:  # only variants were run at this budget
                 del ranked[budget]
             ranked[budget + ABLATION_GROUP] = [*full, *variants]
-            flows[budget + ABLATION_GROUP] = flows[budget]
+            bases[budget + ABLATION_GROUP] = bases[budget]
     for entries in ranked.values():
         entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
-    return {k: v for k, v in sorted(ranked.items()) if flow is None or flows[k] == flow}
+    return {k: v for k, v in sorted(ranked.items()) if flow is None or bases[k].flow == flow}
 
 
 def _join_untrained(ranked: dict[str, list[dict[str, Any]]], bases: dict[str, _Run]) -> None:
