@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 import statistics
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -156,3 +157,12 @@ def finite_mean(values: Sequence[float | None]) -> float:
     """The mean of the finite values; ``inf`` when there is none (ranks such an entry last)."""
     finite = [v for v in values if v is not None and math.isfinite(v)]
     return statistics.fmean(finite) if finite else math.inf
+
+
+def natural_key(text: str) -> tuple[tuple[str | int, ...], str]:
+    """A sort key that orders the numbers inside titles by value: ``5 epochs`` before
+    ``200 epochs``, ``data seed 2`` before ``data seed 10`` (text order puts them the other
+    way round). Text and numbers alternate from a text piece on, so keys always compare;
+    titles whose numbers are equal in value (``2`` and ``02``) fall back to text order."""
+    pieces = re.split(r"(\d+)", text)
+    return tuple(int(p) if i % 2 else p for i, p in enumerate(pieces)), text

@@ -31,7 +31,7 @@ from typing import Any
 from benchmarks.labels import policy_label
 from benchmarks.tables.cells import cell_flow
 from benchmarks.tables.disagreements import Disagreement, disagreements_section, kept_cell
-from benchmarks.tables.formatting import Cell, finite_mean, mark_best, markdown_table
+from benchmarks.tables.formatting import Cell, finite_mean, mark_best, markdown_table, natural_key
 from benchmarks.tables.predictor_ranks import (
     ABLATION_GROUP,
     ABLATION_PREFIX,
@@ -175,7 +175,7 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         group.runs[label] = runs
         if key in defaults:
             group.defaults.add(label)
-    return [groups[k] for k in sorted(groups)]
+    return [groups[k] for k in sorted(groups, key=lambda k: natural_key(k[0]))]
 
 
 def disagreements(groups: Sequence[PolicyGroup]) -> list[Disagreement]:

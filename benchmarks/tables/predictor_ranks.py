@@ -11,7 +11,14 @@ from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 from benchmarks.tables.cells import cell_flow
-from benchmarks.tables.formatting import Cell, finite_mean, fixed, mark_best, markdown_table
+from benchmarks.tables.formatting import (
+    Cell,
+    finite_mean,
+    fixed,
+    mark_best,
+    markdown_table,
+    natural_key,
+)
 from benchmarks.tables.render import PRIVILEGED_PREDICTORS
 
 __all__ = [
@@ -201,7 +208,11 @@ def rank_predictors(
             bases[budget + ABLATION_GROUP] = bases[budget]
     for entries in ranked.values():
         entries.sort(key=lambda e: (e["reference"], e["wmape"], e["mae"], e["predictor"]))
-    return {k: v for k, v in sorted(ranked.items()) if flow is None or bases[k].flow == flow}
+    return {
+        k: ranked[k]
+        for k in sorted(ranked, key=natural_key)
+        if flow is None or bases[k].flow == flow
+    }
 
 
 def _join_untrained(ranked: dict[str, list[dict[str, Any]]], bases: dict[str, _Run]) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.tables.formatting import Cell, mark_best, markdown_table
+from benchmarks.tables.formatting import Cell, mark_best, markdown_table, natural_key
 from benchmarks.tables.render import render_table3
 from benchmarks.tables.store import cell_key
 
@@ -177,3 +177,19 @@ def test_render_table2__skill_against_historical_average_rank_and_the_papers_wma
     ]  # fmt: skip
     assert by_name["tdtgcn"][-2:] == ["0.2036", "0.5644"]  # the paper's TG row of "ours"
     assert by_name["stgcn"][-2:] == ["-", "-"]  # the paper's rows are the +embed variants
+
+
+def test_natural_key__orders_numbers_by_value_and_keeps_text_order_between_them() -> None:
+    titles = ["seed 10", "seed 2", "seed 2b", "alpha", "seed 02", "0.5 days", "10 days"]
+    assert sorted(titles, key=natural_key) == [
+        "0.5 days",
+        "10 days",
+        "alpha",
+        "seed 02",
+        "seed 2",
+        "seed 2b",
+        "seed 10",
+    ]
+    assert natural_key("a1b22") == (("a", 1, "b", 22, ""), "a1b22")
+    # A title that ends where another goes on with a number compares without a type error.
+    assert sorted(["a1 2", "a1 "], key=natural_key) == ["a1 ", "a1 2"]

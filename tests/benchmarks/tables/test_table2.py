@@ -285,6 +285,23 @@ def test_rank_predictors__runs_of_one_title_on_other_data_seeds_stay_apart_and_s
     ]
 
 
+def test_rank_predictors__orders_budgets_by_the_numbers_in_their_titles() -> None:
+    # Text order put "data seed 10" before "data seed 2" and "200 epochs" before "5 epochs".
+    seeds = []
+    for data_seed in (10, 2):
+        row = _row("tdtgcn", 0.4, 0)
+        row["config"]["seed"] = data_seed
+        seeds.append(row)
+    assert [t.rsplit(", ", 1)[1] for t in rank_predictors(seeds)] == [
+        "data seed 2)",
+        "data seed 10)",
+    ]
+    short = _row("tdtgcn", 0.4, 0)
+    short["config"]["epochs"] = 5
+    titles = list(rank_predictors([_row("tdtgcn", 0.4, 0), short]))
+    assert [t.split(", ")[2] for t in titles] == ["5 epochs", "200 epochs"]
+
+
 def test_leaderboard__ablation_prefix_names_exactly_the_registrys_variants() -> None:
     import predictors
     from benchmarks.tables.leaderboard import ABLATION_PREFIX
