@@ -34,6 +34,7 @@ from benchmarks.tables.store import ResultsStore, json_safe
 __all__ = [
     "best_by_epoch",
     "cell_curves",
+    "draw_curves",
     "fit_curves",
     "main",
     "plot_curves",
@@ -260,20 +261,20 @@ def summary_table(entries: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -
     return markdown_table(header, body, left=1)
 
 
-def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
-    """Validation loss per epoch, one line per fit, one colour per predictor.
+def draw_curves(ax: Any, fits: Sequence[dict[str, Any]], title: str) -> None:
+    """Draws the validation loss per epoch on ``ax``: one line per fit, one colour and one
+    legend entry per predictor, the y range cut to the part where the fits part (the first
+    epochs' losses would flatten it).
 
     Args:
+        ax: A matplotlib Axes.
         fits: :func:`fit_curves`' records.
         title: The plot's title.
-        path: The PNG to write (its folder is created).
     """
-    from benchmarks.plots import pyplot, save_figure
+    from matplotlib import colormaps
 
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
     names = sorted({f["predictor"] for f in fits})
-    colours = {n: plt.get_cmap("tab10")(i % 10) for i, n in enumerate(names)}
+    colours = {n: colormaps["tab10"](i % 10) for i, n in enumerate(names)}
     labelled: set[str] = set()  # one legend entry per predictor
     for fit in fits:
         name = fit["predictor"]
@@ -289,7 +290,7 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
             label=name if first else None,
         )
     losses = [v for f in fits for v in f["val_loss"] if math.isfinite(v)]
-    if losses:  # the first epochs' losses would flatten the part that matters
+    if losses:  # from just under the lowest loss to four times the median's height above it
         low = min(losses)
         ax.set_ylim(low - 0.005, low + 4 * (sorted(losses)[len(losses) // 2] - low) + 0.01)
     ax.set_xlabel("epoch")
@@ -297,6 +298,14 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
     ax.set_title(title)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
+
+
+def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
+    """Writes :func:`draw_curves`' picture to ``path`` (a PNG; its folder is created)."""
+    from benchmarks.plots import pyplot, save_figure
+
+    fig, ax = pyplot().subplots(figsize=(8, 4.5))
+    draw_curves(ax, fits, title)
     save_figure(fig, path)
 
 

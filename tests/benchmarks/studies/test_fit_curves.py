@@ -11,6 +11,7 @@ import pytest
 from benchmarks.studies.fit_curves import (
     best_by_epoch,
     cell_curves,
+    draw_curves,
     fit_curves,
     main,
     summarise,
@@ -175,3 +176,28 @@ def test_fit_curves_command__writes_the_summary_and_the_plot_and_names_cells_wit
     with pytest.raises(SystemExit):
         main(["--results", str(tmp_path), "--dataset", "synthetic-ja"])
     assert "no curves for stgcn seed 1: stored before the cells" in capsys.readouterr().err
+
+
+def test_draw_curves__one_line_per_fit_one_colour_and_legend_entry_per_predictor() -> None:
+    from benchmarks.plots import pyplot
+
+    fits = [
+        {"predictor": "tdtgcn", "val_loss": [0.5, 0.3, 0.31]},
+        {"predictor": "stgcn", "val_loss": [0.6, 0.4]},
+        {"predictor": "tdtgcn", "val_loss": [0.45, 0.35, math.nan, 0.33]},
+    ]
+    plt = pyplot()
+    fig, ax = plt.subplots()
+    try:
+        draw_curves(ax, fits, "synthetic-ja: validation loss per epoch")
+        lines = ax.get_lines()
+        assert [list(line.get_ydata()) for line in lines][:2] == [[0.5, 0.3, 0.31], [0.6, 0.4]]
+        assert [list(line.get_xdata()) for line in lines] == [[1, 2, 3], [1, 2], [1, 2, 3, 4]]
+        assert lines[0].get_color() == lines[2].get_color() != lines[1].get_color()
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["tdtgcn", "stgcn"]
+        # The finite losses sorted: 0.3, 0.31, 0.33, 0.35, 0.4, 0.45, 0.5, 0.6; the median
+        # taken is the 5th, 0.4: from 0.3 - 0.005 to 0.3 + 4 * (0.4 - 0.3) + 0.01.
+        assert ax.get_ylim() == pytest.approx((0.295, 0.71))
+        assert ax.get_title() == "synthetic-ja: validation loss per epoch"
+    finally:
+        plt.close(fig)
