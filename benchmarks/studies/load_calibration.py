@@ -112,7 +112,12 @@ def map_fleet(map_name: str, warehouse: Warehouse | None = None) -> tuple[int, i
     bundled = bundled_fleet(map_name)
     if bundled is not None:
         return bundled
-    warehouse = warehouse or Warehouse.from_file(map_name)
+    return estimated_fleet(warehouse or Warehouse.from_file(map_name))
+
+
+def estimated_fleet(warehouse: Warehouse) -> tuple[int, int]:
+    """:func:`map_fleet` of a map file that is not bundled: :data:`MAP_FLEET_ROBOTS` robots and
+    the tasks of a moderate window of :data:`MAP_TARGET_WINDOW_S` by the first estimate."""
     robots, probe = MAP_FLEET_ROBOTS, 1000
     # The estimate scales with tasks: the window of ``probe`` tasks at moderate, scaled.
     window = first_estimate_window_s(warehouse, robots, probe, utilisation=LOADS["moderate"])

@@ -72,10 +72,10 @@ def map_fields(map_name: str, robots: int | None = None) -> dict[str, Any]:
     same tasks per robot, so the same load)."""
     if is_preset(map_name):
         return {}
-    from benchmarks.studies.load_calibration import bundled_fleet, map_fleet
+    from benchmarks.studies.load_calibration import bundled_fleet, estimated_fleet
 
     # A bundled map's fleet is a constant: its warehouse (and distance table) is not loaded.
-    fleet, tasks = bundled_fleet(map_name) or map_fleet(map_name, _warehouse(map_name))
+    fleet, tasks = bundled_fleet(map_name) or estimated_fleet(_warehouse(map_name))
     if robots is not None:
         if robots < 1:
             raise ValueError(f"--map-robots must be >= 1; got {robots}")

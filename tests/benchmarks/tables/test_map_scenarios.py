@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shutil
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from benchmarks.cli import build_parser, main
 from benchmarks.studies.load_calibration import (
+    MAP_FLEET_ROBOTS,
     MAP_FLEETS,
     classic_km_utilisation,
     map_calibration,
@@ -21,6 +24,7 @@ from benchmarks.tables.cells import _scenario, map_fields
 from benchmarks.tables.command import _scale_of
 from benchmarks.tables.plans import plan_table3
 from benchmarks.tables.store import cell_key
+from warehouse_env.world.mapfile import BUNDLED_MAPS_DIR
 from warehouse_env.world.warehouse import Warehouse
 
 MODERATE_TOLERANCE = 0.03  # about the presets' spread over scenario seeds at moderate (1.8-2.7)
@@ -122,6 +126,20 @@ def test_tables__map_robots_sets_a_map_files_fleet_with_its_tasks_in_proportion(
     assert map_fields("small", 300) == {}  # presets keep their fleet
     with pytest.raises(ValueError, match="--map-robots must be >= 1"):
         map_fields("warehouse_large", 0)
+
+
+def test_map_fields__a_map_file_not_bundled_gets_the_first_estimates_fleet(
+    tmp_path: Path,
+) -> None:
+    # The bundled small map under another path: not bundled, so its tasks are estimated
+    # (no simulation), near the constant the bundled copy was calibrated to.
+    copy = tmp_path / "my_small.map"
+    shutil.copy(BUNDLED_MAPS_DIR / "warehouse_small.map", copy)
+    fields = map_fields(str(copy))
+    assert fields["robots"] == MAP_FLEET_ROBOTS == 100
+    assert fields["tasks"] % 100 == 0
+    assert abs(fields["tasks"] / MAP_FLEETS["warehouse_small"][1] - 1.0) < 0.05
+    assert (fields["robots"], fields["tasks"]) == map_fleet(str(copy))
 
 
 def test_tables__traffic_enters_only_the_simulated_cells_keys_and_only_when_on() -> None:
