@@ -2,17 +2,20 @@
 
 ``python -m benchmarks.studies.fit_curves --results results/table2-converged --dataset
 synthetic-ja [--predictors tdtgcn tdtgcn-no-hypergraph] [--at-epochs 12 20] [--budget TEXT]
-[--out F.json] [--plot F.png]`` reads every learned Table II cell of one data set and training
-budget in a ``tables`` output folder (``--budget`` picks one where the folder holds several).
-Its curves (mean training and validation loss per epoch) come from the cell itself (stored
-since the cells record them) or, for an older cell, from the ``last.pt`` of the same run under
-``checkpoints/table2/``. Per predictor, over its training seeds, it prints the best validation
-loss reached **by** each epoch of ``--at-epochs``: the same epochs for every model, so a gap
-there is what the models reach with equal training, not how long early stopping let each run.
-Beside it: the training loss of that epoch (the mean over its batches, dropout on), and the
-best validation loss of the whole run. A fit that stopped before an epoch has no figure there
-(the table says over how many fits each figure is). The curves go to a JSON file, the
-validation curves to a plot (one line per fit, a colour per predictor).
+[--out F.json] [--plot F.png] [--curves-from F.json]`` reads every learned Table II cell of one
+data set and training budget in a ``tables`` output folder (``--budget`` picks one where the
+folder holds several). Its curves (mean training and validation loss per epoch) come from the
+cell itself (stored since the cells record them) or, for an older cell, from the ``last.pt`` of
+the same run under ``checkpoints/table2/``, or else from an earlier ``--out`` of this command
+(``--curves-from``, which keeps each fit's curves under its cell's key): so the committed JSON
+keeps the older cells' curves for a store copied without its checkpoints. Per predictor, over
+its training seeds, it prints the best validation loss reached **by** each epoch of
+``--at-epochs``: the same epochs for every model, so a gap there is what the models reach with
+equal training, not how long early stopping let each run. Beside it: the training loss of that
+epoch (the mean over its batches, dropout on), and the best validation loss of the whole run. A
+fit that stopped before an epoch has no figure there (the table says over how many fits each
+figure is). The curves go to a JSON file, the validation curves to a plot (one line per fit, a
+colour per predictor).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from benchmarks.tables.store import ResultsStore, json_safe
 __all__ = [
     "best_by_epoch",
     "cell_curves",
+    "curves_archive",
     "draw_curves",
     "fit_curves",
     "main",
@@ -74,18 +78,58 @@ def _losses(values: Any, where: str) -> list[float]:
         raise ValueError(f"{where}: a loss curve is not a list of numbers ({err})") from err
 
 
-def cell_curves(row: dict[str, Any], results: Path) -> dict[str, Any] | None:
-    """One learned cell's curves, from the cell or else from the checkpoint of its run.
+def curves_archive(path: Path) -> dict[str, dict[str, Any]]:
+    """The curves an earlier ``--out`` of this command kept, by cell key.
+
+    Args:
+        path: That JSON file.
+
+    Returns:
+        Per cell key: ``train_loss``, ``val_loss`` and their ``source`` (the file's path).
+
+    Raises:
+        ValueError: The file is unreadable, not this command's JSON, or a fit without its
+            cell's key (written before the keys were kept) or without its curves; the message
+            names the file and the fit.
+    """
+    where = str(path)
+    try:
+        payload = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"curves file {where!r} is unreadable: {err}") from err
+    if not isinstance(payload, dict) or not isinstance(payload.get("fits"), list):
+        raise ValueError(f"curves file {where!r} is not an --out of this command (no 'fits')")
+    archive = {}
+    for i, fit in enumerate(payload["fits"]):
+        if not isinstance(fit, dict) or not isinstance(fit.get("key"), str):
+            raise ValueError(f"curves file {where!r}: fit {i} has no cell key")
+        if "val_loss" not in fit:
+            raise ValueError(f"curves file {where!r}: fit {i} has no val_loss")
+        at = f"curves file {where!r}, fit {i}"
+        archive[fit["key"]] = {
+            "train_loss": _losses(fit.get("train_loss", []), at),
+            "val_loss": _losses(fit["val_loss"], at),
+            "source": where,
+        }
+    return archive
+
+
+def cell_curves(
+    row: dict[str, Any], results: Path, archive: dict[str, dict[str, Any]] | None = None
+) -> dict[str, Any] | None:
+    """One learned cell's curves: from the cell, else from the checkpoint of its run, else from
+    an archive of earlier curves.
 
     Args:
         row: A stored Table II cell.
         results: The ``tables`` output folder the cell was run in (its ``checkpoints/``).
+        archive: :func:`curves_archive`'s curves by cell key (none when None).
 
     Returns:
-        ``train_loss`` and ``val_loss`` (per epoch) and their ``source`` (``"cell"`` or the
-        checkpoint's path); None for a statistical predictor's cell, or for an older cell
-        (stored before the cells recorded curves) whose checkpoint is not under ``results``
-        (moved, or a store copied alone).
+        ``train_loss`` and ``val_loss`` (per epoch) and their ``source`` (``"cell"``, the
+        checkpoint's path or the archive's); None for a statistical predictor's cell, or for
+        an older cell (stored before the cells recorded curves) whose checkpoint is not under
+        ``results`` (moved, or a store copied alone) and which the archive lacks.
 
     Raises:
         ValueError: The checkpoint is there but unreadable, or a curve is not numbers (the
@@ -103,7 +147,7 @@ def cell_curves(row: dict[str, Any], results: Path) -> dict[str, Any] | None:
         }
     path = predict_checkpoint_folder(results, row["config"]) / "last.pt"
     if not path.is_file():
-        return None
+        return None if archive is None else archive.get(row["key"])
     from predictors.base import read_checkpoint
 
     saved = read_checkpoint(path, kind="train-state")
@@ -122,6 +166,7 @@ def fit_curves(
     dataset: str,
     predictors: Sequence[str] | None = None,
     budget: str | None = None,
+    archive: dict[str, dict[str, Any]] | None = None,
 ) -> tuple[list[dict[str, Any]], list[str], str]:
     """The curves of every learned cell of ``dataset`` in one training budget.
 
@@ -133,11 +178,12 @@ def fit_curves(
         budget: A part of the budget's title (:func:`~benchmarks.tables.predictor_ranks.
             budget_groups`); needed when the store holds learned cells of ``dataset`` under
             more than one budget, so that fits of different runs are never mixed.
+        archive: Curves of older cells by cell key (:func:`cell_curves`).
 
     Returns:
-        One record per fit (``predictor``, ``train_seed``, ``best_epoch``, ``stopped``, the
-        curves and their source), sorted by predictor then seed; the cells without curves, as
-        ``predictor seed N``; and the budget's title.
+        One record per fit (``key``, ``predictor``, ``train_seed``, ``best_epoch``,
+        ``stopped``, the curves and their source), sorted by predictor then seed; the cells
+        without curves, as ``predictor seed N``; and the budget's title.
 
     Raises:
         ValueError: No learned cell of ``dataset``, several budgets and no ``budget`` that
@@ -172,11 +218,12 @@ def fit_curves(
     for row in groups[title]:
         config = row["config"]
         seed = train_seed(config)
-        curves = cell_curves(row, results)
+        curves = cell_curves(row, results, archive)
         if curves is None:
             missing.append((config["predictor"], seed))
             continue
         fits[(config["predictor"], seed)] = {  # a seed stored twice: the later row
+            "key": row["key"],
             "predictor": config["predictor"],
             "train_seed": seed,
             "best_epoch": int(row["metrics"].get("best_epoch", 0)),
@@ -334,10 +381,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, help="write the curves and the summary (JSON)")
     parser.add_argument("--plot", type=Path, help="write the validation curves (PNG)")
+    parser.add_argument(
+        "--curves-from",
+        type=Path,
+        metavar="F.json",
+        help="an earlier --out of this command: the curves of older cells whose checkpoints "
+        "are not under --results (a store copied alone)",
+    )
     args = parser.parse_args(argv)
     store_path = args.results / "results.jsonl"
     if not store_path.is_file():
         parser.error(f"no results store at {str(store_path)!r} (--results is a tables folder)")
+    try:
+        archive = None if args.curves_from is None else curves_archive(args.curves_from)
+    except ValueError as err:
+        parser.error(str(err))
     try:
         fits, missing, title = fit_curves(
             ResultsStore(store_path).rows(),
@@ -345,12 +403,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.dataset,
             args.predictors,
             args.budget,
+            archive,
         )
     except ValueError as err:
         parser.error(f"{err} (in {str(store_path)!r})")
     without = (
         f"no curves for {', '.join(missing)}: stored before the cells recorded them, and no "
         f"checkpoint of their run under {str(args.results)!r}"
+        + ("" if archive is None else f" nor in {str(args.curves_from)!r}")
     )
     if not fits:
         parser.error(without)
@@ -366,17 +426,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             "budget": title,
             "at_epochs": at_epochs,
             "summary": entries,
-            "fits": [
-                {
-                    **{k: v for k, v in f.items() if k != "source"},
-                    # Six decimals: the curves' gaps are in the third.
-                    "train_loss": [round(v, 6) for v in f["train_loss"]],
-                    "val_loss": [round(v, 6) for v in f["val_loss"]],
-                }
-                for f in fits
-            ],
+            # At full precision, as the cells store them: a --curves-from of this file gives
+            # the same figures as the checkpoints it was read from.
+            "fits": [{k: v for k, v in f.items() if k != "source"} for f in fits],
         }
-        # One line, about 1.5 KB a fit; NaN as null, as the store writes it.
+        # One line, about 3 KB a fit; NaN as null, as the store writes it.
         args.out.write_text(json.dumps(json_safe(payload), allow_nan=False) + "\n")
         print(f"wrote {args.out}")
     if args.plot:

@@ -11,6 +11,7 @@ import pytest
 from benchmarks.studies.fit_curves import (
     best_by_epoch,
     cell_curves,
+    curves_archive,
     draw_curves,
     fit_curves,
     main,
@@ -176,6 +177,69 @@ def test_fit_curves_command__writes_the_summary_and_the_plot_and_names_cells_wit
     with pytest.raises(SystemExit):
         main(["--results", str(tmp_path), "--dataset", "synthetic-ja"])
     assert "no curves for stgcn seed 1: stored before the cells" in capsys.readouterr().err
+
+
+def test_fit_curves_command__an_earlier_out_keeps_older_cells_curves_for_a_store_copied_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import torch
+
+    from predictors.base import FORMAT_VERSION
+
+    # An older cell (no curves of its own) whose checkpoint is in its run folder, beside a cell
+    # with its curves.
+    older, newer = _row("tdtgcn", 0, None, epochs=3), _row("stgcn", 0, [0.6, 0.4])
+    run, copy = tmp_path / "run", tmp_path / "copy"
+    for folder in (run, copy):
+        folder.mkdir()
+        (folder / "results.jsonl").write_text(json.dumps(older) + "\n" + json.dumps(newer) + "\n")
+    checkpoint = predict_checkpoint_folder(run, older["config"])
+    checkpoint.mkdir(parents=True)
+    torch.save(
+        {"format_version": FORMAT_VERSION, "kind": "train-state", "name": "tdtgcn",
+         "config": {}, "signature": {}, "state": {}, "train_loss": [0.5, 0.4, 0.35],
+         "val_loss": [0.45, 0.4200004, 0.43]},
+        checkpoint / "last.pt",
+    )  # fmt: skip
+    out = tmp_path / "curves.json"
+    argv = ["--dataset", "synthetic-ja", "--at-epochs", "2"]
+    assert main(["--results", str(run), *argv, "--out", str(out)]) == 0
+    from_run = capsys.readouterr().out.split("wrote ")[0]
+    fits = json.loads(out.read_text())["fits"]
+    assert [(f["predictor"], f["key"]) for f in fits] == [
+        ("stgcn", newer["key"]), ("tdtgcn", older["key"]),
+    ]  # fmt: skip
+    assert fits[1]["val_loss"] == [0.45, 0.4200004, 0.43]  # kept at full precision
+    # The store copied alone: without the earlier --out the older cell has no curves.
+    assert main(["--results", str(copy), *argv]) == 0
+    assert "no curves for tdtgcn seed 0" in capsys.readouterr().err
+    assert main(["--results", str(copy), *argv, "--curves-from", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == from_run and not captured.err
+    archive = curves_archive(out)
+    assert archive[older["key"]]["source"] == str(out)
+    assert archive[older["key"]]["train_loss"] == [0.5, 0.4, 0.35]
+    # A cell's own curves and its checkpoint win over the archive.
+    assert cell_curves(older, run, archive)["source"] == str(checkpoint / "last.pt")
+    assert cell_curves(newer, copy, {newer["key"]: archive[older["key"]]})["source"] == "cell"
+
+
+def test_curves_archive__names_the_file_and_the_fit_it_cannot_read(tmp_path: Path) -> None:
+    path = tmp_path / "curves.json"
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match=r"curves file .*curves\.json' is unreadable"):
+        curves_archive(path)
+    path.write_text(json.dumps({"summary": []}))
+    with pytest.raises(ValueError, match="not an --out of this command"):
+        curves_archive(path)
+    path.write_text(json.dumps({"fits": [{"key": "a", "val_loss": [0.1]}, {"val_loss": [0.2]}]}))
+    with pytest.raises(ValueError, match="fit 1 has no cell key"):
+        curves_archive(path)
+    path.write_text(json.dumps({"fits": [{"key": "a", "val_loss": ["x"]}]}))
+    with pytest.raises(ValueError, match="fit 0: a loss curve is not a list of numbers"):
+        curves_archive(path)
+    with pytest.raises(ValueError, match="is unreadable"):
+        curves_archive(tmp_path / "missing.json")
 
 
 def test_draw_curves__one_line_per_fit_one_colour_and_legend_entry_per_predictor() -> None:
