@@ -30,7 +30,13 @@ from typing import Any
 
 from benchmarks.cli_args import positive_int
 from benchmarks.tables.cells import predict_checkpoint_folder
-from benchmarks.tables.formatting import markdown_table, mean_ci, plus_minus, plus_minus_of
+from benchmarks.tables.formatting import (
+    markdown_table,
+    mean_ci,
+    natural_key,
+    plus_minus,
+    plus_minus_of,
+)
 from benchmarks.tables.predictor_ranks import budget_groups, train_seed
 from benchmarks.tables.store import ResultsStore, json_safe
 
@@ -147,17 +153,33 @@ def cell_curves(
         }
     path = predict_checkpoint_folder(results, row["config"]) / "last.pt"
     if not path.is_file():
-        return None if archive is None else archive.get(row["key"])
+        curves = None if archive is None else archive.get(row["key"])
+        if curves is not None:
+            _check_length(curves, row, f"curves file {curves['source']!r}")
+        return curves
     from predictors.base import read_checkpoint
 
     saved = read_checkpoint(path, kind="train-state")
     if "train_loss" not in saved or "val_loss" not in saved:
         raise ValueError(f"checkpoint {str(path)!r} has no loss curves")
-    return {
+    curves = {
         "train_loss": _losses(saved["train_loss"], f"checkpoint {str(path)!r}"),
         "val_loss": _losses(saved["val_loss"], f"checkpoint {str(path)!r}"),
         "source": str(path),
     }
+    _check_length(curves, row, f"checkpoint {str(path)!r}")
+    return curves
+
+
+def _check_length(curves: dict[str, Any], row: dict[str, Any], where: str) -> None:
+    """Curves read from elsewhere than the cell must be the cell's run: one loss per epoch it
+    ran (a stale file, or a later run under the same key, would have another count)."""
+    ran = int(row["metrics"]["epochs_run"])
+    if len(curves["val_loss"]) != ran:
+        raise ValueError(
+            f"{where}: the curve for cell {row['key']} has {len(curves['val_loss'])} epochs, "
+            f"the cell ran {ran}; it is not this cell's run"
+        )
 
 
 def fit_curves(
@@ -199,7 +221,7 @@ def fit_curves(
         )
 
     groups = {t: [r for r in g if learned(r)] for t, g in budget_groups(rows).items()}
-    titles = sorted(t for t, g in groups.items() if g)
+    titles = sorted((t for t, g in groups.items() if g), key=natural_key)
     if budget is not None:
         titles = [t for t in titles if budget in t]
     if not titles:
@@ -310,8 +332,8 @@ def summary_table(entries: Sequence[dict[str, Any]], at_epochs: Sequence[int]) -
 
 def draw_curves(ax: Any, fits: Sequence[dict[str, Any]], title: str) -> None:
     """Draws the validation loss per epoch on ``ax``: one line per fit, one colour and one
-    legend entry per predictor, the y range cut to the part where the fits part (the first
-    epochs' losses would flatten it).
+    legend entry per predictor, the y range cut to where the fits diverge (the first epochs'
+    losses would flatten it).
 
     Args:
         ax: A matplotlib Axes.
@@ -358,7 +380,9 @@ def plot_curves(fits: Sequence[dict[str, Any]], title: str, path: Path) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line (module docstring); returns the exit status."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.studies.fit_curves", description=__doc__.splitlines()[0]
+    )
     parser.add_argument(
         "--results",
         type=Path,
@@ -379,14 +403,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=[10, 20],
         help="epochs at which to compare the best validation loss so far",
     )
-    parser.add_argument("--out", type=Path, help="write the curves and the summary (JSON)")
-    parser.add_argument("--plot", type=Path, help="write the validation curves (PNG)")
+    parser.add_argument(
+        "--out", type=Path, metavar="F.json", help="write the curves and the summary (JSON)"
+    )
+    parser.add_argument(
+        "--plot", type=Path, metavar="F.png", help="write the validation curves (PNG)"
+    )
     parser.add_argument(
         "--curves-from",
         type=Path,
         metavar="F.json",
-        help="an earlier --out of this command: the curves of older cells whose checkpoints "
-        "are not under --results (a store copied alone)",
+        help="an earlier --out of this command: the curves of older cells, used only for a cell "
+        "with neither curves of its own nor a checkpoint under --results (a store copied alone)",
     )
     args = parser.parse_args(argv)
     store_path = args.results / "results.jsonl"
@@ -407,10 +435,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except ValueError as err:
         parser.error(f"{err} (in {str(store_path)!r})")
+    where = (
+        f"no checkpoint of their run under {str(args.results)!r}"
+        if archive is None
+        else f"neither a checkpoint of their run under {str(args.results)!r} nor a fit in "
+        f"{str(args.curves_from)!r}"
+    )
     without = (
-        f"no curves for {', '.join(missing)}: stored before the cells recorded them, and no "
-        f"checkpoint of their run under {str(args.results)!r}"
-        + ("" if archive is None else f" nor in {str(args.curves_from)!r}")
+        f"no curves for {', '.join(missing)}: stored before the cells recorded them, and {where}"
     )
     if not fits:
         parser.error(without)
@@ -419,6 +451,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{title}\n\n{summary_table(entries, at_epochs)}")
     if missing:
         print(f"\n{without}", file=sys.stderr)
+    if args.out and archive is not None and args.out.resolve() == args.curves_from.resolve():
+        kept = {f["key"] for f in fits}
+        dropped = [key for key in archive if key not in kept]
+        if dropped:  # the file may be the only copy of those cells' curves
+            parser.error(
+                f"--out is the --curves-from file, and {len(dropped)} of its fits are not among "
+                "the fits read now (another --predictors, --budget or --dataset): writing it "
+                "would lose their curves; write to another file"
+            )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         payload = {

@@ -117,7 +117,8 @@ def map_fleet(map_name: str, warehouse: Warehouse | None = None) -> tuple[int, i
 
 def estimated_fleet(warehouse: Warehouse) -> tuple[int, int]:
     """:func:`map_fleet` of a map file that is not bundled: :data:`MAP_FLEET_ROBOTS` robots and
-    the tasks of a moderate window of :data:`MAP_TARGET_WINDOW_S` by the first estimate."""
+    the tasks of a moderate window of :data:`MAP_TARGET_WINDOW_S` by the first estimate,
+    rounded to 100 (at least 100)."""
     robots, probe = MAP_FLEET_ROBOTS, 1000
     # The estimate scales with tasks: the window of ``probe`` tasks at moderate, scaled.
     window = first_estimate_window_s(warehouse, robots, probe, utilisation=LOADS["moderate"])

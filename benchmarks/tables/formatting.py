@@ -159,10 +159,12 @@ def finite_mean(values: Sequence[float | None]) -> float:
     return statistics.fmean(finite) if finite else math.inf
 
 
-def natural_key(text: str) -> tuple[tuple[str | int, ...], str]:
+def natural_key(text: str) -> tuple[tuple[str | float, ...], str]:
     """A sort key that orders the numbers inside titles by value: ``5 epochs`` before
-    ``200 epochs``, ``data seed 2`` before ``data seed 10`` (text order puts them the other
-    way round). Text and numbers alternate from a text piece on, so keys always compare;
-    titles whose numbers are equal in value (``2`` and ``02``) fall back to text order."""
-    pieces = re.split(r"(\d+)", text)
-    return tuple(int(p) if i % 2 else p for i, p in enumerate(pieces)), text
+    ``200 epochs``, ``data seed 2`` before ``data seed 10``, ``0.25 days`` before ``0.5 days``
+    (text order puts each pair the other way round). A number is digits with an optional
+    decimal part (an exponent, as in ``1e+06``, reads as text around a number). Text and
+    numbers alternate from a text piece on, so keys always compare; titles whose numbers are
+    equal in value (``2``, ``02``, ``2.0``) fall back to text order."""
+    pieces = re.split(r"(\d+(?:\.\d+)?)", text)
+    return tuple(float(p) if i % 2 else p for i, p in enumerate(pieces)), text

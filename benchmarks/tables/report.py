@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks.tables.formatting import fixed, markdown_table, mean_ci, plus_minus
+from benchmarks.tables.formatting import fixed, markdown_table, mean_ci, natural_key, plus_minus
 from benchmarks.tables.leaderboard import (
     DEFAULT_HORIZON,
     PolicyGroup,
@@ -294,8 +294,8 @@ def _ablation_sections(rows: Sequence[dict[str, Any]]) -> list[str]:
     sections = []
     order = {name: i for i, name in enumerate(PROFILES)}  # Table II's order, then by title
 
-    def place(title: str) -> tuple[int, str]:
-        return order.get(budgets[title][0]["config"]["dataset"], len(order)), title
+    def place(title: str) -> tuple[int, tuple[tuple[str | float, ...], str]]:
+        return order.get(budgets[title][0]["config"]["dataset"], len(order)), natural_key(title)
 
     for title in sorted(budgets, key=place):
         header, body, entries = render_table2_ablation(budgets[title], with_dataset=False)

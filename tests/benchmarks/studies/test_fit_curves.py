@@ -219,6 +219,18 @@ def test_fit_curves_command__an_earlier_out_keeps_older_cells_curves_for_a_store
     archive = curves_archive(out)
     assert archive[older["key"]]["source"] == str(out)
     assert archive[older["key"]]["train_loss"] == [0.5, 0.4, 0.35]
+    # A curve of another length than the cell's epochs is another run's: refused, named.
+    stale = {older["key"]: {**archive[older["key"]], "val_loss": [0.45, 0.42]}}
+    with pytest.raises(ValueError, match=r"curves\.json'.*has 2 epochs, the cell ran 3"):
+        cell_curves(older, copy, stale)
+    # Written over its own --curves-from, the file would lose the fits not read now: refused.
+    only = ["--predictors", "stgcn", "--curves-from", str(out), "--out", str(out)]
+    with pytest.raises(SystemExit):
+        main(["--results", str(copy), *argv, *only])
+    assert "1 of its fits are not among the fits read now" in capsys.readouterr().err
+    assert [f["key"] for f in json.loads(out.read_text())["fits"]] == [newer["key"], older["key"]]
+    assert main(["--results", str(copy), *argv, "--curves-from", str(out), "--out", str(out)]) == 0
+    capsys.readouterr()
     # A cell's own curves and its checkpoint win over the archive.
     assert cell_curves(older, run, archive)["source"] == str(checkpoint / "last.pt")
     assert cell_curves(newer, copy, {newer["key"]: archive[older["key"]]})["source"] == "cell"
@@ -234,6 +246,12 @@ def test_curves_archive__names_the_file_and_the_fit_it_cannot_read(tmp_path: Pat
         curves_archive(path)
     path.write_text(json.dumps({"fits": [{"key": "a", "val_loss": [0.1]}, {"val_loss": [0.2]}]}))
     with pytest.raises(ValueError, match="fit 1 has no cell key"):
+        curves_archive(path)
+    path.write_text(json.dumps([{"key": "a", "val_loss": [0.1]}]))
+    with pytest.raises(ValueError, match="not an --out of this command"):
+        curves_archive(path)
+    path.write_text(json.dumps({"fits": [{"key": "a", "train_loss": [0.1]}]}))
+    with pytest.raises(ValueError, match="fit 0 has no val_loss"):
         curves_archive(path)
     path.write_text(json.dumps({"fits": [{"key": "a", "val_loss": ["x"]}]}))
     with pytest.raises(ValueError, match="fit 0: a loss curve is not a list of numbers"):

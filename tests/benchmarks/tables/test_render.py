@@ -180,8 +180,18 @@ def test_render_table2__skill_against_historical_average_rank_and_the_papers_wma
 
 
 def test_natural_key__orders_numbers_by_value_and_keeps_text_order_between_them() -> None:
-    titles = ["seed 10", "seed 2", "seed 2b", "alpha", "seed 02", "0.5 days", "10 days"]
+    titles = [
+        "seed 10",
+        "seed 2",
+        "seed 2b",
+        "alpha",
+        "seed 02",
+        "0.5 days",
+        "10 days",
+        "0.25 days",
+    ]
     assert sorted(titles, key=natural_key) == [
+        "0.25 days",
         "0.5 days",
         "10 days",
         "alpha",
@@ -190,6 +200,6 @@ def test_natural_key__orders_numbers_by_value_and_keeps_text_order_between_them(
         "seed 2b",
         "seed 10",
     ]
-    assert natural_key("a1b22") == (("a", 1, "b", 22, ""), "a1b22")
+    assert natural_key("a1b22.5") == (("a", 1.0, "b", 22.5, ""), "a1b22.5")
     # A title that ends where another goes on with a number compares without a type error.
     assert sorted(["a1 2", "a1 "], key=natural_key) == ["a1 ", "a1 2"]
