@@ -446,11 +446,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if not fits:
         parser.error(without)
-    at_epochs = sorted(set(args.at_epochs))
-    entries = summarise(fits, at_epochs)
-    print(f"{title}\n\n{summary_table(entries, at_epochs)}")
-    if missing:
-        print(f"\n{without}", file=sys.stderr)
     if args.out and archive is not None and args.out.resolve() == args.curves_from.resolve():
         kept = {f["key"] for f in fits}
         dropped = [key for key in archive if key not in kept]
@@ -460,6 +455,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "the fits read now (another --predictors, --budget or --dataset): writing it "
                 "would lose their curves; write to another file"
             )
+    at_epochs = sorted(set(args.at_epochs))
+    entries = summarise(fits, at_epochs)
+    print(f"{title}\n\n{summary_table(entries, at_epochs)}")
+    if missing:
+        print(f"\n{without}", file=sys.stderr)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         payload = {
@@ -471,8 +471,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             # the same figures as the checkpoints it was read from.
             "fits": [{k: v for k, v in f.items() if k != "source"} for f in fits],
         }
-        # One line, about 3 KB a fit; NaN as null, as the store writes it.
-        args.out.write_text(json.dumps(json_safe(payload), allow_nan=False) + "\n")
+        # One line, about 3 KB a fit; NaN as null, as the store writes it. Whole or not at all:
+        # the file may be the only copy of older cells' curves (and this run's --curves-from).
+        tmp = args.out.with_name(args.out.name + ".tmp")
+        tmp.write_text(json.dumps(json_safe(payload), allow_nan=False) + "\n")
+        tmp.replace(args.out)
         print(f"wrote {args.out}")
     if args.plot:
         plot_curves(fits, f"{args.dataset}: validation loss per epoch", args.plot)

@@ -44,6 +44,20 @@ def _row(
     return {"key": cell_key(config), "config": config, "metrics": metrics}
 
 
+def _save_train_state(path: Path, train: list[float], val: list[float]) -> None:
+    """A ``last.pt`` of a run, as the trainer writes it, with these curves."""
+    import torch
+
+    from predictors.base import FORMAT_VERSION
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(
+        {"format_version": FORMAT_VERSION, "kind": "train-state", "name": "tdtgcn",
+         "config": {}, "signature": {}, "state": {}, "train_loss": train, "val_loss": val},
+        path,
+    )  # fmt: skip
+
+
 def test_best_by_epoch__is_the_lowest_loss_so_far_and_none_past_the_runs_end() -> None:
     val = [0.5, 0.4, 0.45, 0.3]
     assert best_by_epoch(val, 1) == 0.5
@@ -110,22 +124,18 @@ def test_summarise__means_over_seeds_at_equal_epochs_with_hand_computed_interval
 
 
 def test_cell_curves__reads_an_older_cell_from_its_runs_checkpoint(tmp_path: Path) -> None:
-    import torch
-
-    from predictors.base import FORMAT_VERSION
-
     row = _row("tdtgcn", 0, None, epochs=3)
     assert cell_curves(row, tmp_path) is None  # no checkpoint there: no curves, no error
     folder = predict_checkpoint_folder(tmp_path, row["config"])
-    folder.mkdir(parents=True)
-    saved = {"format_version": FORMAT_VERSION, "kind": "train-state", "name": "tdtgcn",
-             "config": {}, "signature": {}, "state": {}, "train_loss": [0.5, 0.4, 0.35],
-             "val_loss": [0.45, 0.42, 0.43]}  # fmt: skip
-    torch.save(saved, folder / "last.pt")
+    _save_train_state(folder / "last.pt", [0.5, 0.4, 0.35], [0.45, 0.42, 0.43])
     curves = cell_curves(row, tmp_path)
     assert curves is not None
     assert curves["val_loss"] == [0.45, 0.42, 0.43] and curves["train_loss"] == [0.5, 0.4, 0.35]
     assert curves["source"] == str(folder / "last.pt")
+    # A later run under the same key (another count of epochs) is not this cell's.
+    _save_train_state(folder / "last.pt", [0.5, 0.4], [0.45, 0.42])
+    with pytest.raises(ValueError, match=r"last\.pt'.*has 2 epochs, the cell ran 3"):
+        cell_curves(row, tmp_path)
     (folder / "last.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match=r"last\.pt.*corrupt"):
         cell_curves(row, tmp_path)
@@ -182,10 +192,6 @@ def test_fit_curves_command__writes_the_summary_and_the_plot_and_names_cells_wit
 def test_fit_curves_command__an_earlier_out_keeps_older_cells_curves_for_a_store_copied_alone(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import torch
-
-    from predictors.base import FORMAT_VERSION
-
     # An older cell (no curves of its own) whose checkpoint is in its run folder, beside a cell
     # with its curves.
     older, newer = _row("tdtgcn", 0, None, epochs=3), _row("stgcn", 0, [0.6, 0.4])
@@ -194,13 +200,7 @@ def test_fit_curves_command__an_earlier_out_keeps_older_cells_curves_for_a_store
         folder.mkdir()
         (folder / "results.jsonl").write_text(json.dumps(older) + "\n" + json.dumps(newer) + "\n")
     checkpoint = predict_checkpoint_folder(run, older["config"])
-    checkpoint.mkdir(parents=True)
-    torch.save(
-        {"format_version": FORMAT_VERSION, "kind": "train-state", "name": "tdtgcn",
-         "config": {}, "signature": {}, "state": {}, "train_loss": [0.5, 0.4, 0.35],
-         "val_loss": [0.45, 0.4200004, 0.43]},
-        checkpoint / "last.pt",
-    )  # fmt: skip
+    _save_train_state(checkpoint / "last.pt", [0.5, 0.4, 0.35], [0.45, 0.4200004, 0.43])
     out = tmp_path / "curves.json"
     argv = ["--dataset", "synthetic-ja", "--at-epochs", "2"]
     assert main(["--results", str(run), *argv, "--out", str(out)]) == 0
@@ -227,10 +227,15 @@ def test_fit_curves_command__an_earlier_out_keeps_older_cells_curves_for_a_store
     only = ["--predictors", "stgcn", "--curves-from", str(out), "--out", str(out)]
     with pytest.raises(SystemExit):
         main(["--results", str(copy), *argv, *only])
-    assert "1 of its fits are not among the fits read now" in capsys.readouterr().err
+    refused = capsys.readouterr()
+    assert "1 of its fits are not among the fits read now" in refused.err
+    assert refused.out == ""  # refused before any table is printed
     assert [f["key"] for f in json.loads(out.read_text())["fits"]] == [newer["key"], older["key"]]
+    before = out.read_text()
     assert main(["--results", str(copy), *argv, "--curves-from", str(out), "--out", str(out)]) == 0
     capsys.readouterr()
+    assert out.read_text() == before  # rewritten whole and the same
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy", "curves.json", "run"]
     # A cell's own curves and its checkpoint win over the archive.
     assert cell_curves(older, run, archive)["source"] == str(checkpoint / "last.pt")
     assert cell_curves(newer, copy, {newer["key"]: archive[older["key"]]})["source"] == "cell"
@@ -274,6 +279,8 @@ def test_draw_curves__one_line_per_fit_one_colour_and_legend_entry_per_predictor
         draw_curves(ax, fits, "synthetic-ja: validation loss per epoch")
         lines = ax.get_lines()
         assert [list(line.get_ydata()) for line in lines][:2] == [[0.5, 0.3, 0.31], [0.6, 0.4]]
+        third = list(lines[2].get_ydata())  # its NaN epoch is drawn as a gap, kept in place
+        assert third[:2] + third[3:] == [0.45, 0.35, 0.33] and math.isnan(third[2])
         assert [list(line.get_xdata()) for line in lines] == [[1, 2, 3], [1, 2], [1, 2, 3, 4]]
         assert lines[0].get_color() == lines[2].get_color() != lines[1].get_color()
         assert [t.get_text() for t in ax.get_legend().get_texts()] == ["tdtgcn", "stgcn"]
