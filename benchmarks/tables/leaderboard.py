@@ -151,7 +151,7 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         runs_of[pair] = kept_cell(runs_of.get(pair), row, label, pair)
         if _is_default_entry(config):
             defaults.add((*where, label))
-    groups: dict[tuple[Any, ...], PolicyGroup] = {}
+    groups: dict[str, PolicyGroup] = {}  # by title
     for key, runs in by_policy.items():
         map_name, scenario, load, flow, traffic, robots, label = key
         seeds = {p[0] for p in runs}
@@ -170,12 +170,12 @@ def policy_groups(rows: Sequence[dict[str, Any]]) -> list[PolicyGroup]:
         title = f"{place}, {flow} flow" + (f", traffic {traffic}" if traffic != "none" else "")
         title += f": {sample}"
         group = groups.setdefault(
-            (title,), PolicyGroup(title, map_name, scenario, load, flow, {}, set(), traffic)
+            title, PolicyGroup(title, map_name, scenario, load, flow, {}, set(), traffic)
         )
         group.runs[label] = runs
         if key in defaults:
             group.defaults.add(label)
-    return [groups[k] for k in sorted(groups, key=lambda k: natural_key(k[0]))]
+    return [groups[k] for k in sorted(groups, key=natural_key)]
 
 
 def disagreements(groups: Sequence[PolicyGroup]) -> list[Disagreement]:
