@@ -27,6 +27,7 @@ import torch
 
 from predictors.data import HORIZON, INPUT_FRAMES, forecast_frames, split_bounds
 from predictors.metrics import HORIZONS, horizon_metrics
+from warehouse_env.files import write_atomically
 from warehouse_env.flow.formats import TaskFlowDataset
 from warehouse_env.types import Forecast
 
@@ -169,11 +170,7 @@ class FitReport:
 
 def write_checkpoint(path: PathLike, payload: dict[str, Any]) -> None:
     """Write ``payload`` with ``torch.save`` atomically (temporary file, then rename)."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".tmp")
-    torch.save(payload, tmp)
-    os.replace(tmp, target)
+    write_atomically(path, lambda handle: torch.save(payload, handle))
 
 
 def read_checkpoint(path: PathLike, *, kind: str = "predictor") -> dict[str, Any]:

@@ -39,6 +39,7 @@ from benchmarks.tables.formatting import (
 )
 from benchmarks.tables.predictor_ranks import budget_groups, train_seed
 from benchmarks.tables.store import ResultsStore, json_safe
+from warehouse_env.files import write_text_atomically
 
 __all__ = [
     "best_by_epoch",
@@ -461,7 +462,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if missing:
         print(f"\n{without}", file=sys.stderr)
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
         payload = {
             "dataset": args.dataset,
             "budget": title,
@@ -473,9 +473,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         }
         # One line, about 3 KB a fit; NaN as null, as the store writes it. Whole or not at all:
         # the file may be the only copy of older cells' curves (and this run's --curves-from).
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(json.dumps(json_safe(payload), allow_nan=False) + "\n")
-        tmp.replace(args.out)
+        write_text_atomically(args.out, json.dumps(json_safe(payload), allow_nan=False) + "\n")
         print(f"wrote {args.out}")
     if args.plot:
         plot_curves(fits, f"{args.dataset}: validation loss per epoch", args.plot)

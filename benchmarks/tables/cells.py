@@ -302,10 +302,7 @@ def _train(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         **({"loss": cell["loss"]} if cell.get("loss") else {}),
     )
     report = model.fit(scenario.history(cell["history_days"]))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    model.save(tmp)
-    tmp.replace(path)  # a checkpoint is either whole or absent
+    model.save(path)  # whole or absent (written atomically)
     return {
         "checkpoint": str(path.relative_to(out)),
         "num_parameters": report.num_parameters,

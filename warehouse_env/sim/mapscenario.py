@@ -49,8 +49,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import warnings
 import zlib
 from collections.abc import Callable
@@ -59,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from warehouse_env.files import write_text_atomically
 from warehouse_env.flow.common import FlowName, check_flow
 from warehouse_env.sim.scenario import Scenario, ScenarioConfig, build_scenario
 from warehouse_env.sim.simulator import SimConfig
@@ -363,14 +362,8 @@ def _store(directory: Path, key: str, calibration: LoadCalibration) -> None:
     entry = {"key": key, "calibration": payload, "crc32": _checksum(payload)}
     try:
         directory.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as handle:
-                json.dump(entry, handle, indent=1)
-            os.replace(tmp, path)  # whole or absent, also with several workers at once
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        # Whole or absent, also with several workers at once.
+        write_text_atomically(path, json.dumps(entry, indent=1))
     except OSError as exc:
         warnings.warn(
             f"cannot write the load calibration cache in {directory} ({exc}); continuing "

@@ -18,7 +18,6 @@ import contextlib
 import hashlib
 import json
 import os
-import tempfile
 import time
 import warnings
 import zlib
@@ -27,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from warehouse_env.files import write_atomically
 from warehouse_env.world.roadmap import Roadmap
 
 TABLE_VERSION = 1
@@ -100,14 +100,7 @@ def store_cached(directory: Path, key: str, data: np.ndarray) -> None:
             (data_path, lambda f: np.save(f, data, allow_pickle=False)),
             (meta_path, lambda f: f.write(json.dumps(meta).encode())),
         ):
-            fd, tmp = tempfile.mkstemp(dir=directory, prefix=path.name, suffix=".tmp")
-            try:
-                with os.fdopen(fd, "wb") as handle:
-                    write(handle)
-                os.replace(tmp, path)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+            write_atomically(path, write)
     except OSError as exc:
         warnings.warn(
             f"cannot write the distance cache in {directory} ({exc}); continuing without it",

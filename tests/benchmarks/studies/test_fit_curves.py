@@ -241,6 +241,32 @@ def test_fit_curves_command__an_earlier_out_keeps_older_cells_curves_for_a_store
     assert cell_curves(newer, copy, {newer["key"]: archive[older["key"]]})["source"] == "cell"
 
 
+def test_fit_curves_command__a_failed_write_leaves_the_earlier_curves_file_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rows = [_row("tdtgcn", 0, [0.5, 0.3]), _row("stgcn", 0, [0.6, 0.4])]
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    out = tmp_path / "curves.json"
+    argv = ["--results", str(tmp_path), "--dataset", "synthetic-ja", "--at-epochs", "2"]
+    assert main([*argv, "--out", str(out)]) == 0
+    before = out.read_bytes()
+    (tmp_path / "results.jsonl").write_text(
+        "".join(json.dumps(r) + "\n" for r in [*rows, _row("tdtgcn", 1, [0.4, 0.2])])
+    )
+    import warehouse_env.files
+
+    def rename_fails(src: str, dst: str) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(warehouse_env.files.os, "replace", rename_fails)
+    with pytest.raises(OSError, match="No space left"):
+        main([*argv, "--curves-from", str(out), "--out", str(out)])
+    capsys.readouterr()
+
+    assert out.read_bytes() == before  # the only copy of older curves survives, whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["curves.json", "results.jsonl"]
+
+
 def test_curves_archive__names_the_file_and_the_fit_it_cannot_read(tmp_path: Path) -> None:
     path = tmp_path / "curves.json"
     path.write_text("{not json")
