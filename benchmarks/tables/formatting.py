@@ -162,9 +162,10 @@ def finite_mean(values: Sequence[float | None]) -> float:
 def natural_key(text: str) -> tuple[tuple[str | float, ...], str]:
     """A sort key that orders the numbers inside titles by value: ``5 epochs`` before
     ``200 epochs``, ``data seed 2`` before ``data seed 10``, ``0.25 days`` before ``0.5 days``
-    (text order puts each pair the other way round). A number is digits with an optional
-    decimal part (an exponent, as in ``1e+06``, reads as text around a number). Text and
-    numbers alternate from a text piece on, so keys always compare; titles whose numbers are
-    equal in value (``2``, ``02``, ``2.0``) fall back to text order."""
-    pieces = re.split(r"(\d+(?:\.\d+)?)", text)
+    and ``5e+05 s`` before ``1e+06 s`` (as ``:g`` writes large numbers); text order puts each
+    pair the other way round. A number is digits with an optional
+    decimal part and an optional exponent (``e`` or ``E``, a sign, digits). Text and numbers
+    alternate from a text piece on, so keys always compare; titles whose numbers are equal in
+    value (``2``, ``02``, ``2.0``, ``2e0``) fall back to text order."""
+    pieces = re.split(r"(\d+(?:\.\d+)?(?:[eE][+-]?\d+)?)", text)
     return tuple(float(p) if i % 2 else p for i, p in enumerate(pieces)), text

@@ -201,5 +201,13 @@ def test_natural_key__orders_numbers_by_value_and_keeps_text_order_between_them(
         "seed 10",
     ]
     assert natural_key("a1b22.5") == (("a", 1.0, "b", 22.5, ""), "a1b22.5")
+    # Exponents, as ``:g`` writes a large budget, read as part of the number.
+    assert sorted(["1e+06 s", "5e+05 s", "10800 s"], key=natural_key) == [
+        "10800 s",
+        "5e+05 s",
+        "1e+06 s",
+    ]
+    assert natural_key("2.5E-3x") == (("", 0.0025, "x"), "2.5E-3x")
+    assert natural_key("h3 epochs") == (("h", 3.0, " epochs"), "h3 epochs")  # no exponent
     # A title that ends where another goes on with a number compares without a type error.
     assert sorted(["a1 2", "a1 "], key=natural_key) == ["a1 ", "a1 2"]
