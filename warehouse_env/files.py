@@ -8,25 +8,39 @@ checkpoint or a curves file may be the only copy of hours of training.
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-# The process's file-creation mask, read once (reading it means setting it): ``mkstemp`` creates
-# its files readable by their owner only, and a written file should get the usual permissions.
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
+_TRIES = 100  # names drawn before giving up (a collision of 32 random bits is already rare)
+
+
+def _create_temporary(target: Path) -> tuple[int, Path]:
+    """A new, empty ``<name>.<8 hex digits>.tmp`` beside ``target``, opened for writing.
+
+    Created with mode 0o666, so the process's umask of the moment sets its permissions as for
+    any file it creates (``tempfile.mkstemp`` would make it readable by its owner only).
+    """
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(_TRIES):
+        tmp = target.with_name(f"{target.name}.{secrets.token_hex(4)}.tmp")
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {str(target)!r} in {_TRIES} tries")
 
 
 def write_atomically(path: str | os.PathLike[str], write: Callable[[IO[bytes]], object]) -> None:
     """Write ``path`` whole or not at all.
 
-    ``write`` fills a temporary file in the same folder (``<name>.<random>.tmp``), which then
-    replaces ``path`` in one rename: several writers at once each leave one whole version, and
-    one that fails (an exception in ``write``, a full disk, a failed rename) leaves ``path`` as
-    it was and no temporary file behind. A process killed outright can leave the temporary file,
-    never a partial ``path``.
+    ``write`` fills a temporary file in the same folder (``<name>.<random>.tmp``), which is
+    flushed to disk and then replaces ``path`` in one rename: several writers at once each
+    leave one whole version, and one that fails (an exception in ``write``, a full disk, a
+    failed rename) leaves ``path`` as it was and no temporary file behind. A process killed
+    outright can leave its temporary file (never a partial ``path``); nothing removes such a
+    file but :func:`warehouse_env.world.distance_cache.remove_entries` for the distance cache.
 
     Args:
         path: The file to write; its folder is created when missing.
@@ -38,15 +52,18 @@ def write_atomically(path: str | os.PathLike[str], write: Callable[[IO[bytes]], 
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name + ".", suffix=".tmp")
+    fd, tmp = _create_temporary(target)
+    replaced = False
     try:
         with os.fdopen(fd, "wb") as handle:
             write(handle)
-        os.chmod(tmp, 0o666 & ~_UMASK)
+            handle.flush()
+            os.fsync(handle.fileno())  # the data reaches the disk before the name does
         os.replace(tmp, target)
+        replaced = True
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        if not replaced:
+            tmp.unlink(missing_ok=True)
 
 
 def write_text_atomically(path: str | os.PathLike[str], text: str) -> None:

@@ -302,7 +302,8 @@ def _train(cell: dict[str, Any], out: Path) -> dict[str, Any]:
         **({"loss": cell["loss"]} if cell.get("loss") else {}),
     )
     report = model.fit(scenario.history(cell["history_days"]))
-    model.save(path)  # whole or absent (written atomically)
+    path.parent.mkdir(parents=True, exist_ok=True)  # also for a plug-in's own save()
+    model.save(path)  # whole or absent: Predictor.save writes atomically
     return {
         "checkpoint": str(path.relative_to(out)),
         "num_parameters": report.num_parameters,

@@ -42,7 +42,7 @@ def test_cache__unused_days_removes_only_stale_entries_and_partial_writes(
     two_tables(tmp_path)
     old, recent = cache_entries(tmp_path)
     age(old.paths, 40)
-    partial = tmp_path / "dist-0123.npyk3j2.tmp"  # what a process killed mid-write leaves
+    partial = tmp_path / "dist-0123.npy.6b3f02a9.tmp"  # what a process killed mid-write leaves
     partial.write_bytes(b"\0" * 100)
     age((partial,), 35)
     assert main(["cache", "--dir", str(tmp_path), "--unused-days", "30", "--dry-run"]) == 0
@@ -73,7 +73,7 @@ def test_cache__a_fresh_partial_write_is_kept_and_a_stray_file_is_listed(
     tmp_path: Path, capsys
 ) -> None:
     Warehouse.from_preset("small", cache_dir=tmp_path)
-    building = tmp_path / "dist-0123.npyab12.tmp"  # another process writing a table right now
+    building = tmp_path / "dist-0123.npy.ab12cd34.tmp"  # another process writing a table right now
     building.write_bytes(b"\0" * 10)
     stray = tmp_path / "dist-abc.old.npy"  # a file of no entry's name
     stray.write_bytes(b"\0" * 7)

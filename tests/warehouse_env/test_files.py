@@ -22,14 +22,34 @@ def test_write_atomically__writes_the_content_into_a_new_folder(tmp_path: Path) 
     assert os.listdir(target.parent) == ["entry.bin"]
 
 
-def test_write_atomically__gives_the_file_the_umask_permissions_not_owner_only(
-    tmp_path: Path,
+@pytest.mark.parametrize(("umask", "mode"), [(0o022, 0o644), (0o002, 0o664), (0o077, 0o600)])
+def test_write_atomically__gives_the_file_the_umask_of_the_moment_not_owner_only(
+    tmp_path: Path, umask: int, mode: int
 ) -> None:
     target = tmp_path / "entry.json"
+    before = os.umask(umask)  # set after the module was imported: read at each write
+    try:
+        write_text_atomically(target, "{}")
+    finally:
+        os.umask(before)
 
-    write_text_atomically(target, "{}")
+    assert stat.S_IMODE(target.stat().st_mode) == mode
 
-    assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~files._UMASK
+
+def test_write_atomically__draws_another_name_when_a_temporary_one_is_taken(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    target = tmp_path / "last.pt"
+    taken = tmp_path / "last.pt.00000000.tmp"
+    taken.write_bytes(b"another writer's")
+    draws = iter(["00000000", "00000001"])
+    monkeypatch.setattr(files.secrets, "token_hex", lambda n: next(draws))
+
+    write_text_atomically(target, "mine")
+
+    assert target.read_text() == "mine"
+    assert taken.read_bytes() == b"another writer's"  # never opened, never removed
+    assert sorted(os.listdir(tmp_path)) == ["last.pt", "last.pt.00000000.tmp"]
 
 
 def test_write_atomically__keeps_the_earlier_file_when_the_writer_raises(tmp_path: Path) -> None:

@@ -361,7 +361,6 @@ def _store(directory: Path, key: str, calibration: LoadCalibration) -> None:
     payload = asdict(calibration)
     entry = {"key": key, "calibration": payload, "crc32": _checksum(payload)}
     try:
-        directory.mkdir(parents=True, exist_ok=True)
         # Whole or absent, also with several workers at once.
         write_text_atomically(path, json.dumps(entry, indent=1))
     except OSError as exc:

@@ -88,7 +88,6 @@ def store_cached(directory: Path, key: str, data: np.ndarray) -> None:
     """Writes ``data`` as the entry of ``key`` (a warning, not an error, when it cannot)."""
     data_path, meta_path = cache_paths(directory, key)
     try:
-        directory.mkdir(parents=True, exist_ok=True)
         meta = {
             "key": key,
             "shape": list(data.shape),

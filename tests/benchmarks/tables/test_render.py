@@ -208,6 +208,9 @@ def test_natural_key__orders_numbers_by_value_and_keeps_text_order_between_them(
         "1e+06 s",
     ]
     assert natural_key("2.5E-3x") == (("", 0.0025, "x"), "2.5E-3x")
-    assert natural_key("h3 epochs") == (("h", 3.0, " epochs"), "h3 epochs")  # no exponent
+    # An e that does not sit between a number and digits is text: labels and units stay apart.
+    assert natural_key("h3 epochs") == (("h", 3.0, " epochs"), "h3 epochs")
+    assert natural_key("3epochs") == (("", 3.0, "epochs"), "3epochs")
+    assert natural_key("e2-w1000") == (("e", 2.0, "-w", 1000.0, ""), "e2-w1000")
     # A title that ends where another goes on with a number compares without a type error.
     assert sorted(["a1 2", "a1 "], key=natural_key) == ["a1 ", "a1 2"]
