@@ -27,7 +27,9 @@ Tables III and IV end with the paired MPT reductions against null-km and against
 
 Every finished cell goes at once into ``OUT/results.jsonl`` (:mod:`benchmarks.tables.store`); a
 rerun skips it, so an interrupted sweep resumes where it stopped; ``--render-only`` writes the
-tables from the stored cells alone (a long sweep's so far) and runs none. Each table is written
+tables from the stored cells alone (a long sweep's so far) and runs none; ``--status`` writes
+nothing and lists the cells not stored yet, a Table II fit's progress from its last checkpoint
+(:mod:`benchmarks.tables.status`). Each table is written
 as Markdown (laid out like the paper's, best bold, second underlined), CSV and JSON, with PNG plots:
 ``table3_horizon.png`` (ERR and MPT against horizon per map), ``table5_headroom.png``,
 ``table2_flow_<data set>.png`` (predicted against true flow), ``maps.png`` (the maps); with
@@ -73,6 +75,7 @@ from benchmarks.tables.render import (
     table_records,
     write_table,
 )
+from benchmarks.tables.status import status_lines
 from benchmarks.tables.store import ResultsStore, cell_key
 from benchmarks.tables.sweep import run_cells
 from benchmarks.tables.table2_files import write_table2_files
@@ -230,6 +233,14 @@ def add_tables_parser(sub: Any) -> None:
         help="write the tables from the cells already in --out's store and run none (the "
         "missing ones are counted): a long sweep's tables so far, or a committed store's",
     )
+    parser.add_argument(
+        "--status",
+        action="store_true",
+        help="run no cell and write nothing: count the stored cells of each sweep and list "
+        "the others with their state, a Table II model's training progress from its last "
+        "checkpoint (epochs, the best one, patience used, minutes trained, when the last "
+        "epoch ended) or 'not started' (the same options as the sweep's command)",
+    )
     parser.set_defaults(func=run_tables)
 
 
@@ -282,12 +293,71 @@ def _scale_of(args: argparse.Namespace) -> Scale:
     return dataclasses.replace(scale, **changes) if changes else scale
 
 
+Sweeps = dict[str, list[tuple[str, list[dict[str, Any]]]]]
+
+
+def _plan_sweeps(args: argparse.Namespace, scale: Scale, tables: Sequence[str]) -> Sweeps:
+    """Each table's sweeps (name, cells) in the order they run, their cells complete: every
+    scenario and data set follows ``--flow``, every episode ``--traffic``, and a map file has
+    its fleet (``--map-robots``: another, same load)."""
+    horizons = tuple(args.horizons) if args.horizons else TABLE3_HORIZONS
+    planned: Sweeps = {}
+    if "2" in tables:
+        names = args.predictors or default_predictors(scale.flow)
+        planned["2"] = [("table II", plan_table2(scale, names))]
+    if "3" in tables:
+        trains, cells3 = plan_table3(scale, args.predictor, args.policies, horizons)
+        planned["3"] = [("table III predictors", trains), ("table III", cells3)]
+    if "4" in tables:
+        trains4, cells4 = plan_table4(scale, args.predictor, args.policies)
+        planned["4"] = [("table IV predictor", trains4), ("table IV", cells4)]
+    if "5" in tables:
+        trains5, cells5 = plan_table5(scale, args.predictor)
+        planned["5"] = [("table V predictors", trains5), ("table V", cells5)]
+    if "6" in tables:
+        cells6 = plan_table6(
+            scale.maps, scale.seeds, scale.load, args.ablation_predictor, scale.history_days
+        )
+        planned["6"] = [("table VI", cells6)]
+    for sweeps in planned.values():
+        for _, cells in sweeps:
+            for cell in cells:
+                cell.update(flow_fields(scale.flow))
+                if cell["kind"] in ("simulate", "lifelong"):
+                    cell.update(traffic_fields(args.traffic))
+                if "map" in cell:
+                    cell.update(map_fields(cell["map"], args.map_robots))
+    return planned
+
+
+def _print_status(out: Path, planned: Sweeps) -> int:
+    """``--status``: each sweep's stored count and its other cells' states; writes nothing."""
+    store = ResultsStore(out / "results.jsonl")
+    store.load()
+    for sweeps in planned.values():
+        for desc, cells in sweeps:
+            if cells:
+                print("\n".join(status_lines(cells, store, out, desc)))
+    return 0
+
+
 def run_tables(args: argparse.Namespace) -> int:
     """The ``tables`` subcommand; returns the exit status (2 when a cell failed)."""
     from benchmarks.plugins import ensure_policy
 
     scale = _scale_of(args)
     out = Path(args.out)
+    for policy in args.policies:
+        if policy in BUILTIN_POLICIES:
+            raise ValueError(
+                f"--policies {policy}: already in Tables III and IV (hybrid-km takes its "
+                "predictor from --predictor)"
+            )
+        ensure_policy(policy)
+    tables = TABLES if "all" in args.table else tuple(t for t in TABLES if t in args.table)
+    planned = _plan_sweeps(args, scale, tables)
+    if args.status:
+        return _print_status(out, planned)
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()
@@ -299,29 +369,13 @@ def run_tables(args: argparse.Namespace) -> int:
             "missing runs again",
             file=sys.stderr,
         )
-    for policy in args.policies:
-        if policy in BUILTIN_POLICIES:
-            raise ValueError(
-                f"--policies {policy}: already in Tables III and IV (hybrid-km takes its "
-                "predictor from --predictor)"
-            )
-        ensure_policy(policy)
-    tables = TABLES if "all" in args.table else tuple(t for t in TABLES if t in args.table)
     progress = not args.no_progress
-    horizons = tuple(args.horizons) if args.horizons else TABLE3_HORIZONS
     failed: list[tuple[dict[str, Any], str]] = []
     markdown = []
 
     def sweep(cells: Sequence[dict[str, Any]], desc: str) -> None:
         if not cells:
             return
-        for cell in cells:  # every scenario and data set of this run follows --flow
-            cell.update(flow_fields(scale.flow))
-            if cell["kind"] in ("simulate", "lifelong"):  # and every episode --traffic
-                cell.update(traffic_fields(args.traffic))
-            if "map" in cell:
-                # A map file's fleet (--map-robots: another, same load); nothing for presets.
-                cell.update(map_fields(cell["map"], args.map_robots))
         if args.render_only:
             keys = {cell_key(c) for c in cells}
             missing = sum(key not in store for key in keys)
@@ -348,8 +402,7 @@ def run_tables(args: argparse.Namespace) -> int:
         )
 
     if "2" in tables:
-        names = args.predictors or default_predictors(scale.flow)
-        cells2 = plan_table2(scale, names)
+        ((_, cells2),) = planned["2"]
         sweep(cells2, "table II")
         rows2 = rows_of(store, cells2)
         markdown += write_table2_files(out, rows2)
@@ -360,7 +413,7 @@ def run_tables(args: argparse.Namespace) -> int:
                 cells = [c for c in cells2 if c["dataset"] == profile]
                 plot_flow_samples(out, cells, out / f"table2_flow_{profile}.png")
     if "3" in tables:
-        trains, cells3 = plan_table3(scale, args.predictor, args.policies, horizons)
+        (_, trains), (_, cells3) = planned["3"]
         sweep(trains, "table III predictors")
         sweep(cells3, "table III")
         rows3 = rows_of(store, cells3)
@@ -380,7 +433,7 @@ def run_tables(args: argparse.Namespace) -> int:
             plot_horizon(rows3, scale.maps, out / "table3_horizon.png")
             plot_maps(scale.maps, out / "maps.png")
     if "4" in tables:
-        trains4, cells4 = plan_table4(scale, args.predictor, args.policies)
+        (_, trains4), (_, cells4) = planned["4"]
         sweep(trains4, "table IV predictor")
         sweep(cells4, "table IV")
         rows4 = rows_of(store, cells4)
@@ -398,7 +451,7 @@ def run_tables(args: argparse.Namespace) -> int:
             )
         )
     if "5" in tables:
-        trains5, cells5 = plan_table5(scale, args.predictor)
+        (_, trains5), (_, cells5) = planned["5"]
         sweep(trains5, "table V predictors")
         sweep(cells5, "table V")
         rows5 = rows_of(store, cells5)
@@ -423,9 +476,7 @@ def run_tables(args: argparse.Namespace) -> int:
         if not args.no_plots:
             plot_table5(rows5, scale.maps, out / "table5_headroom.png")
     if "6" in tables:
-        cells6 = plan_table6(
-            scale.maps, scale.seeds, scale.load, args.ablation_predictor, scale.history_days
-        )
+        ((_, cells6),) = planned["6"]
         sweep(cells6, "table VI")
         rows6 = rows_of(store, cells6)
         header6, body6, records6 = render_table6(rows6, scale.maps)

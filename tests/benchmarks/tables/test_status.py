@@ -1,0 +1,189 @@
+"""``warehouse-bench tables --status``: a sweep's unstored cells and their training progress."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import pytest
+
+from benchmarks.cli import main
+from benchmarks.tables.cells import execute, flow_fields, predict_checkpoint_folder
+from benchmarks.tables.plans import SCALES, plan_table2
+from benchmarks.tables.status import (
+    TrainingProgress,
+    cell_label,
+    cell_status,
+    describe_progress,
+    read_progress,
+    status_lines,
+)
+from benchmarks.tables.store import ResultsStore
+from predictors.base import FORMAT_VERSION, write_checkpoint
+
+CELL = {
+    "table": "2",
+    "kind": "predict",
+    "dataset": "synthetic-ja",
+    "seed": 0,
+    "predictor": "tdtgcn",
+    "epochs": 200,
+    "patience": 8,
+    "train_seed": 1,
+}
+
+
+def _progress(**changes: object) -> TrainingProgress:
+    fields = {
+        "epochs": 12,
+        "best_epoch": 10,
+        "best_val": 0.25634,
+        "bad_epochs": 2,
+        "train_seconds": 1500.0,
+        "stopped": False,
+        "age_s": 75.0,
+    }
+    return TrainingProgress(**{**fields, **changes})  # type: ignore[arg-type]
+
+
+def _write_train_state(path: Path, **fields: object) -> None:
+    payload = {
+        "format_version": FORMAT_VERSION,
+        "kind": "train-state",
+        "name": "tdtgcn",
+        "config": {},
+        "signature": {},
+        "state": {},
+        "epoch": 5,
+        "bad_epochs": 1,
+        "best_epoch": 4,
+        "best_val": 0.5,
+        "train_seconds": 300.0,
+        "stopped": False,
+    }
+    write_checkpoint(path, {**payload, **fields})
+
+
+def test_read_progress__reads_the_trainer_fields_and_the_age_from_now(tmp_path: Path) -> None:
+    path = tmp_path / "last.pt"
+    _write_train_state(path, epoch=7, bad_epochs=3, best_epoch=4, best_val=0.25, stopped=True)
+    os.utime(path, (1000.0, 1000.0))
+    progress = read_progress(path, now=1090.0)
+    assert progress == TrainingProgress(7, 4, 0.25, 3, 300.0, True, 90.0)
+
+
+def test_read_progress__names_the_file_when_corrupt_or_without_progress(tmp_path: Path) -> None:
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match=r"corrupt\.pt"):
+        read_progress(corrupt)
+    bare = tmp_path / "bare.pt"
+    write_checkpoint(
+        bare,
+        {"format_version": FORMAT_VERSION, "kind": "train-state", "name": "x", "config": {},
+         "signature": {}, "state": {}},
+    )  # fmt: skip
+    with pytest.raises(ValueError, match=r"bare\.pt.*lacks its training progress"):
+        read_progress(bare)
+
+
+def test_describe_progress__counts_against_the_cells_patience_cap_and_budget() -> None:
+    assert describe_progress(_progress(), CELL) == (
+        "training: epoch 12 of 200, best 10 (validation loss 0.2563; 2 of 8 epochs of patience "
+        "used), 25 min trained, checkpoint written 1 min ago"
+    )
+    budgeted = {**CELL, "time_budget_s": 10800.0}
+    assert describe_progress(_progress(age_s=30.0), budgeted).endswith(
+        "25 min of 180 min trained, checkpoint written 30 s ago"
+    )
+    stopped = describe_progress(_progress(stopped=True, bad_epochs=8), CELL)
+    assert stopped.startswith("trained (early stopping), not scored yet: epoch 12 of 200")
+    assert describe_progress(_progress(epochs=200), CELL).startswith("trained (epoch cap)")
+    over = describe_progress(_progress(train_seconds=10800.0), budgeted)
+    assert over.startswith("trained (time budget), not scored yet")
+    no_protocol = {k: v for k, v in CELL.items() if k not in ("patience", "epochs")}
+    assert "epoch 12, best 10 (validation loss 0.2563; 2 epochs of patience used)" in (
+        describe_progress(_progress(), no_protocol)
+    )
+
+
+def test_cell_label__names_what_tells_cells_apart() -> None:
+    assert cell_label(CELL) == "tdtgcn synthetic-ja seed 0 train seed 1"
+    simulate = {"table": "3", "kind": "simulate", "policy": "null-km", "map": "small",
+                "seed": 10, "run": 0, "horizon": 5}  # fmt: skip
+    assert cell_label(simulate) == "null-km small horizon 5 seed 10 run 0"
+
+
+def test_status_lines__lists_the_unstored_cells_with_their_checkpoints(tmp_path: Path) -> None:
+    store = ResultsStore(tmp_path / "results.jsonl")
+    stored = {**CELL, "train_seed": 0}
+    store.append("2", "predict", stored, {"h3": {"wmape": 0.33}})
+    training = {**CELL, "train_seed": 1}
+    _write_train_state(predict_checkpoint_folder(tmp_path, training) / "last.pt")
+    broken = {**CELL, "train_seed": 2}
+    broken_path = predict_checkpoint_folder(tmp_path, broken) / "last.pt"
+    broken_path.parent.mkdir(parents=True)
+    broken_path.write_bytes(b"\x00")
+    fresh = {**CELL, "predictor": "stgcn"}
+    baseline = {"table": "2", "kind": "predict", "dataset": "synthetic-ja", "seed": 0,
+                "predictor": "last-value"}  # fmt: skip
+    cells = [stored, training, broken, fresh, baseline, dict(fresh)]  # a repeat counts once
+    lines = status_lines(cells, store, tmp_path, "table II", now=1e12)
+    assert lines[0] == (
+        "table II: 1 of 5 cells stored; 4 not yet, 1 of them partly or fully trained "
+        "(--status runs none)"
+    )
+    assert len(lines) == 5
+    assert lines[1].startswith(
+        "  tdtgcn synthetic-ja seed 0 train seed 1: training: epoch 5 of 200, best 4"
+    )
+    assert lines[2].startswith(
+        "  tdtgcn synthetic-ja seed 0 train seed 2: checkpoint unreadable, the cell will fail"
+    )
+    assert str(broken_path) in lines[2]
+    assert lines[3] == "  stgcn synthetic-ja seed 0 train seed 1: not started"
+    assert lines[4] == "  last-value synthetic-ja seed 0: not started"
+    assert cell_status({"kind": "simulate"}, tmp_path) == "not started"
+
+
+def test_status__reads_the_checkpoint_a_real_fit_leaves(tmp_path: Path) -> None:
+    """A cell trained but not stored (killed between its fit and its row) shows as trained by
+    the epoch cap: the trainer's own ``last.pt``, not a hand-written one."""
+    scale = dataclasses.replace(
+        SCALES["smoke"],
+        dataset_days=2.0,
+        predict_epochs=2,
+        predict_windows=16,
+        eval_windows=16,
+        predict_patience=8,
+        predict_train_seeds=(3,),
+        profiles=("synthetic-bb",),
+    )
+    cell = {**plan_table2(scale, ["stgcn"])[0], **flow_fields("wave")}
+    execute(cell, tmp_path)  # not appended to any store
+    store = ResultsStore(tmp_path / "results.jsonl")
+    lines = status_lines([cell], store, tmp_path, "table II")
+    assert lines[1].startswith(
+        "  stgcn synthetic-bb seed 0 train seed 3: trained (epoch cap), not scored yet: "
+        "epoch 2 of 2, best "
+    )
+
+
+def test_tables_status__lists_cells_runs_none_and_writes_nothing_through_the_cli(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["tables", "--table", "2", "--out", str(tmp_path), "--no-plots", "--no-progress"]
+    assert main([*base, "--predictors", "zero"]) == 0  # 3 cells: zero on the 3 profiles
+    files = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main([*base, "--predictors", "zero", "last-value", "--status"]) == 0
+    out = capsys.readouterr().out
+    assert "table II: 3 of 6 cells stored; 3 not yet, 0 of them partly or fully trained" in out
+    for profile in ("synthetic-tg", "synthetic-ja", "synthetic-bb"):
+        assert f"  last-value {profile} seed 0: not started" in out
+    # Nothing ran and nothing was rewritten: not the store, not the tables.
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == files
+    fresh = tmp_path / "fresh"
+    assert main(["tables", "--table", "2", "--out", str(fresh), "--status"]) == 0
+    assert not fresh.exists()
