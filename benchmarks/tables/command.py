@@ -51,8 +51,8 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.cli_args import TRAIN_LOSSES, add_traffic_arg, positive_int, positive_seconds
-from benchmarks.tables.ablation import plan_table6, render_table6
-from benchmarks.tables.cells import flow_fields, map_fields, prepare_maps, traffic_fields
+from benchmarks.tables.ablation import render_table6
+from benchmarks.tables.cells import prepare_maps
 from benchmarks.tables.headroom import plot_table5, render_table5
 from benchmarks.tables.plans import (
     BUILTIN_POLICIES,
@@ -60,11 +60,7 @@ from benchmarks.tables.plans import (
     TABLE3_HORIZONS,
     TABLES,
     Scale,
-    default_predictors,
-    plan_table2,
-    plan_table3,
-    plan_table4,
-    plan_table5,
+    plan_sweeps,
 )
 from benchmarks.tables.render import (
     POLICY_NOTE,
@@ -75,7 +71,7 @@ from benchmarks.tables.render import (
     table_records,
     write_table,
 )
-from benchmarks.tables.status import status_lines
+from benchmarks.tables.status import sweep_status
 from benchmarks.tables.store import ResultsStore, cell_key
 from benchmarks.tables.sweep import run_cells
 from benchmarks.tables.table2_files import write_table2_files
@@ -293,54 +289,6 @@ def _scale_of(args: argparse.Namespace) -> Scale:
     return dataclasses.replace(scale, **changes) if changes else scale
 
 
-Sweeps = dict[str, list[tuple[str, list[dict[str, Any]]]]]
-
-
-def _plan_sweeps(args: argparse.Namespace, scale: Scale, tables: Sequence[str]) -> Sweeps:
-    """Each table's sweeps (name, cells) in the order they run, their cells complete: every
-    scenario and data set follows ``--flow``, every episode ``--traffic``, and a map file has
-    its fleet (``--map-robots``: another, same load)."""
-    horizons = tuple(args.horizons) if args.horizons else TABLE3_HORIZONS
-    planned: Sweeps = {}
-    if "2" in tables:
-        names = args.predictors or default_predictors(scale.flow)
-        planned["2"] = [("table II", plan_table2(scale, names))]
-    if "3" in tables:
-        trains, cells3 = plan_table3(scale, args.predictor, args.policies, horizons)
-        planned["3"] = [("table III predictors", trains), ("table III", cells3)]
-    if "4" in tables:
-        trains4, cells4 = plan_table4(scale, args.predictor, args.policies)
-        planned["4"] = [("table IV predictor", trains4), ("table IV", cells4)]
-    if "5" in tables:
-        trains5, cells5 = plan_table5(scale, args.predictor)
-        planned["5"] = [("table V predictors", trains5), ("table V", cells5)]
-    if "6" in tables:
-        cells6 = plan_table6(
-            scale.maps, scale.seeds, scale.load, args.ablation_predictor, scale.history_days
-        )
-        planned["6"] = [("table VI", cells6)]
-    for sweeps in planned.values():
-        for _, cells in sweeps:
-            for cell in cells:
-                cell.update(flow_fields(scale.flow))
-                if cell["kind"] in ("simulate", "lifelong"):
-                    cell.update(traffic_fields(args.traffic))
-                if "map" in cell:
-                    cell.update(map_fields(cell["map"], args.map_robots))
-    return planned
-
-
-def _print_status(out: Path, planned: Sweeps) -> int:
-    """``--status``: each sweep's stored count and its other cells' states; writes nothing."""
-    store = ResultsStore(out / "results.jsonl")
-    store.load()
-    for sweeps in planned.values():
-        for desc, cells in sweeps:
-            if cells:
-                print("\n".join(status_lines(cells, store, out, desc)))
-    return 0
-
-
 def run_tables(args: argparse.Namespace) -> int:
     """The ``tables`` subcommand; returns the exit status (2 when a cell failed)."""
     from benchmarks.plugins import ensure_policy
@@ -355,9 +303,20 @@ def run_tables(args: argparse.Namespace) -> int:
             )
         ensure_policy(policy)
     tables = TABLES if "all" in args.table else tuple(t for t in TABLES if t in args.table)
-    planned = _plan_sweeps(args, scale, tables)
-    if args.status:
-        return _print_status(out, planned)
+    planned = plan_sweeps(
+        scale,
+        tables,
+        predictors=args.predictors,
+        predictor=args.predictor,
+        policies=args.policies,
+        horizons=tuple(args.horizons) if args.horizons else TABLE3_HORIZONS,
+        ablation_predictor=args.ablation_predictor,
+        traffic=args.traffic,
+        map_robots=args.map_robots,
+    )
+    if args.status:  # writes nothing, not even the output folder
+        print("\n".join(sweep_status(out, planned)))
+        return 0
     out.mkdir(parents=True, exist_ok=True)
     store = ResultsStore(out / "results.jsonl")
     store.load()

@@ -14,7 +14,7 @@ from typing import Any
 from benchmarks.cli_args import TRAIN_LOSSES
 from benchmarks.labels import agent_name, policy_label
 from benchmarks.tables.ablation import plan_table6
-from benchmarks.tables.cells import checkpoint_path, flow_fields
+from benchmarks.tables.cells import checkpoint_path, flow_fields, map_fields, traffic_fields
 from benchmarks.tables.headroom import HEADROOM_LOADS
 from benchmarks.tables.render import PROFILES, REFERENCE_PREDICTORS, TABLE2_HORIZONS
 from warehouse_env.flow.common import check_flow
@@ -27,7 +27,9 @@ __all__ = [
     "TABLE3_HORIZONS",
     "TABLES",
     "Scale",
+    "Sweeps",
     "default_predictors",
+    "plan_sweeps",
     "plan_table2",
     "plan_table3",
     "plan_table4",
@@ -361,3 +363,63 @@ def plan_table5(scale: Scale, predictor: str) -> tuple[list[dict[str, Any]], lis
 
 
 # --------------------------------------------------------------------------------------- CLI
+
+
+Sweeps = dict[str, list[tuple[str, list[dict[str, Any]]]]]
+
+
+def plan_sweeps(
+    scale: Scale,
+    tables: Sequence[str],
+    *,
+    predictors: Sequence[str] | None,
+    predictor: str,
+    policies: Sequence[str],
+    horizons: Sequence[int],
+    ablation_predictor: str,
+    traffic: str,
+    map_robots: int | None,
+) -> Sweeps:
+    """Each table's sweeps, ``(name, cells)`` in the order they run, as ``tables`` runs them.
+
+    The cells are complete: every scenario and data set follows ``scale.flow``, every episode
+    ``traffic``, and a map file has its fleet (``map_robots``: another, same load).
+
+    Args:
+        scale: The scale, with the command's overrides.
+        tables: Which of :data:`TABLES` to plan.
+        predictors: Table II's rows (None: :func:`default_predictors`).
+        predictor: The learned predictor of hybrid-km in Tables III-V.
+        policies: Extra policies of Tables III and IV.
+        horizons: Table III's horizons.
+        ablation_predictor: Table VI's predictor.
+        traffic: The episodes' traffic model.
+        map_robots: The fleet of map files (None: their calibrated default).
+    """
+    planned: Sweeps = {}
+    if "2" in tables:
+        names = predictors or default_predictors(scale.flow)
+        planned["2"] = [("table II", plan_table2(scale, names))]
+    if "3" in tables:
+        trains, cells3 = plan_table3(scale, predictor, policies, tuple(horizons))
+        planned["3"] = [("table III predictors", trains), ("table III", cells3)]
+    if "4" in tables:
+        trains4, cells4 = plan_table4(scale, predictor, policies)
+        planned["4"] = [("table IV predictor", trains4), ("table IV", cells4)]
+    if "5" in tables:
+        trains5, cells5 = plan_table5(scale, predictor)
+        planned["5"] = [("table V predictors", trains5), ("table V", cells5)]
+    if "6" in tables:
+        cells6 = plan_table6(
+            scale.maps, scale.seeds, scale.load, ablation_predictor, scale.history_days
+        )
+        planned["6"] = [("table VI", cells6)]
+    for sweeps in planned.values():
+        for _, cells in sweeps:
+            for cell in cells:
+                cell.update(flow_fields(scale.flow))
+                if cell["kind"] in ("simulate", "lifelong"):
+                    cell.update(traffic_fields(traffic))
+                if "map" in cell:
+                    cell.update(map_fields(cell["map"], map_robots))
+    return planned

@@ -12,7 +12,7 @@ and how long ago the last epoch ended (a fit whose last epoch ended long ago is 
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,7 @@ from typing import Any
 from benchmarks.tables.cells import predict_checkpoint_folder
 from benchmarks.tables.store import ResultsStore, cell_key
 
-__all__ = ["TrainingProgress", "cell_label", "read_progress", "status_lines"]
+__all__ = ["TrainingProgress", "cell_label", "read_progress", "status_lines", "sweep_status"]
 
 # The fields that tell one cell of a table from another, in the order a label shows them.
 _LABEL_FIELDS = ("predictor", "policy", "dataset", "map", "load", "horizon", "seed", "run")
@@ -161,3 +161,18 @@ def status_lines(
         f"yet, {begun} of them partly or fully trained (--status runs none)"
     )
     return [head, *(f"  {label}: {state}" for label, state in states)]
+
+
+def sweep_status(
+    out: Path, planned: Mapping[str, Sequence[tuple[str, list[dict[str, Any]]]]]
+) -> list[str]:
+    """:func:`status_lines` of every sweep of a ``tables`` run (its planned, non-empty sweeps,
+    :func:`benchmarks.tables.plans.plan_sweeps`), read from ``out``; writes nothing."""
+    store = ResultsStore(out / "results.jsonl")
+    store.load()
+    lines: list[str] = []
+    for sweeps in planned.values():
+        for desc, cells in sweeps:
+            if cells:
+                lines += status_lines(cells, store, out, desc)
+    return lines

@@ -233,3 +233,32 @@ def test_operating_point__train_loss_defaults_to_how_each_floor_ships() -> None:
     assert floor[2]["train_loss"] == "mse"
     with pytest.raises(ValueError, match="train_loss must be"):
         plan("alpha", [0.1], ["small"], [0], "moderate", "zero", train_loss="huber")
+
+
+def test_plan_sweeps__names_each_tables_sweeps_and_completes_their_cells() -> None:
+    from benchmarks.tables.plans import plan_sweeps
+
+    scale = dataclasses.replace(SCALES["smoke"], maps=("small", "warehouse_large"), scenarios=1)
+    planned = plan_sweeps(
+        scale,
+        ("2", "3", "6"),
+        predictors=["last-value"],
+        predictor="historical-average",
+        policies=[],
+        horizons=(5,),
+        ablation_predictor="historical-average",
+        traffic="pibt",
+        map_robots=40,
+    )
+    assert list(planned) == ["2", "3", "6"]
+    assert [name for name, _ in planned["3"]] == ["table III predictors", "table III"]
+    ((name2, cells2),) = planned["2"]
+    assert name2 == "table II" and {c["predictor"] for c in cells2} == {"last-value"}
+    every = [c for sweeps in planned.values() for _, cells in sweeps for c in cells]
+    assert all(c["flow"] == "wave" for c in every)  # the smoke scale's flow, on every cell
+    episodes = [c for c in every if c["kind"] in ("simulate", "lifelong")]
+    assert episodes and all(c["traffic"] == "pibt" for c in episodes)
+    assert all("traffic" not in c for c in every if c["kind"] not in ("simulate", "lifelong"))
+    on_file = [c for c in every if c.get("map") == "warehouse_large"]
+    assert on_file and all(c["robots"] == 40 for c in on_file)  # the map file's fleet
+    assert all("robots" not in c for c in every if c.get("map") == "small")  # a preset's keys
