@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from predictors.config_checks import check_embed_kernels
+from predictors.config_checks import EmbedKernelsField
 
 _POSITIVE_INTS = (
     "hidden_dim",
@@ -149,20 +149,9 @@ class D2STGNNConfig:
 
 
 @dataclass(frozen=True)
-class D2STGNNEmbedConfig(D2STGNNConfig):
+class D2STGNNEmbedConfig(EmbedKernelsField, D2STGNNConfig):
     """D2STGNN behind the Gaussian-kernel embedding (the Eq. 3 plug-in of the paper under study).
 
-    Attributes:
-        embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.
+    Its fields are the backbone's, then ``embed_kernels``
+    (:class:`~predictors.config_checks.EmbedKernelsField`).
     """
-
-    embed_kernels: int = 16
-
-    def __post_init__(self) -> None:
-        """Validates every field (the backbone's, then ``embed_kernels``).
-
-        Raises:
-            ValueError: Naming the first invalid field.
-        """
-        super().__post_init__()
-        check_embed_kernels(self.embed_kernels)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from predictors.config_checks import check_embed_kernels
+from predictors.config_checks import EmbedKernelsField
 
 
 @dataclass(frozen=True)
@@ -103,20 +103,9 @@ class GraphWaveNetConfig:
 
 
 @dataclass(frozen=True)
-class GraphWaveNetEmbedConfig(GraphWaveNetConfig):
+class GraphWaveNetEmbedConfig(EmbedKernelsField, GraphWaveNetConfig):
     """GraphWaveNet behind the Gaussian-kernel embedding (the paper's Eq. 3 plug-in, Sec. V-B).
 
-    Attributes:
-        embed_kernels: ``k``, the centres of :class:`predictors.embedding.GaussianKernelEmbedding`.
+    Its fields are the backbone's, then ``embed_kernels``
+    (:class:`~predictors.config_checks.EmbedKernelsField`).
     """
-
-    embed_kernels: int = 16
-
-    def __post_init__(self) -> None:
-        """Validates every field (the backbone's, then ``embed_kernels``).
-
-        Raises:
-            ValueError: Naming the first invalid field.
-        """
-        super().__post_init__()
-        check_embed_kernels(self.embed_kernels)
