@@ -28,8 +28,8 @@ Tables III and IV end with the paired MPT reductions against null-km and against
 Every finished cell goes at once into ``OUT/results.jsonl`` (:mod:`benchmarks.tables.store`); a
 rerun skips it, so an interrupted sweep resumes where it stopped; ``--render-only`` writes the
 tables from the stored cells alone (a long sweep's so far) and runs none; ``--status`` writes
-nothing and lists the cells not stored yet, a Table II fit's progress from its last checkpoint
-(:mod:`benchmarks.tables.status`). Each table is written
+nothing under ``--out`` and lists the cells a rerun would run, a Table II fit's progress from its
+last checkpoint (:mod:`benchmarks.tables.status`). Each table is written
 as Markdown (laid out like the paper's, best bold, second underlined), CSV and JSON, with PNG plots:
 ``table3_horizon.png`` (ERR and MPT against horizon per map), ``table5_headroom.png``,
 ``table2_flow_<data set>.png`` (predicted against true flow), ``maps.png`` (the maps); with
@@ -232,10 +232,10 @@ def add_tables_parser(sub: Any) -> None:
     parser.add_argument(
         "--status",
         action="store_true",
-        help="run no cell and write nothing: count the stored cells of each sweep and list "
-        "the others with their state, a Table II model's training progress from its last "
-        "checkpoint (epochs, the best one, patience used, minutes trained, when the last "
-        "epoch ended) or 'not started' (the same options as the sweep's command)",
+        help="run no cell and write nothing under --out: count the stored cells of each sweep "
+        "and list those a rerun would run with their state, a Table II model's training "
+        "progress from its last checkpoint (epochs, the best one, patience used, minutes "
+        "trained, when the last epoch ended) or 'not started' (give the sweep's own options)",
     )
     parser.set_defaults(func=run_tables)
 
@@ -314,7 +314,7 @@ def run_tables(args: argparse.Namespace) -> int:
         traffic=args.traffic,
         map_robots=args.map_robots,
     )
-    if args.status:  # writes nothing, not even the output folder
+    if args.status:  # nothing under --out, not even the folder
         print("\n".join(sweep_status(out, planned)))
         return 0
     out.mkdir(parents=True, exist_ok=True)

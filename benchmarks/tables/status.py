@@ -2,11 +2,13 @@
 
 A converged Table II cell trains for minutes to hours in a worker that prints nothing until it
 is stored, and a sweep interrupted mid-fit resumes from the cell's last checkpoint. This module
-answers "how far is it?" without running anything: every cell of the sweep not yet in its
-store is listed with what its files say, a learned model's training progress read from its
-``last.pt`` (written after every epoch, :mod:`predictors.train`): the epochs run, the best one
+answers "how far is it?" without running anything: each sweep's stored cells are counted and
+every cell the sweep would run is listed. A Table II model with a ``last.pt`` (written after
+every epoch, :mod:`predictors.train`) shows its training progress: the epochs run, the best one
 and its validation loss, the epochs since the best against the patience, the minutes trained
 and how long ago the last epoch ended (a fit whose last epoch ended long ago is not running).
+Every other cell (a ``train`` or episode cell among them) is ``not started``, or stored with
+its checkpoint deleted, which the sweep trains again.
 """
 
 from __future__ import annotations
@@ -19,11 +21,33 @@ from typing import Any
 
 from benchmarks.tables.cells import predict_checkpoint_folder
 from benchmarks.tables.store import ResultsStore, cell_key
+from benchmarks.tables.sweep import pending_cells
 
-__all__ = ["TrainingProgress", "cell_label", "read_progress", "status_lines", "sweep_status"]
+__all__ = [
+    "TrainingProgress",
+    "cell_label",
+    "cell_status",
+    "describe_progress",
+    "read_progress",
+    "status_lines",
+    "sweep_status",
+]
 
-# The fields that tell one cell of a table from another, in the order a label shows them.
-_LABEL_FIELDS = ("predictor", "policy", "dataset", "map", "load", "horizon", "seed", "run")
+# The fields that tell one cell of a table from another, in the order a label shows them
+# (Table VI's cells differ by their variant, Table IV's by their scenario).
+_LABEL_FIELDS = (
+    "predictor",
+    "policy",
+    "variant",
+    "dataset",
+    "map",
+    "scenario",
+    "load",
+    "horizon",
+    "seed",
+    "run",
+)
+_NAMED = ("predictor", "policy", "variant", "dataset", "map", "scenario")  # shown bare
 
 
 @dataclass(frozen=True)
@@ -60,7 +84,7 @@ def read_progress(path: Path, now: float | None = None) -> TrainingProgress:
     Raises:
         ValueError: The file is missing, corrupt or not a training checkpoint (its path named).
     """
-    from predictors.base import read_checkpoint  # torch: only for a sweep with checkpoints
+    from predictors.base import read_checkpoint
 
     payload = read_checkpoint(path, kind="train-state")
     try:
@@ -79,14 +103,20 @@ def read_progress(path: Path, now: float | None = None) -> TrainingProgress:
 
 
 def cell_label(cell: dict[str, Any]) -> str:
-    """A short description of a cell: the fields that tell it from the other cells of its
-    table (``tdtgcn synthetic-ja seed 0 train seed 1``)."""
+    """A short description of a cell.
+
+    Args:
+        cell: A planned cell.
+
+    Returns:
+        The fields that tell it from the other cells of its table, names bare and numbers
+        named (``tdtgcn synthetic-ja seed 0 train seed 1``); its key when it has none of them.
+    """
     parts = []
     for name in _LABEL_FIELDS:
         value = cell.get(name)
         if value is not None:
-            named = name in ("predictor", "policy", "dataset", "map")
-            parts.append(str(value) if named else f"{name} {value}")
+            parts.append(str(value) if name in _NAMED else f"{name} {value}")
     if "train_seed" in cell:
         parts.append(f"train seed {cell['train_seed']}")
     return " ".join(parts) or cell_key(cell)
@@ -97,7 +127,16 @@ def _minutes(seconds: float) -> str:
 
 
 def describe_progress(progress: TrainingProgress, cell: dict[str, Any]) -> str:
-    """One line on a fit in progress, against the cell's patience, epoch cap and budget."""
+    """One line on a fit, against the cell's patience, epoch cap and time budget.
+
+    Args:
+        progress: What the fit's ``last.pt`` says.
+        cell: Its Table II cell (``patience``, ``epochs`` and ``time_budget_s`` when set).
+
+    Returns:
+        ``training: ...`` or, when the fit has ended (early stopping, the cap or the budget)
+        and the cell is still to be scored, ``trained (what ended it), not scored yet: ...``.
+    """
     p = progress
     patience, cap, budget = cell.get("patience"), cell.get("epochs"), cell.get("time_budget_s")
     if p.stopped:
@@ -118,7 +157,17 @@ def describe_progress(progress: TrainingProgress, cell: dict[str, Any]) -> str:
 
 
 def cell_status(cell: dict[str, Any], out: Path, now: float | None = None) -> str:
-    """What the files of a cell not yet stored say: a fit's progress, or ``not started``."""
+    """The state of a cell not stored yet, from its files under ``out``.
+
+    Args:
+        cell: The cell.
+        out: The sweep's output folder.
+        now: The time the checkpoint's age is measured from (``time.time()`` when None).
+
+    Returns:
+        A Table II fit's progress (:func:`describe_progress`), a note that its checkpoint is
+        unreadable (the cell fails until the file is removed), or ``not started``.
+    """
     if cell.get("kind") != "predict":
         return "not started"
     last = predict_checkpoint_folder(out, cell) / "last.pt"
@@ -138,7 +187,7 @@ def status_lines(
     desc: str,
     now: float | None = None,
 ) -> list[str]:
-    """The status of a sweep's cells: a count, then each cell not stored yet with its state.
+    """The status of one sweep: a count, then each cell it would run with its state.
 
     Args:
         cells: The sweep's cells (as :func:`benchmarks.tables.sweep.run_cells` gets them).
@@ -146,33 +195,55 @@ def status_lines(
         out: The sweep's output folder (its checkpoints).
         desc: The sweep's name (``table II``).
         now: The time the checkpoints' ages are measured from (``time.time()`` when None).
+
+    Returns:
+        ``desc: S of N cells stored; M to run, T of them partly or fully trained``, then one
+        indented ``label: state`` line per cell to run (:func:`pending_cells`, plan order).
     """
-    missing: dict[str, dict[str, Any]] = {}
-    keys = set()
-    for cell in cells:
-        key = cell_key(cell)
-        keys.add(key)
-        if key not in store:
-            missing.setdefault(key, cell)
-    states = [(cell_label(cell), cell_status(cell, out, now)) for cell in missing.values()]
+    keys = {cell_key(cell) for cell in cells}
+    stored = sum(key in store for key in keys)
+    states = []
+    for cell in pending_cells(cells, store, out):
+        if cell_key(cell) in store:  # a train cell whose checkpoint was deleted
+            state = "stored, but its checkpoint is gone: trains again"
+        else:
+            state = cell_status(cell, out, now)
+        states.append((cell_label(cell), state))
     begun = sum(state.startswith(("training", "trained (")) for _, state in states)
     head = (
-        f"{desc}: {len(keys) - len(missing)} of {len(keys)} cells stored; {len(missing)} not "
-        f"yet, {begun} of them partly or fully trained (--status runs none)"
+        f"{desc}: {stored} of {len(keys)} cells stored; {len(states)} to run, {begun} of them "
+        "partly or fully trained (--status runs none)"
     )
     return [head, *(f"  {label}: {state}" for label, state in states)]
 
 
 def sweep_status(
-    out: Path, planned: Mapping[str, Sequence[tuple[str, list[dict[str, Any]]]]]
+    out: Path,
+    planned: Mapping[str, Sequence[tuple[str, list[dict[str, Any]]]]],
+    now: float | None = None,
 ) -> list[str]:
-    """:func:`status_lines` of every sweep of a ``tables`` run (its planned, non-empty sweeps,
-    :func:`benchmarks.tables.plans.plan_sweeps`), read from ``out``; writes nothing."""
+    """The status of every sweep of a ``tables`` run, read from ``out`` (nothing written there).
+
+    Args:
+        out: The run's output folder (``--out``); it need not exist.
+        planned: Its sweeps per table (:func:`benchmarks.tables.plans.plan_sweeps`); the empty
+            ones are left out.
+        now: The time the checkpoints' ages are measured from (``time.time()`` when None).
+
+    Returns:
+        A note on unreadable store lines when there are any, then :func:`status_lines` of each
+        sweep.
+    """
     store = ResultsStore(out / "results.jsonl")
     store.load()
     lines: list[str] = []
+    if store.skipped_lines:
+        lines.append(
+            f"{store.path}: {len(store.skipped_lines)} unreadable line(s) "
+            f"{store.skipped_lines[:5]} (cut short by an interrupted run): their cells run again"
+        )
     for sweeps in planned.values():
         for desc, cells in sweeps:
             if cells:
-                lines += status_lines(cells, store, out, desc)
+                lines += status_lines(cells, store, out, desc, now)
     return lines

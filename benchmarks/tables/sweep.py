@@ -20,7 +20,7 @@ from typing import Any
 
 from benchmarks.tables.store import ResultsStore, cell_key
 
-__all__ = ["SweepReport", "run_cells"]
+__all__ = ["SweepReport", "pending_cells", "run_cells"]
 
 
 @dataclass
@@ -32,7 +32,11 @@ class SweepReport:
     failed: list[tuple[dict[str, Any], str]] = field(default_factory=list)
 
 
-def _pending(cells: Iterable[dict[str, Any]], store: ResultsStore, out: Path) -> list[dict]:
+def pending_cells(
+    cells: Iterable[dict[str, Any]], store: ResultsStore, out: Path
+) -> list[dict[str, Any]]:
+    """The cells a sweep runs: those not in ``store`` and the stored ``train`` cells whose
+    checkpoint file is gone, each once (a plan may list a cell twice), in plan order."""
     todo, seen = [], set()
     for cell in cells:
         key = cell_key(cell)
@@ -80,7 +84,7 @@ def run_cells(
     if execute is None:
         from benchmarks.tables.cells import execute
     assert execute is not None
-    todo = _pending(cells, store, out)
+    todo = pending_cells(cells, store, out)
     total = len({cell_key(c) for c in cells})
     report = SweepReport(skipped=total - len(todo))
     bar = tqdm(total=total, initial=report.skipped, desc=desc, disable=not progress, unit="cell")

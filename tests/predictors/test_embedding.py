@@ -84,22 +84,32 @@ def test_embed_configs__validate_the_new_field() -> None:
     with pytest.raises(ValueError, match="embed_kernels"):
         STGCNEmbedConfig(embed_kernels=0)
     with pytest.raises(ValueError, match="embed_kernels"):
-        GraphWaveNetEmbedConfig(embed_kernels=True)  # type: ignore[arg-type]
+        GraphWaveNetEmbedConfig(embed_kernels=True)
     with pytest.raises(ValueError, match="dropout"):
         STGCNEmbedConfig(dropout=2.0)  # the backbone's own checks still run
 
 
-@pytest.mark.parametrize("package", ["stgcn", "graph_wavenet", "ddstgcn", "stsgcn", "d2stgnn"])
-def test_embed_configs__are_the_backbones_fields_then_embed_kernels(package: str) -> None:
+@pytest.mark.parametrize(
+    ("package", "backbone"),
+    [
+        ("stgcn", "STGCN"),
+        ("graph_wavenet", "GraphWaveNet"),
+        ("ddstgcn", "DDSTGCN"),
+        ("stsgcn", "STSGCN"),
+        ("d2stgnn", "D2STGNN"),
+    ],
+)
+def test_embed_configs__are_the_backbones_fields_then_embed_kernels(
+    package: str, backbone: str
+) -> None:
     """Every ``+embed`` config: the backbone's config, its fields in their order, then
-    ``embed_kernels`` (16 by default); both fields' checks run (the backbone's first)."""
+    ``embed_kernels`` (16 by default); both fields' checks run, the backbone's first."""
     import dataclasses
     import importlib
 
     module = importlib.import_module(f"predictors.{package}.config")
-    embed_cls = next(getattr(module, n) for n in dir(module) if n.endswith("EmbedConfig"))
-    backbone_cls = embed_cls.__mro__[2]
-    assert backbone_cls.__name__ == embed_cls.__name__.replace("EmbedConfig", "Config")
+    backbone_cls = getattr(module, f"{backbone}Config")
+    embed_cls = getattr(module, f"{backbone}EmbedConfig")
     names = [f.name for f in dataclasses.fields(embed_cls)]
     assert names == [f.name for f in dataclasses.fields(backbone_cls)] + ["embed_kernels"]
     config = embed_cls()
@@ -107,8 +117,8 @@ def test_embed_configs__are_the_backbones_fields_then_embed_kernels(package: str
     assert dataclasses.replace(config, embed_kernels=4).embed_kernels == 4
     with pytest.raises(ValueError, match="embed_kernels"):
         embed_cls(embed_kernels=0)
-    with pytest.raises(ValueError, match="dropout"):  # every backbone has a dropout
-        embed_cls(dropout=-1.0)
+    with pytest.raises(ValueError, match="dropout"):  # both wrong: the backbone's check first
+        embed_cls(dropout=-1.0, embed_kernels=0)
 
 
 def test_model_output__tensor_dict_and_tuple_forms() -> None:

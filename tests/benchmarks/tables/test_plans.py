@@ -236,29 +236,71 @@ def test_operating_point__train_loss_defaults_to_how_each_floor_ships() -> None:
 
 
 def test_plan_sweeps__names_each_tables_sweeps_and_completes_their_cells() -> None:
-    from benchmarks.tables.plans import plan_sweeps
+    """Every table's sweeps, in the order ``tables`` runs them, hold the table's own plan with
+    the command's flow, traffic and map-file fields added (so the keys a sweep stores are the
+    planners' keys with exactly those fields)."""
+    from benchmarks.tables.ablation import plan_table6
+    from benchmarks.tables.plans import (
+        TABLES,
+        plan_sweeps,
+        plan_table2,
+        plan_table4,
+        plan_table5,
+    )
 
     scale = dataclasses.replace(SCALES["smoke"], maps=("small", "warehouse_large"), scenarios=1)
     planned = plan_sweeps(
         scale,
-        ("2", "3", "6"),
-        predictors=["last-value"],
-        predictor="historical-average",
+        TABLES,
+        predictors=["last-value", "stgcn"],
+        predictor="stgcn",
         policies=[],
         horizons=(5,),
         ablation_predictor="historical-average",
         traffic="pibt",
         map_robots=40,
     )
-    assert list(planned) == ["2", "3", "6"]
-    assert [name for name, _ in planned["3"]] == ["table III predictors", "table III"]
-    ((name2, cells2),) = planned["2"]
-    assert name2 == "table II" and {c["predictor"] for c in cells2} == {"last-value"}
-    every = [c for sweeps in planned.values() for _, cells in sweeps for c in cells]
-    assert all(c["flow"] == "wave" for c in every)  # the smoke scale's flow, on every cell
-    episodes = [c for c in every if c["kind"] in ("simulate", "lifelong")]
-    assert episodes and all(c["traffic"] == "pibt" for c in episodes)
-    assert all("traffic" not in c for c in every if c["kind"] not in ("simulate", "lifelong"))
-    on_file = [c for c in every if c.get("map") == "warehouse_large"]
-    assert on_file and all(c["robots"] == 40 for c in on_file)  # the map file's fleet
-    assert all("robots" not in c for c in every if c.get("map") == "small")  # a preset's keys
+    trains3, cells3 = plan_table3(scale, "stgcn", (), (5,))
+    trains4, cells4 = plan_table4(scale, "stgcn", ())
+    trains5, cells5 = plan_table5(scale, "stgcn")
+    cells6 = plan_table6(
+        scale.maps, scale.seeds, scale.load, "historical-average", scale.history_days
+    )
+    expected = {
+        "2": [("table II", plan_table2(scale, ["last-value", "stgcn"]))],
+        "3": [("table III predictors", trains3), ("table III", cells3)],
+        "4": [("table IV predictor", trains4), ("table IV", cells4)],
+        "5": [("table V predictors", trains5), ("table V", cells5)],
+        "6": [("table VI", cells6)],
+    }
+    assert list(planned) == list(TABLES)
+    for table, sweeps in expected.items():
+        assert [name for name, _ in planned[table]] == [name for name, _ in sweeps]
+        for (_, got), (_, plain) in zip(planned[table], sweeps, strict=True):
+            assert got, f"table {table}: an empty sweep tests nothing"
+            assert len(got) == len(plain)
+            for cell, bare in zip(got, plain, strict=True):
+                added = {k: v for k, v in cell.items() if k not in bare}
+                assert {k: cell[k] for k in bare} == bare  # the planner's fields, unchanged
+                want = {"flow": "wave"}  # the smoke scale's flow, on every cell
+                if cell["kind"] in ("simulate", "lifelong"):
+                    want["traffic"] = "pibt"
+                if cell.get("map") == "warehouse_large":
+                    want["robots"] = 40  # a map file's fleet (and its tasks)
+                assert {k: cell.get(k) for k in want} == want
+                assert set(added) - set(want) <= {"tasks"}
+                if cell.get("map") == "warehouse_large":
+                    assert "tasks" in added
+    some = plan_sweeps(
+        scale,
+        ("2",),
+        predictors=None,
+        predictor="stgcn",
+        policies=[],
+        horizons=(5,),
+        ablation_predictor="historical-average",
+        traffic="none",
+        map_robots=None,
+    )
+    assert list(some) == ["2"]  # only the tables asked; None: the default predictors
+    assert {c["predictor"] for c in some["2"][0][1]} >= {"tdtgcn", "last-value"}

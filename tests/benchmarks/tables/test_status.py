@@ -18,6 +18,7 @@ from benchmarks.tables.status import (
     describe_progress,
     read_progress,
     status_lines,
+    sweep_status,
 )
 from benchmarks.tables.store import ResultsStore
 from predictors.base import FORMAT_VERSION, write_checkpoint
@@ -113,6 +114,13 @@ def test_cell_label__names_what_tells_cells_apart() -> None:
     simulate = {"table": "3", "kind": "simulate", "policy": "null-km", "map": "small",
                 "seed": 10, "run": 0, "horizon": 5}  # fmt: skip
     assert cell_label(simulate) == "null-km small horizon 5 seed 10 run 0"
+    ablation = {"table": "6", "kind": "simulate", "policy": "hybrid-km", "variant": "v0",
+                "map": "small", "seed": 10}  # fmt: skip
+    assert cell_label(ablation) == "hybrid-km v0 small seed 10"
+    lifelong = {"table": "4", "kind": "lifelong", "policy": "greedy", "map": "small",
+                "scenario": "lifelong-7d", "seed": 0}  # fmt: skip
+    assert cell_label(lifelong) == "greedy small lifelong-7d seed 0"
+    assert cell_label({"kind": "odd"}) == '{"kind":"odd"}'  # no label field: the key
 
 
 def test_status_lines__lists_the_unstored_cells_with_their_checkpoints(tmp_path: Path) -> None:
@@ -131,7 +139,7 @@ def test_status_lines__lists_the_unstored_cells_with_their_checkpoints(tmp_path:
     cells = [stored, training, broken, fresh, baseline, dict(fresh)]  # a repeat counts once
     lines = status_lines(cells, store, tmp_path, "table II", now=1e12)
     assert lines[0] == (
-        "table II: 1 of 5 cells stored; 4 not yet, 1 of them partly or fully trained "
+        "table II: 1 of 5 cells stored; 4 to run, 1 of them partly or fully trained "
         "(--status runs none)"
     )
     assert len(lines) == 5
@@ -145,6 +153,42 @@ def test_status_lines__lists_the_unstored_cells_with_their_checkpoints(tmp_path:
     assert lines[3] == "  stgcn synthetic-ja seed 0 train seed 1: not started"
     assert lines[4] == "  last-value synthetic-ja seed 0: not started"
     assert cell_status({"kind": "simulate"}, tmp_path) == "not started"
+
+
+def test_status_lines__a_stored_train_cell_without_its_checkpoint_trains_again(
+    tmp_path: Path,
+) -> None:
+    """The sweep retrains a stored ``train`` cell whose checkpoint file was deleted
+    (:func:`benchmarks.tables.sweep.pending_cells`); the status says so."""
+    store = ResultsStore(tmp_path / "results.jsonl")
+    kept = {"table": "train", "kind": "train", "predictor": "stgcn", "map": "small", "seed": 0}
+    gone = {**kept, "seed": 1}
+    for cell in (kept, gone):
+        name = f"checkpoints/seed{cell['seed']}.pt"
+        store.append("train", "train", cell, {"checkpoint": name})
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints/seed0.pt").write_bytes(b"model")
+    lines = status_lines([kept, gone], store, tmp_path, "table III predictors")
+    assert lines == [
+        "table III predictors: 2 of 2 cells stored; 1 to run, 0 of them partly or fully "
+        "trained (--status runs none)",
+        "  stgcn small seed 1: stored, but its checkpoint is gone: trains again",
+    ]
+
+
+def test_sweep_status__notes_unreadable_store_lines_and_skips_empty_sweeps(
+    tmp_path: Path,
+) -> None:
+    store = ResultsStore(tmp_path / "results.jsonl")
+    store.append("2", "predict", CELL, {"h3": {"wmape": 0.33}})
+    with store.path.open("a") as handle:
+        handle.write('{"key": "cut sho')  # a row half-written when a run was killed
+    planned = {"2": [("table II", [CELL])], "3": [("table III predictors", []), ("table III", [])]}
+    lines = sweep_status(tmp_path, planned)
+    assert len(lines) == 2
+    assert lines[0].startswith(f"{store.path}: 1 unreadable line(s)")
+    assert lines[0].endswith("their cells run again")
+    assert lines[1].startswith("table II: 1 of 1 cells stored; 0 to run")
 
 
 def test_status__reads_the_checkpoint_a_real_fit_leaves(tmp_path: Path) -> None:
@@ -173,15 +217,16 @@ def test_status__reads_the_checkpoint_a_real_fit_leaves(tmp_path: Path) -> None:
 def test_tables_status__lists_cells_runs_none_and_writes_nothing_through_the_cli(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    base = ["tables", "--table", "2", "--out", str(tmp_path), "--no-plots", "--no-progress"]
-    assert main([*base, "--predictors", "zero"]) == 0  # 3 cells: zero on the 3 profiles
+    base = ["tables", "--table", "2", "--out", str(tmp_path), "--no-plots", "--no-progress",
+            "--profiles", "synthetic-bb"]  # fmt: skip
+    assert main([*base, "--predictors", "zero"]) == 0
     files = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
     capsys.readouterr()
     assert main([*base, "--predictors", "zero", "last-value", "--status"]) == 0
-    out = capsys.readouterr().out
-    assert "table II: 3 of 6 cells stored; 3 not yet, 0 of them partly or fully trained" in out
-    for profile in ("synthetic-tg", "synthetic-ja", "synthetic-bb"):
-        assert f"  last-value {profile} seed 0: not started" in out
+    assert capsys.readouterr().out == (
+        "table II: 1 of 2 cells stored; 1 to run, 0 of them partly or fully trained "
+        "(--status runs none)\n  last-value synthetic-bb seed 0: not started\n"
+    )
     # Nothing ran and nothing was rewritten: not the store, not the tables.
     assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == files
     fresh = tmp_path / "fresh"
