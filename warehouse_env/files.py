@@ -8,10 +8,13 @@ checkpoint or a curves file may be the only copy of hours of training.
 from __future__ import annotations
 
 import os
+import re
 import secrets
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO
+
+__all__ = ["leftover_temporaries", "write_atomically", "write_text_atomically"]
 
 _TRIES = 100  # names drawn before giving up (a collision of 32 random bits is already rare)
 
@@ -40,7 +43,8 @@ def write_atomically(path: str | os.PathLike[str], write: Callable[[IO[bytes]], 
     leave one whole version, and one that fails (an exception in ``write``, a full disk, a
     failed rename) leaves ``path`` as it was and no temporary file behind. A process killed
     outright can leave its temporary file (never a partial ``path``); nothing removes such a
-    file but :func:`warehouse_env.world.distance_cache.remove_entries` for the distance cache.
+    file but :func:`warehouse_env.world.distance_cache.remove_entries` for the distance cache;
+    :func:`leftover_temporaries` finds them.
 
     Args:
         path: The file to write; its folder is created when missing.
@@ -70,3 +74,18 @@ def write_text_atomically(path: str | os.PathLike[str], text: str) -> None:
     """:func:`write_atomically` for UTF-8 text."""
     data = text.encode("utf-8")
     write_atomically(path, lambda handle: handle.write(data))
+
+
+_TEMPORARY_NAME = re.compile(r".+\.[0-9a-f]{8}\.tmp")  # what _create_temporary names
+
+
+def leftover_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
+    """The temporary files of :func:`write_atomically` under ``folder`` (any depth), sorted.
+
+    Each is a write in progress, or one whose process was killed outright: safe to delete while
+    nothing writes under ``folder``. None when the folder does not exist.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.rglob("*.tmp") if _TEMPORARY_NAME.fullmatch(p.name))

@@ -22,6 +22,7 @@ from typing import Any
 from benchmarks.tables.cells import predict_checkpoint_folder
 from benchmarks.tables.store import ResultsStore, cell_key
 from benchmarks.tables.sweep import pending_cells
+from warehouse_env.files import leftover_temporaries
 
 __all__ = [
     "TrainingProgress",
@@ -120,6 +121,14 @@ def cell_label(cell: dict[str, Any]) -> str:
     if "train_seed" in cell:
         parts.append(f"train seed {cell['train_seed']}")
     return " ".join(parts) or cell_key(cell)
+
+
+def _size(path: Path) -> int:
+    """Bytes of ``path``; 0 when it is gone (a write in progress renamed it since)."""
+    try:
+        return path.stat().st_size
+    except FileNotFoundError:
+        return 0
 
 
 def _minutes(seconds: float) -> str:
@@ -231,8 +240,9 @@ def sweep_status(
         now: The time the checkpoints' ages are measured from (``time.time()`` when None).
 
     Returns:
-        A note on unreadable store lines when there are any, then :func:`status_lines` of each
-        sweep.
+        A note on unreadable store lines when there are any, :func:`status_lines` of each
+        sweep, then a note on temporary files left under ``out``
+        (:func:`warehouse_env.files.leftover_temporaries`) when there are any.
     """
     store = ResultsStore(out / "results.jsonl")
     store.load()
@@ -246,4 +256,13 @@ def sweep_status(
         for desc, cells in sweeps:
             if cells:
                 lines += status_lines(cells, store, out, desc, now)
+    leftovers = leftover_temporaries(out)
+    if leftovers:
+        size = sum(_size(p) for p in leftovers) / 2**20
+        shown = ", ".join(str(p) for p in leftovers[:3]) + (", ..." if len(leftovers) > 3 else "")
+        lines.append(
+            f"{len(leftovers)} temporary file(s) under {out} ({size:.1f} MiB): writes in "
+            f"progress, or left by a killed process; safe to delete while no sweep writes "
+            f"there: {shown}"
+        )
     return lines

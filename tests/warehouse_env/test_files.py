@@ -91,3 +91,28 @@ def test_write_text_atomically__writes_utf8(tmp_path: Path) -> None:
     write_text_atomically(target, "Ω ± 0.5\n")
 
     assert target.read_bytes() == "Ω ± 0.5\n".encode()
+
+
+def test_leftover_temporaries__finds_a_killed_writes_file_at_any_depth(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What a process killed between creating and renaming its temporary file leaves (the real
+    writer's name: a kill is an interrupt whose cleanup never runs) is found by its name, and
+    nothing else that merely ends in ``.tmp``."""
+    target = tmp_path / "checkpoints" / "cell" / "last.pt"
+
+    def killed(handle: IO[bytes]) -> None:
+        handle.write(b"half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(files.secrets, "token_hex", lambda n: "0a1b2c3d")
+    monkeypatch.setattr(Path, "unlink", lambda self, missing_ok=False: None)  # no cleanup
+    with pytest.raises(KeyboardInterrupt):
+        write_atomically(target, killed)
+    monkeypatch.undo()
+    (tmp_path / "notes.tmp").write_text("a user's file")
+    (tmp_path / "cell.ABCDEFGH.tmp").write_text("not hex")
+    write_text_atomically(tmp_path / "results.json", "{}")  # a finished write leaves nothing
+
+    assert files.leftover_temporaries(tmp_path) == [target.with_name("last.pt.0a1b2c3d.tmp")]
+    assert files.leftover_temporaries(tmp_path / "missing") == []

@@ -232,3 +232,17 @@ def test_tables_status__lists_cells_runs_none_and_writes_nothing_through_the_cli
     fresh = tmp_path / "fresh"
     assert main(["tables", "--table", "2", "--out", str(fresh), "--status"]) == 0
     assert not fresh.exists()
+
+
+def test_sweep_status__lists_temporary_files_left_under_out(tmp_path: Path) -> None:
+    folder = predict_checkpoint_folder(tmp_path, CELL)
+    folder.mkdir(parents=True)
+    leftover = folder / "last.pt.0123abcd.tmp"
+    leftover.write_bytes(b"\0" * 2**20)
+    lines = sweep_status(tmp_path, {"2": [("table II", [CELL])]})
+    assert lines[-1] == (
+        f"1 temporary file(s) under {tmp_path} (1.0 MiB): writes in progress, or left by a "
+        f"killed process; safe to delete while no sweep writes there: {leftover}"
+    )
+    leftover.unlink()
+    assert len(sweep_status(tmp_path, {"2": [("table II", [CELL])]})) == 2  # no such note
