@@ -61,8 +61,8 @@ class TrainingProgress:
         best_val: That validation loss.
         bad_epochs: Epochs since the best (early stopping ends the fit at the patience).
         train_seconds: Wall seconds of all its epochs, those before a resume included.
-        stopped: Training ended (early stopping, the budget or the cap); the cell still has to
-            be scored and stored.
+        stopped: Early stopping ended the fit (the cap and the budget are told by the cell's
+            ``epochs`` and ``time_budget_s``, :func:`describe_progress`).
         age_s: Seconds since the checkpoint was written (since the last epoch ended).
     """
 
@@ -98,6 +98,8 @@ def read_progress(path: Path, now: float | None = None) -> TrainingProgress:
             stopped=bool(payload.get("stopped", False)),
             age_s=(time.time() if now is None else now) - path.stat().st_mtime,
         )
+    except FileNotFoundError as err:  # removed since it was read
+        raise ValueError(f"checkpoint {str(path)!r} is gone") from err
     except (KeyError, TypeError, ValueError) as err:
         raise ValueError(f"checkpoint {str(path)!r} lacks its training progress ({err!r})") from err
     return progress
