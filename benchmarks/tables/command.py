@@ -361,8 +361,8 @@ def run_tables(args: argparse.Namespace) -> int:
         )
 
     if "2" in tables:
-        ((_, cells2),) = planned["2"]
-        sweep(cells2, "table II")
+        ((name2, cells2),) = planned["2"]
+        sweep(cells2, name2)
         rows2 = rows_of(store, cells2)
         markdown += write_table2_files(out, rows2)
         if not args.no_plots:
@@ -372,9 +372,9 @@ def run_tables(args: argparse.Namespace) -> int:
                 cells = [c for c in cells2 if c["dataset"] == profile]
                 plot_flow_samples(out, cells, out / f"table2_flow_{profile}.png")
     if "3" in tables:
-        (_, trains), (_, cells3) = planned["3"]
-        sweep(trains, "table III predictors")
-        sweep(cells3, "table III")
+        (train_name3, trains), (name3, cells3) = planned["3"]
+        sweep(trains, train_name3)
+        sweep(cells3, name3)
         rows3 = rows_of(store, cells3)
         title3 = (
             "Table III: classic against prediction-enhanced allocation "
@@ -392,9 +392,9 @@ def run_tables(args: argparse.Namespace) -> int:
             plot_horizon(rows3, scale.maps, out / "table3_horizon.png")
             plot_maps(scale.maps, out / "maps.png")
     if "4" in tables:
-        (_, trains4), (_, cells4) = planned["4"]
-        sweep(trains4, "table IV predictor")
-        sweep(cells4, "table IV")
+        (train_name4, trains4), (name4, cells4) = planned["4"]
+        sweep(trains4, train_name4)
+        sweep(cells4, name4)
         rows4 = rows_of(store, cells4)
         title4 = f"Table IV: lifelong, {scale.lifelong_days:g} days on {scale.lifelong_map}"
         markdown.append(
@@ -410,9 +410,9 @@ def run_tables(args: argparse.Namespace) -> int:
             )
         )
     if "5" in tables:
-        (_, trains5), (_, cells5) = planned["5"]
-        sweep(trains5, "table V predictors")
-        sweep(cells5, "table V")
+        (train_name5, trains5), (name5, cells5) = planned["5"]
+        sweep(trains5, train_name5)
+        sweep(cells5, name5)
         rows5 = rows_of(store, cells5)
         header5, body5, records5 = render_table5(rows5, scale.maps, scale.loads)
         note5 = (
@@ -435,8 +435,8 @@ def run_tables(args: argparse.Namespace) -> int:
         if not args.no_plots:
             plot_table5(rows5, scale.maps, out / "table5_headroom.png")
     if "6" in tables:
-        ((_, cells6),) = planned["6"]
-        sweep(cells6, "table VI")
+        ((name6, cells6),) = planned["6"]
+        sweep(cells6, name6)
         rows6 = rows_of(store, cells6)
         header6, body6, records6 = render_table6(rows6, scale.maps)
         note6 = (
