@@ -134,7 +134,10 @@ def _size(path: Path) -> int:
 
 
 def _minutes(seconds: float) -> str:
-    return f"{seconds / 60:.0f} min" if seconds >= 59.5 else f"{seconds:.0f} s"
+    """``42 s``, ``2.5 min`` or ``25 min``: a duration to the precision a reader needs."""
+    if seconds < 59.5:
+        return f"{seconds:.0f} s"
+    return f"{seconds / 60:.1f} min" if seconds < 595 else f"{seconds / 60:.0f} min"
 
 
 def describe_progress(progress: TrainingProgress, cell: dict[str, Any]) -> str:
@@ -160,10 +163,11 @@ def describe_progress(progress: TrainingProgress, cell: dict[str, Any]) -> str:
         state = "training"
     used = f"{p.bad_epochs} of {patience}" if patience else f"{p.bad_epochs}"
     trained = _minutes(p.train_seconds) + (f" of {_minutes(budget)}" if budget else "")
+    pace = f" ({_minutes(p.train_seconds / p.epochs)} an epoch)" if p.epochs > 0 else ""
     return (
         f"{state}: epoch {p.epochs}{'' if cap is None else f' of {cap}'}, best {p.best_epoch} "
         f"(validation loss {p.best_val:.4f}; {used} epochs of patience used), {trained} "
-        f"trained, checkpoint written {_minutes(p.age_s)} ago"
+        f"trained{pace}, checkpoint written {_minutes(p.age_s)} ago"
     )
 
 

@@ -92,11 +92,11 @@ def test_read_progress__names_the_file_when_corrupt_or_without_progress(tmp_path
 def test_describe_progress__counts_against_the_cells_patience_cap_and_budget() -> None:
     assert describe_progress(_progress(), CELL) == (
         "training: epoch 12 of 200, best 10 (validation loss 0.2563; 2 of 8 epochs of patience "
-        "used), 25 min trained, checkpoint written 1 min ago"
+        "used), 25 min trained (2.1 min an epoch), checkpoint written 1.2 min ago"
     )
     budgeted = {**CELL, "time_budget_s": 10800.0}
     assert describe_progress(_progress(age_s=30.0), budgeted).endswith(
-        "25 min of 180 min trained, checkpoint written 30 s ago"
+        "25 min of 180 min trained (2.1 min an epoch), checkpoint written 30 s ago"
     )
     stopped = describe_progress(_progress(stopped=True, bad_epochs=8), CELL)
     assert stopped.startswith("trained (early stopping), not scored yet: epoch 12 of 200")
