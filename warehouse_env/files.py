@@ -14,9 +14,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-__all__ = ["leftover_temporaries", "write_atomically", "write_text_atomically"]
+__all__ = ["is_temporary", "leftover_temporaries", "write_atomically", "write_text_atomically"]
 
 _TRIES = 100  # names drawn before giving up (a collision of 32 random bits is already rare)
+_TOKEN_BYTES = 4  # random bytes in a temporary file's name (8 hex digits)
+_TEMPORARY_NAME = re.compile(rf".+\.[0-9a-f]{{{2 * _TOKEN_BYTES}}}\.tmp")  # as named below
 
 
 def _create_temporary(target: Path) -> tuple[int, Path]:
@@ -27,7 +29,7 @@ def _create_temporary(target: Path) -> tuple[int, Path]:
     """
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
     for _ in range(_TRIES):
-        tmp = target.with_name(f"{target.name}.{secrets.token_hex(4)}.tmp")
+        tmp = target.with_name(f"{target.name}.{secrets.token_hex(_TOKEN_BYTES)}.tmp")
         try:
             return os.open(tmp, flags, 0o666), tmp
         except FileExistsError:
@@ -76,7 +78,9 @@ def write_text_atomically(path: str | os.PathLike[str], text: str) -> None:
     write_atomically(path, lambda handle: handle.write(data))
 
 
-_TEMPORARY_NAME = re.compile(r".+\.[0-9a-f]{8}\.tmp")  # what _create_temporary names
+def is_temporary(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` is named as :func:`write_atomically` names its temporary files."""
+    return _TEMPORARY_NAME.fullmatch(Path(path).name) is not None
 
 
 def leftover_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
@@ -88,4 +92,4 @@ def leftover_temporaries(folder: str | os.PathLike[str]) -> list[Path]:
     root = Path(folder)
     if not root.is_dir():
         return []
-    return sorted(p for p in root.rglob("*.tmp") if _TEMPORARY_NAME.fullmatch(p.name))
+    return sorted(p for p in root.rglob("*.tmp") if is_temporary(p))

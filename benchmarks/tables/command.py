@@ -73,7 +73,7 @@ from benchmarks.tables.render import (
 )
 from benchmarks.tables.status import sweep_status
 from benchmarks.tables.store import ResultsStore, cell_key
-from benchmarks.tables.sweep import run_cells
+from benchmarks.tables.sweep import pending_cells, run_cells
 from benchmarks.tables.table2_files import write_table2_files
 from warehouse_env.flow.common import FLOWS
 from warehouse_env.world.layouts import LOADS
@@ -336,10 +336,11 @@ def run_tables(args: argparse.Namespace) -> int:
         if not cells:
             return
         if args.render_only:
-            keys = {cell_key(c) for c in cells}
-            missing = sum(key not in store for key in keys)
+            todo = pending_cells(cells, store, out)  # what a run would do: the same count
+            total = len({cell_key(c) for c in cells})
             print(
-                f"{desc}: {missing} of {len(keys)} cells not stored yet, not run (--render-only)",
+                f"{desc}: {len(todo)} of {total} cells left to run, not run (--render-only; "
+                "--status lists them)",
                 file=sys.stderr,
             )
             return

@@ -116,3 +116,22 @@ def test_leftover_temporaries__finds_a_killed_writes_file_at_any_depth(
 
     assert files.leftover_temporaries(tmp_path) == [target.with_name("last.pt.0a1b2c3d.tmp")]
     assert files.leftover_temporaries(tmp_path / "missing") == []
+
+
+def test_is_temporary__matches_the_names_the_writer_draws(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The pattern follows the writer's own naming (a real drawn name, not a copy of it)."""
+    drawn: list[Path] = []
+    real_replace = os.replace
+
+    def spy(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        drawn.append(Path(src))
+        real_replace(src, dst)
+
+    monkeypatch.setattr(files.os, "replace", spy)
+    write_text_atomically(tmp_path / "entry.json", "{}")
+    assert len(drawn) == 1 and files.is_temporary(drawn[0])
+    assert drawn[0].name.startswith("entry.json.")
+    for other in ("entry.json", "notes.tmp", "entry.json.0a1b2c3.tmp", "entry.json.0A1B2C3D.tmp"):
+        assert not files.is_temporary(tmp_path / other), other

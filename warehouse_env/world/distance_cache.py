@@ -158,6 +158,8 @@ def cache_entries(directory: Path) -> list[CacheEntry]:
             except (OSError, ValueError, KeyError, TypeError) as exc:
                 description = f"metadata unreadable ({exc})"
         entries.append(_entry((data_path, meta_path), description, usable))
+    # Any ``.tmp`` of an entry, not only files.is_temporary's names: older versions named
+    # their partial writes otherwise, and this listing is what removes them.
     for tmp in sorted(directory.glob("dist-*.tmp")):
         entries.append(_entry((tmp,), "partial write", False, partial=True))
     found = [e for e in entries if e is not None]
