@@ -339,8 +339,8 @@ def run_tables(args: argparse.Namespace) -> int:
             todo = pending_cells(cells, store, out)  # what a run would do: the same count
             total = len({cell_key(c) for c in cells})
             print(
-                f"{desc}: {len(todo)} of {total} cells left to run, not run (--render-only; "
-                "--status lists them)",
+                f"{desc}: {len(todo)} of {total} cells still to run; --render-only runs none "
+                "(--status lists them)",
                 file=sys.stderr,
             )
             return

@@ -107,8 +107,9 @@ def test_tables__render_only_writes_the_stored_cells_and_runs_none(
     stored = _lines(tmp_path / "results.jsonl")
     capsys.readouterr()
     assert main([*base, "--predictors", "zero", "last-value", "--render-only"]) == 0
-    assert "table II: 3 of 6 cells left to run, not run (--render-only; --status lists them)" in (
-        capsys.readouterr().err
+    assert (
+        "table II: 3 of 6 cells still to run; --render-only runs none (--status lists them)"
+        in capsys.readouterr().err
     )
     assert _lines(tmp_path / "results.jsonl") == stored  # nothing ran
     table2 = json.loads((tmp_path / "table2.json").read_text())["results"]
